@@ -1,0 +1,22 @@
+# predrl: one experiment = experiment.runs closed-loop parking runs of one configuration.
+# The schema (types, defaults, meaning) is predrl/config.py; README lists every key.
+defaults:
+  - predrl_schema
+  - agent: mpc
+  - _self_
+
+sampling_time: 0.01     # delta [s]: the action is held on [k delta, (k+1) delta)
+step_multiplier: 2      # s: the predictor steps by s * delta
+horizon: 5              # N: actions optimized per control step
+
+study: default          # results go to <results_dir>/<study>/
+results_dir: results
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: ${results_dir}/${study}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${results_dir}/${study}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

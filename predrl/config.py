@@ -1,0 +1,246 @@
+"""Typed configuration schema, composition over conf/, and semantic validation.
+
+The dataclasses below are the schema Hydra merges conf/ into: an unknown key or a value of the
+wrong type is rejected by OmegaConf before anything runs. `validate` then checks the ranges
+that types cannot express. Every experiment is fully described by its resolved config.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+AGENTS = ("mpc", "rql", "sql")
+SOLVERS = ("fast", "slsqp")
+PREDICTORS = ("euler", "rk4")
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range; the message is one line naming key, value, rule."""
+
+
+@dataclass
+class CriticConfig:
+    buffer_size: int = 50  # M: number of TD terms in the critic cost
+    period: int = 1  # update the critic every `period` control steps
+    ridge: float = 1e-6  # weight of the pull ½λ‖ϑ − ϑ⁻‖² towards the previous weights
+    weight_min: float = 0.0  # box bounds on the critic weights (rcognita: [0, 1e3])
+    weight_max: float = 1e3
+    initial_weight: float = 1.0  # all weights start at this value (rcognita: ones)
+
+
+@dataclass
+class AgentConfig:
+    name: str = "mpc"  # mpc | rql | sql
+    solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
+    warm_start: bool = True  # start from the previous plan shifted by one step
+    initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # u_min/10
+    predictor: str = "euler"  # euler | rk4
+    gamma: float = 1.0  # discount factor
+    max_iter: int = 100  # actor iterations per control step
+    tol: float = 1e-9  # actor convergence tolerance (scaled projected gradient)
+    critic: CriticConfig = field(default_factory=CriticConfig)
+
+
+@dataclass
+class SystemConfig:
+    mass: float = 10.0  # m [kg]
+    inertia: float = 1.0  # I [kg m^2]
+    force_bounds: list[float] = field(default_factory=lambda: [-300.0, 300.0])  # F [N]
+    torque_bounds: list[float] = field(default_factory=lambda: [-100.0, 100.0])  # M [N m]
+
+
+@dataclass
+class CostConfig:
+    # diagonal of R over chi = [x, y, alpha, v, omega, F, M]
+    R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+
+
+@dataclass
+class ExperimentConfig:
+    runs: int = 30
+    t_final: float = 600.0  # [s]
+    radius: float = 5.0  # start circle [m]
+    seed: int = 0
+    park_radius: float = 0.5  # [m]
+    park_angle_deg: float = 5.0  # [deg]
+    max_state_norm: float = 1e4  # runaway threshold on |(x, y, v, omega)|
+
+
+@dataclass
+class LogConfig:
+    interval: float = 0.1  # [s] between logged rows; 0 logs every control step
+
+
+@dataclass
+class RunnerConfig:
+    n_jobs: int = 2  # joblib workers; -1 = all cores
+    overwrite: bool = False  # recompute runs whose results already exist
+    progress: bool = True  # tqdm progress bar
+
+
+@dataclass
+class Config:
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    sampling_time: float = 0.01  # delta [s]
+    step_multiplier: float = 2.0  # s: the predictor step is s * delta
+    horizon: int = 5  # N
+    system: SystemConfig = field(default_factory=SystemConfig)
+    cost: CostConfig = field(default_factory=CostConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    runner: RunnerConfig = field(default_factory=RunnerConfig)
+    study: str = "default"
+    results_dir: str = "results"
+
+
+def register_configs() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="predrl_schema", node=Config)
+
+
+register_configs()
+
+_STUDY_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _fail(key: str, value, rule: str) -> None:
+    raise ConfigError(f"invalid config: {key}={value!r}: {rule}")
+
+
+def _finite(key: str, value) -> None:
+    if not math.isfinite(value):
+        _fail(key, value, "must be a finite number")
+
+
+def validate(cfg: DictConfig) -> None:
+    """Raise ConfigError (one line: key, value, what is allowed) on the first bad value."""
+    a = cfg.agent
+    if a.name not in AGENTS:
+        _fail("agent.name", a.name, f"allowed: {', '.join(AGENTS)}")
+    if a.solver not in SOLVERS:
+        _fail("agent.solver", a.solver, f"allowed: {', '.join(SOLVERS)}")
+    if a.predictor not in PREDICTORS:
+        _fail("agent.predictor", a.predictor, f"allowed: {', '.join(PREDICTORS)}")
+    e = cfg.experiment
+    for key, v in [("sampling_time", cfg.sampling_time), ("step_multiplier", cfg.step_multiplier),
+                   ("experiment.t_final", e.t_final), ("agent.gamma", a.gamma)]:
+        _finite(key, v)
+    if not 0 < cfg.sampling_time < e.t_final:
+        _fail("sampling_time", cfg.sampling_time,
+              f"must satisfy 0 < sampling_time < experiment.t_final ({e.t_final})")
+    if cfg.step_multiplier < 1:
+        _fail("step_multiplier", cfg.step_multiplier, "must be >= 1")
+    if cfg.horizon < 1:
+        _fail("horizon", cfg.horizon, "must be an integer >= 1")
+    if e.runs < 1:
+        _fail("experiment.runs", e.runs, "must be an integer >= 1")
+    if not 0 < a.gamma <= 1:
+        _fail("agent.gamma", a.gamma, "must satisfy 0 < gamma <= 1")
+    if a.max_iter < 1:
+        _fail("agent.max_iter", a.max_iter, "must be an integer >= 1")
+    if not a.tol > 0:
+        _fail("agent.tol", a.tol, "must be > 0")
+    c = a.critic
+    if c.buffer_size < 1:
+        _fail("agent.critic.buffer_size", c.buffer_size, "must be an integer >= 1")
+    if c.period < 1:
+        _fail("agent.critic.period", c.period, "must be an integer >= 1")
+    if not (math.isfinite(c.ridge) and c.ridge >= 0):
+        _fail("agent.critic.ridge", c.ridge, "must be a finite number >= 0")
+    if not c.weight_min < c.weight_max:
+        _fail("agent.critic.weight_min", c.weight_min,
+              f"must be < agent.critic.weight_max ({c.weight_max})")
+    if not c.weight_min <= c.initial_weight <= c.weight_max:
+        _fail("agent.critic.initial_weight", c.initial_weight,
+              f"must lie in [{c.weight_min}, {c.weight_max}]")
+    s = cfg.system
+    for key, v in [("system.mass", s.mass), ("system.inertia", s.inertia)]:
+        if not (math.isfinite(v) and v > 0):
+            _fail(key, v, "must be a finite number > 0")
+    for key in ("force_bounds", "torque_bounds"):
+        b = list(s[key])
+        if len(b) != 2 or not all(math.isfinite(x) for x in b) or not b[0] < b[1]:
+            _fail(f"system.{key}", b, "must be [lo, hi] with finite lo < hi")
+    lo = [s.force_bounds[0], s.torque_bounds[0]]
+    hi = [s.force_bounds[1], s.torque_bounds[1]]
+    ia = list(a.initial_action)
+    if len(ia) != 2 or not all(lo[i] <= ia[i] <= hi[i] for i in range(2)):
+        _fail("agent.initial_action", ia, f"must be [F, M] within the action bounds {lo}..{hi}")
+    R = list(cfg.cost.R)
+    if len(R) != 7 or not all(math.isfinite(r) and r >= 0 for r in R):
+        _fail("cost.R", R, "must be 7 finite non-negative entries (x, y, alpha, v, omega, F, M)")
+    for key, v in [("experiment.radius", e.radius), ("experiment.park_radius", e.park_radius),
+                   ("experiment.park_angle_deg", e.park_angle_deg),
+                   ("experiment.max_state_norm", e.max_state_norm)]:
+        if not (math.isfinite(v) and v > 0):
+            _fail(key, v, "must be a finite number > 0")
+    if e.park_angle_deg > 180:
+        _fail("experiment.park_angle_deg", e.park_angle_deg, "must be <= 180")
+    if not (math.isfinite(cfg.log.interval) and cfg.log.interval >= 0):
+        _fail("log.interval", cfg.log.interval, "must be a finite number >= 0 (0: every step)")
+    if cfg.runner.n_jobs == 0:
+        _fail("runner.n_jobs", cfg.runner.n_jobs, "must be != 0 (-1 = all cores)")
+    if not _STUDY_RE.match(str(cfg.study)) or cfg.study in (".", ".."):
+        _fail("study", cfg.study, "must be a plain name of letters, digits, '-' and '_'")
+    if not str(cfg.results_dir).strip():
+        _fail("results_dir", cfg.results_dir, "must be a non-empty path")
+
+
+def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra-style overrides and validate the result."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    validate(cfg)
+    return cfg
+
+
+def to_plain(cfg: DictConfig) -> dict:
+    """The resolved config as a plain dict (without Hydra's own node)."""
+    d = OmegaConf.to_container(cfg, resolve=True)
+    d.pop("hydra", None)
+    return d
+
+
+# Keys that say where and how results are produced, not what is computed.
+_NON_EXPERIMENT_KEYS = ("runner", "study", "results_dir")
+# Keys that are partition columns of the results layout (not part of the config hash).
+PARTITION_KEYS = ("agent", "sampling_time", "step_multiplier", "horizon")
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Short hash of every setting that changes a run's numbers, except the partition keys
+    and `experiment.runs` (run j of a 30-run experiment equals run j of a 5-run one)."""
+    d = to_plain(cfg)
+    for k in _NON_EXPERIMENT_KEYS:
+        d.pop(k, None)
+    d["agent"] = {k: v for k, v in d["agent"].items() if k != "name"}
+    d.pop("sampling_time")
+    d.pop("step_multiplier")
+    d.pop("horizon")
+    d["experiment"] = {k: v for k, v in d["experiment"].items() if k != "runs"}
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+
+def format_value(v) -> str:
+    """Canonical text of a hyper-parameter value in paths: 0.01 -> '0.01', 2.0 -> '2'."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, int):
+        return str(v)
+    return f"{float(v):.12g}"
