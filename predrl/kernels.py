@@ -1,0 +1,847 @@
+"""Compiled kernels: the math of predrl, written once.
+
+ENDI dynamics and the exact sample-and-hold plant, the predictor Φ and its Jacobians, the stage
+cost, the quadratic critic features, the actor objectives with their adjoint gradients, the
+compiled actor solver, the critic's box-constrained least squares, and the closed-loop episode.
+Everything here is numba-compiled (cache=True); orchestration lives in plain Python modules.
+
+Conventions: state x = (x, y, alpha, v, omega), action u = (F, M), z = [x | u] (7 entries).
+Every stage term of every actor objective is a quadratic form zᵀ P_i z with a symmetric 7×7
+matrix P_i: γ^{i-1}·diag(R) for a stage cost, the critic matrix for a Q-term (see
+`stage_weights`). The actor optimizes scaled actions w ∈ [-1, 1]^{N×2}, u = c + r·w.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, objmode
+
+NX = 5  # state dimension
+NU = 2  # action dimension
+NZ = NX + NU
+NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
+
+MPC, RQL, SQL = 0, 1, 2
+EULER, RK4 = 0, 1
+FAST, SLSQP = 0, 1
+STATUS_OK, STATUS_DIVERGED = 0, 1
+
+# Gauss-Legendre rule on [0, 1] for the plant's position quadrature.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+GL_NODES = 0.5 * (_GL_X + 1.0)
+GL_WEIGHTS = 0.5 * _GL_W
+# Largest heading change [rad] over one quadrature sub-interval; with 8 nodes the relative
+# quadrature error is then below (0.5)^16 / 16! ~ 1e-18, i.e. at rounding level.
+PLANT_MAX_PHASE = 0.5
+
+TRI_A = np.array([a for a in range(NZ) for b in range(a, NZ)], dtype=np.int64)
+TRI_B = np.array([b for a in range(NZ) for b in range(a, NZ)], dtype=np.int64)
+
+
+# ----------------------------------------------------------------------------- system
+
+
+@njit(cache=True)
+def dynamics(x, u, mass, inertia, out):
+    """ENDI right-hand side f(x, u) into out."""
+    out[0] = x[3] * math.cos(x[2])
+    out[1] = x[3] * math.sin(x[2])
+    out[2] = x[4]
+    out[3] = u[0] / mass
+    out[4] = u[1] / inertia
+
+
+@njit(cache=True)
+def plant_step(x, u, dt, mass, inertia, out):
+    """Exact sample-and-hold step: the state after `dt` under the constant action u.
+
+    v, omega and alpha are polynomials in t (degree 1, 1, 2); x and y are integrals of
+    v cos(alpha), v sin(alpha), computed by 8-node Gauss-Legendre quadrature on sub-intervals
+    over which alpha changes by at most PLANT_MAX_PHASE rad.
+    """
+    a = u[0] / mass
+    b = u[1] / inertia
+    al0 = x[2]
+    v0 = x[3]
+    w0 = x[4]
+    # bound on |alpha(t) - alpha(t0)| over the step
+    span = abs(w0) * dt + 0.5 * abs(b) * dt * dt
+    nsub = 1
+    if span > PLANT_MAX_PHASE:
+        nsub = int(math.ceil(span / PLANT_MAX_PHASE))
+    hs = dt / nsub
+    sx = 0.0
+    sy = 0.0
+    for j in range(nsub):
+        t0 = j * hs
+        for q in range(GL_NODES.shape[0]):
+            t = t0 + GL_NODES[q] * hs
+            vt = v0 + a * t
+            at = al0 + (w0 + 0.5 * b * t) * t
+            sx += GL_WEIGHTS[q] * vt * math.cos(at)
+            sy += GL_WEIGHTS[q] * vt * math.sin(at)
+    out[0] = x[0] + sx * hs
+    out[1] = x[1] + sy * hs
+    out[2] = al0 + (w0 + 0.5 * b * dt) * dt
+    out[3] = v0 + a * dt
+    out[4] = w0 + b * dt
+
+
+@njit(cache=True)
+def _jac_x(x, mass, inertia, J):
+    """∂f/∂x into the first NX columns of J (NX × NZ); the action columns are constant."""
+    J[:, :] = 0.0
+    ca = math.cos(x[2])
+    sa = math.sin(x[2])
+    J[0, 2] = -x[3] * sa
+    J[0, 3] = ca
+    J[1, 2] = x[3] * ca
+    J[1, 3] = sa
+    J[2, 4] = 1.0
+    J[3, 5] = 1.0 / mass
+    J[4, 6] = 1.0 / inertia
+
+
+@njit(cache=True)
+def predict_step(x, u, h, mass, inertia, method, out, D, work):
+    """Predictor Φ(h, x, u) into out; if D is not None-sized (D.shape[0] == NX), also the
+    Jacobian D = ∂Φ/∂[x|u] (NX × NZ). `work` is scratch of shape (≥ 12, NZ)."""
+    want_jac = D.shape[0] == NX
+    if method == EULER:
+        dynamics(x, u, mass, inertia, work[0])
+        for i in range(NX):
+            out[i] = x[i] + h * work[0, i]
+        if want_jac:
+            _jac_x(x, mass, inertia, D)
+            for i in range(NX):
+                for j in range(NZ):
+                    D[i, j] *= h
+                D[i, i] += 1.0
+        return
+    # classical RK4 with forward-mode Jacobians through the stages
+    k = work[0:4, :NX]  # stage derivatives
+    xs = work[4, :NX]
+    acc = work[5, :NX]
+    for i in range(NX):
+        acc[i] = 0.0
+    cs = (0.0, 0.5, 0.5, 1.0)
+    ws = (1.0, 2.0, 2.0, 1.0)
+    Kacc = np.zeros((NX, NZ))
+    Dst = np.zeros((NX, NZ))  # ∂(stage state)/∂[x|u]
+    Jf = np.zeros((NX, NZ))
+    Kst = np.zeros((NX, NZ))
+    for st in range(4):
+        for i in range(NX):
+            xs[i] = x[i] + cs[st] * h * k[st - 1, i] if st > 0 else x[i]
+        dynamics(xs, u, mass, inertia, k[st])
+        for i in range(NX):
+            acc[i] += ws[st] * k[st, i]
+        if want_jac:
+            # Dst = E + c h K_{st-1};  K_st = fx(xs) Dst + fu
+            for i in range(NX):
+                for j in range(NZ):
+                    Dst[i, j] = (cs[st] * h * Kst[i, j]) if st > 0 else 0.0
+                Dst[i, i] += 1.0
+            _jac_x(xs, mass, inertia, Jf)
+            for i in range(NX):
+                for j in range(NZ):
+                    s = 0.0
+                    for m in range(NX):
+                        s += Jf[i, m] * Dst[m, j]
+                    Kst[i, j] = s
+            Kst[3, 5] += 1.0 / mass
+            Kst[4, 6] += 1.0 / inertia
+            for i in range(NX):
+                for j in range(NZ):
+                    Kacc[i, j] += ws[st] * Kst[i, j]
+    for i in range(NX):
+        out[i] = x[i] + h / 6.0 * acc[i]
+    if want_jac:
+        for i in range(NX):
+            for j in range(NZ):
+                D[i, j] = h / 6.0 * Kacc[i, j]
+            D[i, i] += 1.0
+
+
+# ----------------------------------------------------------------------------- costs, critic
+
+
+@njit(cache=True)
+def stage_cost(x, u, R):
+    """ρ(x, u) = χᵀ diag(R) χ with χ = [x | u]."""
+    s = 0.0
+    for i in range(NX):
+        s += R[i] * x[i] * x[i]
+    for i in range(NU):
+        s += R[NX + i] * u[i] * u[i]
+    return s
+
+
+@njit(cache=True)
+def features(x, u, out):
+    """φ(x, u): the upper triangle (diagonal included) of [x|u] ⊗ [x|u], row by row."""
+    n = 0
+    for a in range(NZ):
+        za = x[a] if a < NX else u[a - NX]
+        for b in range(a, NZ):
+            zb = x[b] if b < NX else u[b - NX]
+            out[n] = za * zb
+            n += 1
+
+
+@njit(cache=True)
+def critic_matrix(theta, out):
+    """The symmetric P with zᵀ P z = θ·φ(z)."""
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if a == b:
+                out[a, a] = theta[n]
+            else:
+                out[a, b] = 0.5 * theta[n]
+                out[b, a] = 0.5 * theta[n]
+            n += 1
+
+
+@njit(cache=True)
+def stage_weights(kind, R, PQ, gamma, out):
+    """Quadratic-form matrices P_i (N × 7 × 7) of the actor objective of `kind`:
+    MPC: γ^{i-1} diag(R) for i = 1..N; RQL: those for i < N and the critic matrix at i = N;
+    SQL: the critic matrix at every i."""
+    N = out.shape[0]
+    g = 1.0
+    for i in range(N):
+        use_q = kind == SQL or (kind == RQL and i == N - 1)
+        for a in range(NZ):
+            for b in range(NZ):
+                if use_q:
+                    out[i, a, b] = PQ[a, b]
+                elif a == b:
+                    out[i, a, b] = g * R[a]
+                else:
+                    out[i, a, b] = 0.0
+        g *= gamma
+
+
+# ----------------------------------------------------------------------------- actor objective
+
+
+@njit(cache=True)
+def _quad(P, x, u, z, grad):
+    """zᵀ P z (z = [x|u], written into the buffer z) and, if grad has NZ entries, 2 P z."""
+    for i in range(NX):
+        z[i] = x[i]
+    for i in range(NU):
+        z[NX + i] = u[i]
+    val = 0.0
+    want = grad.shape[0] == NZ
+    for a in range(NZ):
+        s = 0.0
+        for b in range(NZ):
+            s += P[a, b] * z[b]
+        val += z[a] * s
+        if want:
+            grad[a] = 2.0 * s
+    return val
+
+
+@njit(cache=True)
+def objective(x0, U, P, h, mass, inertia, method, G):
+    """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
+    x̂_{i+1} = Φ(h, x̂_i, u_i); actions U (N × 2). If G has shape (N, 2) it receives ∂J/∂U
+    (adjoint of the prediction)."""
+    N = U.shape[0]
+    want = G.shape[0] == N and G.ndim == 2 and N > 0
+    X = np.empty((N, NX))
+    X[0, :] = x0
+    work = np.empty((12, NZ))
+    if want:
+        Ds = np.empty((N, NX, NZ))
+    else:
+        Ds = np.empty((N, 0, 0))
+    nojac = np.empty((0, 0))
+    for i in range(N - 1):
+        if want:
+            predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], Ds[i], work)
+        else:
+            predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], nojac, work)
+    J = 0.0
+    gz = np.empty(NZ) if want else np.empty(0)
+    z = np.empty(NZ)
+    lam = np.zeros(NX)
+    newlam = np.empty(NX)
+    for i in range(N - 1, -1, -1):
+        J += _quad(P[i], X[i], U[i], z, gz)
+        if want:
+            # ∂J/∂u_i = ∂ℓ_i/∂u_i + B_iᵀ λ_{i+1};  λ_i = ∂ℓ_i/∂x_i + A_iᵀ λ_{i+1}
+            for a in range(NU):
+                s = gz[NX + a]
+                if i < N - 1:
+                    for m in range(NX):
+                        s += Ds[i, m, NX + a] * lam[m]
+                G[i, a] = s
+            for a in range(NX):
+                s = gz[a]
+                if i < N - 1:
+                    for m in range(NX):
+                        s += Ds[i, m, a] * lam[m]
+                newlam[a] = s
+            lam[:] = newlam
+    return J
+
+
+@njit(cache=True)
+def objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G):
+    """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
+    gradient in W (if G has shape (N, 2))."""
+    N = W.shape[0]
+    U = np.empty((N, NU))
+    for i in range(N):
+        for a in range(NU):
+            U[i, a] = center[a] + radius[a] * W[i, a]
+    J = objective(x0, U, P, h, mass, inertia, method, G)
+    if G.shape[0] == N and G.ndim == 2:
+        for i in range(N):
+            for a in range(NU):
+                G[i, a] *= radius[a]
+    return J
+
+
+# ----------------------------------------------------------------------------- fast actor solver
+
+
+@njit(cache=True)
+def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol, B,
+               curvature_known):
+    """Box-constrained quasi-Newton (sequential quadratic programming over the box
+    [-1, 1]^{2N}), in place on W (the starting point on entry). Each iteration minimizes the
+    quadratic model gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, searches
+    along d (Armijo backtracking), and updates B by damped BFGS (Powell), which keeps it
+    positive-definite.
+
+    Converged when the projected gradient satisfies max|w - clip(w - ∇J)| ≤ tol·(1 + |J|), or
+    when a step no longer changes J by more than 1e-3·tol·(1 + |J|) with the projected
+    gradient below sqrt(tol)·(1 + |J|). A flat objective (zero gradient, e.g. MPC at N = 1, 2
+    under a position-only R) is converged at iteration 0 and returns the starting point.
+    B (2N × 2N) is the Hessian approximation to start from, updated in place; with
+    curvature_known False it is reset to the identity and scaled after the first step.
+    Returns (iterations, converged, J)."""
+    N = W.shape[0]
+    n = N * NU
+    w = W.reshape(n)
+    for i in range(n):
+        w[i] = min(1.0, max(-1.0, w[i]))
+    G = np.empty((N, NU))
+    g = G.reshape(n)
+    J = objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G)
+    if not math.isfinite(J):
+        return 0, False, J
+    if not curvature_known:
+        B[:, :] = 0.0
+        for i in range(n):
+            B[i, i] = 1.0
+    scaled = curvature_known
+    wn = np.empty(n)
+    Wn = wn.reshape((N, NU))
+    Gn = np.empty((N, NU))
+    gn = Gn.reshape(n)
+    d = np.empty(n)
+    qlo = np.empty(n)
+    qhi = np.empty(n)
+    mg = np.empty(n)
+    s = np.empty(n)
+    y = np.empty(n)
+    Bs = np.empty(n)
+    for it in range(max_iter):
+        scale = 1.0 + abs(J)
+        pgn = 0.0
+        for i in range(n):
+            pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
+        if pgn <= tol * scale:
+            return it, True, J
+        for i in range(n):
+            qlo[i] = -1.0 - w[i]
+            qhi[i] = 1.0 - w[i]
+            mg[i] = -g[i]
+            d[i] = 0.0
+        _, ok = box_qp(B, mg, qlo, qhi, d)
+        slope = 0.0
+        for i in range(n):
+            slope += g[i] * d[i]
+        if not (ok and slope < 0.0):
+            # model unusable: restart from the identity and a projected-gradient step
+            B[:, :] = 0.0
+            slope = 0.0
+            for i in range(n):
+                B[i, i] = 1.0
+                d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
+                slope += g[i] * d[i]
+            scaled = False
+            if not slope < 0.0:
+                return it, True, J
+        t = 1.0
+        accepted = False
+        Jn = J
+        for _ in range(40):
+            for i in range(n):
+                wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
+            Jn = objective_scaled(x0, Wn, P, h, mass, inertia, method, center, radius, Gn)
+            if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return it + 1, pgn <= math.sqrt(tol) * scale, J
+        sy = 0.0
+        yy = 0.0
+        for i in range(n):
+            s[i] = wn[i] - w[i]
+            y[i] = gn[i] - g[i]
+            sy += s[i] * y[i]
+            yy += y[i] * y[i]
+        change = J - Jn
+        for i in range(n):
+            w[i] = wn[i]
+            g[i] = gn[i]
+        J = Jn
+        if not scaled and sy > 0.0:
+            gam = yy / sy
+            for i in range(n):
+                for j in range(n):
+                    B[i, j] *= gam
+            scaled = True
+        sBs = 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += B[i, j] * s[j]
+            Bs[i] = acc
+            sBs += s[i] * acc
+        if sBs > 0.0:
+            # Powell's damping: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs
+            phi = 1.0
+            if sy < 0.2 * sBs:
+                phi = 0.8 * sBs / (sBs - sy)
+            sr = 0.0
+            for i in range(n):
+                y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
+                sr += s[i] * y[i]
+            if sr > 0.0:
+                for i in range(n):
+                    for j in range(n):
+                        B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
+        if change <= 1e-3 * tol * scale and pgn <= math.sqrt(tol) * scale:
+            return it + 1, True, J
+    return max_iter, False, J
+
+
+# ----------------------------------------------------------------------------- reference solver
+
+
+def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol):
+    """scipy SLSQP on the same scaled objective and analytic gradient, in place on W.
+    Returns (iterations, converged, J)."""
+    from scipy.optimize import minimize
+
+    N = W.shape[0]
+    shape = (N, NU)
+    G = np.empty(shape)
+
+    def fun(wflat):
+        J = objective_scaled(x0, wflat.reshape(shape), P, h, mass, inertia, method,
+                             center, radius, G)
+        return J, G.reshape(-1).copy()
+
+    w0 = np.clip(W.reshape(-1), -1.0, 1.0)
+    res = minimize(fun, w0, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * w0.size,
+                   options={"maxiter": int(max_iter), "ftol": float(tol)})
+    W[:, :] = np.clip(res.x, -1.0, 1.0).reshape(shape)
+    J = objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, np.empty((0, 0)))
+    return int(res.nit), bool(res.status == 0), float(J)
+
+
+# ----------------------------------------------------------------------------- critic
+
+
+@njit(cache=True)
+def _cholesky_solve(A, b, n):
+    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky; False if A is not numerically PD."""
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 1e-14 * max(1.0, abs(A[j, j])):
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * b[k]
+        b[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = b[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * b[k]
+        b[i] = t / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def box_qp(H, q, lo, hi, x):
+    """min ½ xᵀHx − qᵀx over lo ≤ x ≤ hi (H symmetric positive-definite on the free set), by a
+    primal active-set method started from x (clipped to the box). In place on x.
+    Returns (iterations, converged)."""
+    n = x.shape[0]
+    state = np.zeros(n, dtype=np.int64)  # 0 free, -1 at lower bound, +1 at upper bound
+    for i in range(n):
+        if x[i] <= lo[i]:
+            x[i] = lo[i]
+            state[i] = -1
+        elif x[i] >= hi[i]:
+            x[i] = hi[i]
+            state[i] = 1
+    idx = np.empty(n, dtype=np.int64)
+    Hf = np.empty((n, n))
+    rhs = np.empty(n)
+    for it in range(3 * n + 10):
+        nf = 0
+        for i in range(n):
+            if state[i] == 0:
+                idx[nf] = i
+                nf += 1
+        for a in range(nf):
+            i = idx[a]
+            r = q[i]
+            for j in range(n):
+                if state[j] != 0:
+                    r -= H[i, j] * x[j]
+            rhs[a] = r
+            for c in range(nf):
+                Hf[a, c] = H[i, idx[c]]
+        if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
+            return it + 1, False
+        # step from x towards the free-set minimizer, stopping at the first bound
+        alpha = 1.0
+        block = -1
+        for a in range(nf):
+            i = idx[a]
+            p = rhs[a]
+            if p < lo[i] and p < x[i]:
+                t = (lo[i] - x[i]) / (p - x[i])
+                if t < alpha:
+                    alpha = t
+                    block = a
+            elif p > hi[i] and p > x[i]:
+                t = (hi[i] - x[i]) / (p - x[i])
+                if t < alpha:
+                    alpha = t
+                    block = a
+        for a in range(nf):
+            i = idx[a]
+            x[i] += alpha * (rhs[a] - x[i])
+        if block >= 0:
+            i = idx[block]
+            if rhs[block] < lo[i]:
+                x[i] = lo[i]
+                state[i] = -1
+            else:
+                x[i] = hi[i]
+                state[i] = 1
+            continue
+        # free-set minimizer is feasible: release the bound with the worst multiplier
+        worst = 0.0
+        wi = -1
+        for i in range(n):
+            if state[i] != 0:
+                gi = -q[i]
+                for j in range(n):
+                    gi += H[i, j] * x[j]
+                viol = -gi if state[i] == -1 else gi  # > 0: moving inside decreases the cost
+                if viol > worst * (1.0 + 1e-12) and viol > 1e-12 * (1.0 + abs(H[i, i])):
+                    worst = viol
+                    wi = i
+        if wi < 0:
+            return it + 1, True
+        state[wi] = 0
+    return 3 * n + 10, False
+
+
+@njit(cache=True)
+def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wmax, out):
+    """Critic weights from the TD least squares over the rows of Phi_prev (φ(x_{j-1}, u_{j-1})),
+    Phi_next (φ(x_j, u_j)) and rho_prev (ρ(x_{j-1}, u_{j-1})):
+
+        min_{wmin ≤ ϑ ≤ wmax}  ½ Σ_j (ϑ·φ_{j-1} − γ ϑ⁻·φ_j − ρ_{j-1})²
+                               + ½ ridge Σ_i (AᵀA)_ii (ϑ_i − ϑ⁻_i)²,
+
+    A the matrix of the rows φ_{j-1}, ϑ⁻ = theta_prev. Weights whose feature is zero on every
+    row do not enter the cost and keep their previous value (clipped to the box). Solved in
+    the Jacobi-scaled variables D ϑ (D = sqrt diag AᵀA) by the active-set method `box_qp`.
+    Returns True on success; on failure out holds theta_prev."""
+    m = Phi_prev.shape[0]
+    nf = Phi_prev.shape[1]
+    H = np.zeros((nf, nf))
+    q = np.zeros(nf)
+    for r in range(m):
+        c = rho_prev[r]
+        for i in range(nf):
+            c += gamma * theta_prev[i] * Phi_next[r, i]
+        for i in range(nf):
+            pi = Phi_prev[r, i]
+            if pi == 0.0:
+                continue
+            q[i] += pi * c
+            for j in range(i, nf):
+                H[i, j] += pi * Phi_prev[r, j]
+    idx = np.empty(nf, dtype=np.int64)
+    k = 0
+    for i in range(nf):
+        out[i] = min(wmax, max(wmin, theta_prev[i]))
+        if H[i, i] > 0.0:
+            idx[k] = i
+            k += 1
+    if k == 0:
+        return True
+    D = np.empty(k)
+    for a in range(k):
+        D[a] = math.sqrt(H[idx[a], idx[a]])
+    Hs = np.empty((k, k))
+    qs = np.empty(k)
+    los = np.empty(k)
+    his = np.empty(k)
+    xs = np.empty(k)
+    for a in range(k):
+        i = idx[a]
+        for b in range(k):
+            j = idx[b]
+            hij = H[i, j] if i <= j else H[j, i]
+            Hs[a, b] = hij / (D[a] * D[b])
+        Hs[a, a] += ridge
+        qs[a] = q[i] / D[a] + ridge * D[a] * theta_prev[i]
+        los[a] = wmin * D[a]
+        his[a] = wmax * D[a]
+        xs[a] = out[i] * D[a]
+    _, ok = box_qp(Hs, qs, los, his, xs)
+    if not ok:
+        for i in range(nf):
+            out[i] = theta_prev[i]
+        return False
+    for a in range(k):
+        out[idx[a]] = min(wmax, max(wmin, xs[a] / D[a]))
+    return True
+
+
+# ----------------------------------------------------------------------------- episode
+
+
+@njit(cache=True)
+def shift_curvature(Hinv):
+    """Shift a Hessian approximation over the plan by one action (NU variables): the block
+    of actions 2..N moves to 1..N-1, the last action keeps its own block."""
+    n = Hinv.shape[0]
+    for i in range(n - NU):
+        for j in range(n - NU):
+            Hinv[i, j] = Hinv[i + NU, j + NU]
+    for i in range(n - NU, n):
+        for j in range(n - NU):
+            Hinv[i, j] = 0.0
+            Hinv[j, i] = 0.0
+
+
+@njit(cache=True)
+def fill_flat_tail(x, plan, P, h, mass, inertia, method, center, radius):
+    """Tie-break for actions the objective does not depend on: trailing actions whose gradient
+    is exactly zero (e.g. u_{N-1}, u_N of MPC when R puts no weight on v, omega, F, M) are
+    set equal to the last action that does matter. J is unchanged; the next warm start gets
+    a sensible tail. A plan with no such action (all flat) is left as it is."""
+    N = plan.shape[0]
+    G = np.empty((N, NU))
+    objective_scaled(x, plan, P, h, mass, inertia, method, center, radius, G)
+    last = -1
+    for i in range(N - 1, -1, -1):
+        if G[i, 0] != 0.0 or G[i, 1] != 0.0:
+            last = i
+            break
+    if last >= 0:
+        for i in range(last + 1, N):
+            plan[i, :] = plan[last]
+
+
+@njit(cache=True)
+def actor_step(x, plan, P, h, mass, inertia, method, center, radius, w_init, warm_start,
+               solver, max_iter, tol, Hinv, curvature_known):
+    """One actor update, in place on plan (N × 2, scaled): start from the previous plan shifted
+    by one step (warm start) or from w_init in every row; solve with the fast or the SLSQP
+    solver. A solve whose result is not finite or worse than its starting point has failed:
+    the shifted previous plan is kept. With warm start, the fast solver's Hessian
+    approximation Hinv is carried over as well, shifted by one step like the plan
+    (curvature_known: Hinv holds the previous solve's). Returns (iterations, converged,
+    failed, J)."""
+    N = plan.shape[0]
+    shifted = np.empty((N, NU))
+    for i in range(N - 1):
+        shifted[i, :] = plan[i + 1]
+    shifted[N - 1, :] = plan[N - 1]
+    W = np.empty((N, NU))
+    if warm_start:
+        W[:, :] = shifted
+    else:
+        for i in range(N):
+            W[i, :] = w_init
+    J_start = objective_scaled(x, W, P, h, mass, inertia, method, center, radius,
+                               np.empty((0, 0)))
+    if solver == FAST:
+        known = warm_start and curvature_known
+        if known:
+            shift_curvature(Hinv)
+        it, conv, J = solve_fast(x, W, P, h, mass, inertia, method, center, radius,
+                                 max_iter, tol, Hinv, known)
+    else:
+        with objmode(it="int64", conv="boolean", J="float64"):
+            it, conv, J = solve_slsqp(x, W, P, h, mass, inertia, method, center, radius,
+                                      max_iter, tol)
+    failed = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
+    if failed:
+        plan[:, :] = shifted
+        J = objective_scaled(x, plan, P, h, mass, inertia, method, center, radius,
+                             np.empty((0, 0)))
+    else:
+        plan[:, :] = W
+        fill_flat_tail(x, plan, P, h, mass, inertia, method, center, radius)
+    return it, conv, failed, J
+
+
+@njit(cache=True)
+def wrap_angle(a):
+    """Wrap to (−π, π]."""
+    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True)
+def is_parked(x, park_radius, park_angle):
+    return (x[0] * x[0] + x[1] * x[1] <= park_radius * park_radius
+            and abs(wrap_angle(x[2])) <= park_angle)
+
+
+@njit(cache=True)
+def runaway(x, max_norm):
+    for i in range(NX):
+        if not math.isfinite(x[i]):
+            return True
+    return x[0] * x[0] + x[1] * x[1] + x[3] * x[3] + x[4] * x[4] > max_norm * max_norm
+
+
+@njit(cache=True)
+def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, lo, hi,
+            mass, inertia, R, gamma, max_iter, tol, buf_size, critic_period, ridge, wmin,
+            wmax, theta0, N, log_every, park_radius, park_angle, max_norm):
+    """One closed-loop run of n_steps control steps from x0.
+
+    Step k: observe x_k; update the critic (RQL, SQL) from the TD terms of the transitions
+    seen so far; solve the actor (warm-started from the previous plan shifted by one step, or
+    from init_action); apply u_k = u_{1|k} on [kδ, (k+1)δ) through the exact plant.
+    Returns (log, n_rows, status, steps, total_cost, k_park, parked_end, stats, theta)."""
+    center = np.empty(NU)
+    radius = np.empty(NU)
+    for a in range(NU):
+        center[a] = 0.5 * (hi[a] + lo[a])
+        radius[a] = 0.5 * (hi[a] - lo[a])
+    w_init = np.empty(NU)
+    for a in range(NU):
+        w_init[a] = (init_action[a] - center[a]) / radius[a]
+    max_rows = n_steps // log_every + 2
+    log = np.empty((max_rows, 10))
+    n_rows = 0
+    x = x0.copy()
+    xn = np.empty(NX)
+    u = np.empty(NU)
+    plan = np.empty((N, NU))  # previous plan (scaled)
+    for i in range(N):
+        plan[i, :] = w_init
+    P = np.empty((N, NZ, NZ))
+    Hinv = np.eye(N * NU)
+    PQ = np.zeros((NZ, NZ))
+    use_critic = kind != MPC
+    theta = np.full(NFEAT, theta0)
+    theta_new = np.empty(NFEAT)
+    critic_matrix(theta, PQ)
+    stage_weights(kind, R, PQ, gamma, P)
+    # ring buffer of the last buf_size + 1 applied pairs: features and stage costs
+    nb = buf_size + 1
+    bphi = np.empty((nb, NFEAT))
+    brho = np.empty(nb)
+    Phi_prev = np.empty((buf_size, NFEAT))
+    Phi_next = np.empty((buf_size, NFEAT))
+    rho_prev = np.empty(buf_size)
+    # statistics: solves, iterations sum, iterations max, not converged, failed,
+    # critic updates, critic failures
+    stats = np.zeros(7, dtype=np.int64)
+    total = 0.0
+    k_park = -1
+    parked_now = False
+    status = STATUS_OK
+    steps = 0
+    for k in range(n_steps):
+        # --- critic
+        if use_critic and k >= 2 and k % critic_period == 0:
+            m = min(k - 1, buf_size)
+            for r in range(m):
+                jn = k - 1 - r  # transition (jn - 1 -> jn), jn <= k - 1
+                Phi_next[r, :] = bphi[jn % nb]
+                Phi_prev[r, :] = bphi[(jn - 1) % nb]
+                rho_prev[r] = brho[(jn - 1) % nb]
+            ok = critic_fit(Phi_prev[:m], Phi_next[:m], rho_prev[:m], theta, gamma, ridge,
+                            wmin, wmax, theta_new)
+            stats[5] += 1
+            if ok:
+                theta[:] = theta_new
+            else:
+                stats[6] += 1
+            critic_matrix(theta, PQ)
+            stage_weights(kind, R, PQ, gamma, P)
+        # --- actor
+        it, conv, failed, _ = actor_step(x, plan, P, h, mass, inertia, method, center, radius,
+                                         w_init, warm_start, solver, max_iter, tol, Hinv,
+                                         k > 0)
+        stats[0] += 1
+        stats[1] += it
+        stats[2] = max(stats[2], it)
+        if not conv:
+            stats[3] += 1
+        if failed:
+            stats[4] += 1
+        for a in range(NU):
+            u[a] = center[a] + radius[a] * plan[0, a]
+        # --- bookkeeping for row k
+        rho = stage_cost(x, u, R)
+        total += rho * dt
+        parked_now = is_parked(x, park_radius, park_angle)
+        if parked_now and k_park < 0:
+            k_park = k
+        if use_critic:
+            features(x, u, bphi[k % nb])
+            brho[k % nb] = rho
+        # --- plant
+        plant_step(x, u, dt, mass, inertia, xn)
+        steps = k + 1
+        last = k == n_steps - 1
+        bad = runaway(xn, max_norm)
+        if k % log_every == 0 or last or bad:
+            row = log[n_rows]
+            row[0] = k * dt
+            row[1:6] = x
+            row[6:8] = u
+            row[8] = rho
+            row[9] = total
+            n_rows += 1
+        if bad:
+            status = STATUS_DIVERGED
+            break
+        x[:] = xn
+    return log[:n_rows], n_rows, status, steps, total, k_park, parked_now, stats, theta

@@ -1,0 +1,118 @@
+"""Actor objectives against a hand-written numpy rollout, and gradients against finite
+differences, for MPC, RQL and SQL."""
+
+import numpy as np
+import pytest
+
+from predrl.agents import Agent
+from tests.conftest import make_cfg, random_actions, random_state
+
+R = np.array([1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+IU = np.triu_indices(7)
+
+
+def q_hand(theta, x, u):
+    z = np.concatenate([x, u])
+    return theta @ np.outer(z, z)[IU]
+
+
+def rho_hand(x, u):
+    z = np.concatenate([x, u])
+    return z @ (R * z)
+
+
+def rollout(x, U, h, method):
+    X = [np.asarray(x, float)]
+    for i in range(len(U) - 1):
+        xi, u = X[-1], U[i]
+        f = lambda z: np.array([z[3] * np.cos(z[2]), z[3] * np.sin(z[2]), z[4],  # noqa: E731
+                                u[0] / 10.0, u[1] / 1.0])
+        if method == "euler":
+            X.append(xi + h * f(xi))
+        else:
+            k1 = f(xi)
+            k2 = f(xi + h / 2 * k1)
+            k3 = f(xi + h / 2 * k2)
+            k4 = f(xi + h * k3)
+            X.append(xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+    return X
+
+
+def j_hand(agent, theta, x, U, method, gamma):
+    X = rollout(x, U, agent.h, method)
+    N = len(U)
+    if agent.name == "mpc":
+        return sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N))
+    if agent.name == "rql":
+        return (sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N - 1))
+                + q_hand(theta, X[N - 1], U[N - 1]))
+    return sum(q_hand(theta, X[i], U[i]) for i in range(N))
+
+
+CASES = [(a, m, n) for a in ("mpc", "rql", "sql") for m in ("euler", "rk4") for n in (1, 3, 6)]
+
+
+@pytest.mark.parametrize("name,method,N", CASES)
+def test_objective_matches_paper_definition(name, method, N):
+    gamma = 0.9
+    ag = Agent(make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
+                        f"agent.gamma={gamma}", "sampling_time=0.02", "step_multiplier=3"))
+    rng = np.random.default_rng(N)
+    theta = rng.uniform(0.0, 2.0, 28)
+    if name != "mpc":
+        ag.weights = theta
+    for _ in range(5):
+        x = random_state(rng)
+        U = random_actions(rng, N)
+        assert ag.objective(x, U) == pytest.approx(j_hand(ag, theta, x, U, method, gamma),
+                                                   rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("name,method,N", CASES)
+def test_gradient_matches_finite_differences(name, method, N):
+    ag = Agent(make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
+                        "agent.gamma=0.95", "sampling_time=0.05", "step_multiplier=2",
+                        "cost.R=[1,10,1,0.1,0.2,0.001,0.01]"))
+    rng = np.random.default_rng(10 + N)
+    if name != "mpc":
+        ag.weights = rng.uniform(0.0, 2.0, 28)
+    for _ in range(5):
+        x = random_state(rng)
+        U = random_actions(rng, N)
+        G = ag.gradient(x, U)
+        fd = np.empty_like(U)
+        for i in range(N):
+            for a in range(2):
+                e = 1e-4 * (300.0 if a == 0 else 100.0)
+                Up, Um = U.copy(), U.copy()
+                Up[i, a] += e
+                Um[i, a] -= e
+                fd[i, a] = (ag.objective(x, Up) - ag.objective(x, Um)) / (2 * e)
+        scale = np.abs(fd).max() + 1e-12
+        np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-7 * scale)
+
+
+def test_mpc_short_horizons_are_flat_and_return_the_start():
+    # with R = diag(1, 10, 1, 0, 0, 0, 0) the action reaches the cost from x̂_3 on
+    for N in (1, 2):
+        ag = Agent(make_cfg("agent=mpc", f"horizon={N}", "agent.warm_start=false"))
+        rng = np.random.default_rng(N)
+        x = random_state(rng)
+        assert np.all(ag.gradient(x, random_actions(rng, N)) == 0.0)
+        U = ag.plan(x)
+        np.testing.assert_array_equal(U, np.tile([-30.0, -10.0], (N, 1)))
+        assert ag.last_solve["converged"] and ag.last_solve["iterations"] == 0
+        assert not ag.last_solve["failed"]
+
+
+def test_weights_reach_the_objective_and_are_validated():
+    ag = Agent(make_cfg("agent=sql", "horizon=2"))
+    rng = np.random.default_rng(0)
+    x, U = random_state(rng), random_actions(rng, 2)
+    j1 = ag.objective(x, U)
+    ag.weights = 2.0 * ag.weights
+    assert ag.objective(x, U) == pytest.approx(2.0 * j1, rel=1e-13)
+    with pytest.raises(ValueError, match="shape"):
+        ag.weights = np.ones(5)
+    with pytest.raises(AttributeError):
+        Agent(make_cfg("agent=mpc")).weights  # noqa: B018

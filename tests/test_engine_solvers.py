@@ -1,0 +1,107 @@
+"""The compiled actor solver against the scipy SLSQP reference on the same objective, and the
+critic least squares against scipy.optimize.lsq_linear."""
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from predrl import kernels as K
+from predrl.agents import Agent
+from tests.conftest import make_cfg, random_state
+
+
+def psd_weights(rng):
+    """Critic weights of a positive semi-definite Q(z) = zᵀPz, as a cost-to-go is: P = S B Bᵀ S
+    with B random and S scaling actions to the size of the state."""
+    S = np.diag([1, 1, 1, 1, 1, 1 / 300, 1 / 100])
+    B = rng.normal(size=(7, 7))
+    P = S @ B @ B.T @ S
+    a, b = np.triu_indices(7)
+    return np.where(a == b, 1.0, 2.0) * P[a, b]
+
+
+@pytest.mark.parametrize("name", ["mpc", "rql", "sql"])
+def test_fast_solver_reaches_slsqp_objective(name):
+    common = [f"agent={name}", "horizon=5", "agent.warm_start=false", "agent.max_iter=300"]
+    fast = Agent(make_cfg(*common, "agent.solver=fast"))
+    ref = Agent(make_cfg(*common, "agent.solver=slsqp"))
+    rng = np.random.default_rng(42)
+    if name != "mpc":
+        theta = psd_weights(rng)
+        fast.weights = theta
+        ref.weights = theta
+    n, as_good, worst = 200, 0, 0.0
+    for _ in range(n):
+        x = random_state(rng)
+        jf = fast.objective(x, fast.plan(x))
+        jr = ref.objective(x, ref.plan(x))
+        assert np.isfinite(jf)
+        as_good += jf <= jr + 1e-6 * (1.0 + abs(jr))
+        worst = max(worst, (jf - jr) / (1.0 + abs(jr)))
+    assert as_good >= 0.99 * n, f"fast as good as slsqp in {as_good}/{n}"
+    assert worst <= 1e-3, f"fast worse than slsqp by {worst:.2e} (relative)"
+
+
+def critic_reference(Phi_prev, Phi_next, rho, theta_prev, gamma, ridge, lo, hi):
+    """The documented critic problem, posed to lsq_linear as one stacked least squares."""
+    A = Phi_prev
+    c = rho + gamma * Phi_next @ theta_prev
+    d = np.einsum("ij,ij->j", A, A)
+    used = d > 0
+    mu = np.sqrt(ridge * d[used])
+    A_aug = np.vstack([A[:, used], np.diag(mu)])
+    c_aug = np.concatenate([c - A[:, ~used] @ np.clip(theta_prev[~used], lo, hi),
+                            mu * theta_prev[used]])
+    res = lsq_linear(A_aug, c_aug, bounds=(lo, hi), method="bvls", tol=1e-14)
+    theta = np.clip(theta_prev, lo, hi).copy()
+    theta[used] = res.x
+    return theta
+
+
+def critic_cost(theta, Phi_prev, Phi_next, rho, theta_prev, gamma, ridge):
+    e = Phi_prev @ theta - gamma * Phi_next @ theta_prev - rho
+    d = np.einsum("ij,ij->j", Phi_prev, Phi_prev)
+    return 0.5 * e @ e + 0.5 * ridge * np.sum(d * (theta - theta_prev) ** 2)
+
+
+@pytest.mark.parametrize("bounds", [(0.0, 1e3), (-np.inf, np.inf), (0.0, 0.5)])
+@pytest.mark.parametrize("seed", range(4))
+def test_critic_least_squares_matches_lsq_linear(bounds, seed):
+    rng = np.random.default_rng(seed)
+    m = 50
+    Z = rng.normal(size=(m + 1, 7)) * [2, 2, 1, 1, 1, 30, 10]
+    if seed == 3:
+        Z[:, 4] = 0.0  # omega never moves: its features are zero on every row
+    Phi = np.empty((m + 1, 28))
+    for i in range(m + 1):
+        K.features(Z[i, :5], Z[i, 5:], Phi[i])
+    rho = rng.uniform(0.0, 50.0, m)
+    theta_prev = rng.uniform(0.0, 1.0, 28)
+    lo, hi = bounds
+    ridge = 1e-3
+    out = np.empty(28)
+    assert K.critic_fit(Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge, lo, hi, out)
+    ref = critic_reference(Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge, lo, hi)
+    args = (Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge)
+    j_ours, j_ref = critic_cost(out, *args), critic_cost(ref, *args)
+    assert j_ours <= j_ref * (1 + 1e-9) + 1e-9
+    assert np.all(out >= lo) and np.all(out <= hi)
+    np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-6 * (1 + np.abs(ref).max()))
+    if seed == 3:
+        zero = np.einsum("ij,ij->j", Phi[:-1], Phi[:-1]) == 0
+        assert zero.any()
+        np.testing.assert_array_equal(out[zero], np.clip(theta_prev[zero], lo, hi))
+
+
+def test_box_qp_against_lsq_linear_on_random_problems():
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        n = rng.integers(2, 28)
+        A = rng.normal(size=(n + 5, n))
+        b = rng.normal(size=n + 5) * 3
+        lo, hi = -rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+        x = np.zeros(n)
+        _, ok = K.box_qp(A.T @ A, A.T @ b, lo, hi, x)
+        assert ok
+        ref = lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
+        np.testing.assert_allclose(x, ref, atol=1e-9)
