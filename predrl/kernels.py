@@ -573,37 +573,44 @@ def box_qp(H, q, lo, hi, x):
 
 
 @njit(cache=True)
-def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wmax, out):
-    """Critic weights from the TD least squares over the rows of Phi_prev (φ(x_{j-1}, u_{j-1})),
-    Phi_next (φ(x_j, u_j)) and rho_prev (ρ(x_{j-1}, u_{j-1})):
+def critic_accumulate(H, C, d, phi_prev, phi_next, rho_prev, sign):
+    """Add (sign = 1) or remove (sign = -1) one TD transition to the sufficient statistics of
+    the critic least squares: H = Σ φ_{j-1} φ_{j-1}ᵀ (upper triangle), C = Σ φ_{j-1} φ_jᵀ,
+    d = Σ φ_{j-1} ρ_{j-1}."""
+    nf = phi_prev.shape[0]
+    for i in range(nf):
+        pi = sign * phi_prev[i]
+        if pi == 0.0:
+            continue
+        d[i] += pi * rho_prev
+        for j in range(i, nf):
+            H[i, j] += pi * phi_prev[j]
+        for j in range(nf):
+            C[i, j] += pi * phi_next[j]
+
+
+@njit(cache=True)
+def critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out):
+    """Critic weights from the TD least squares given its sufficient statistics
+    (`critic_accumulate` over the transitions of the buffer):
 
         min_{wmin ≤ ϑ ≤ wmax}  ½ Σ_j (ϑ·φ_{j-1} − γ ϑ⁻·φ_j − ρ_{j-1})²
                                + ½ ridge Σ_i (AᵀA)_ii (ϑ_i − ϑ⁻_i)²,
 
     A the matrix of the rows φ_{j-1}, ϑ⁻ = theta_prev. Weights whose feature is zero on every
-    row do not enter the cost and keep their previous value (clipped to the box). Solved in
-    the Jacobi-scaled variables D ϑ (D = sqrt diag AᵀA) by the active-set method `box_qp`.
+    row (diagonal of AᵀA below 1e-14 of its largest entry) do not enter the cost and keep
+    their previous value (clipped to the box). Solved in the Jacobi-scaled variables D ϑ
+    (D = sqrt diag AᵀA) by the active-set method `box_qp`.
     Returns True on success; on failure out holds theta_prev."""
-    m = Phi_prev.shape[0]
-    nf = Phi_prev.shape[1]
-    H = np.zeros((nf, nf))
-    q = np.zeros(nf)
-    for r in range(m):
-        c = rho_prev[r]
-        for i in range(nf):
-            c += gamma * theta_prev[i] * Phi_next[r, i]
-        for i in range(nf):
-            pi = Phi_prev[r, i]
-            if pi == 0.0:
-                continue
-            q[i] += pi * c
-            for j in range(i, nf):
-                H[i, j] += pi * Phi_prev[r, j]
+    nf = d.shape[0]
+    hmax = 0.0
+    for i in range(nf):
+        hmax = max(hmax, H[i, i])
     idx = np.empty(nf, dtype=np.int64)
     k = 0
     for i in range(nf):
         out[i] = min(wmax, max(wmin, theta_prev[i]))
-        if H[i, i] > 0.0:
+        if H[i, i] > 1e-14 * hmax:
             idx[k] = i
             k += 1
     if k == 0:
@@ -618,12 +625,19 @@ def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wma
     xs = np.empty(k)
     for a in range(k):
         i = idx[a]
+        # q_i = d_i + γ (C ϑ⁻)_i, minus the contribution of the weights held fixed
+        qi = d[i]
+        for j in range(nf):
+            qi += gamma * C[i, j] * theta_prev[j]
+        for b in range(nf):
+            if H[b, b] <= 1e-14 * hmax:
+                qi -= (H[i, b] if i <= b else H[b, i]) * out[b]
         for b in range(k):
             j = idx[b]
             hij = H[i, j] if i <= j else H[j, i]
             Hs[a, b] = hij / (D[a] * D[b])
         Hs[a, a] += ridge
-        qs[a] = q[i] / D[a] + ridge * D[a] * theta_prev[i]
+        qs[a] = qi / D[a] + ridge * D[a] * theta_prev[i]
         los[a] = wmin * D[a]
         his[a] = wmax * D[a]
         xs[a] = out[i] * D[a]
@@ -635,6 +649,19 @@ def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wma
     for a in range(k):
         out[idx[a]] = min(wmax, max(wmin, xs[a] / D[a]))
     return True
+
+
+@njit(cache=True)
+def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wmax, out):
+    """`critic_solve` over the transitions given as rows: Phi_prev (φ(x_{j-1}, u_{j-1})),
+    Phi_next (φ(x_j, u_j)), rho_prev (ρ(x_{j-1}, u_{j-1}))."""
+    nf = Phi_prev.shape[1]
+    H = np.zeros((nf, nf))
+    C = np.zeros((nf, nf))
+    d = np.zeros(nf)
+    for r in range(Phi_prev.shape[0]):
+        critic_accumulate(H, C, d, Phi_prev[r], Phi_next[r], rho_prev[r], 1.0)
+    return critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out)
 
 
 # ----------------------------------------------------------------------------- episode
@@ -772,13 +799,15 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
     theta_new = np.empty(NFEAT)
     critic_matrix(theta, PQ)
     stage_weights(kind, R, PQ, gamma, P)
-    # ring buffer of the last buf_size + 1 applied pairs: features and stage costs
-    nb = buf_size + 1
+    # ring buffer of the last buf_size + 2 applied pairs (features, stage costs) and the
+    # sufficient statistics of the TD least squares over the last buf_size transitions,
+    # updated as transitions enter and leave and recomputed every buf_size steps
+    nb = buf_size + 2
     bphi = np.empty((nb, NFEAT))
     brho = np.empty(nb)
-    Phi_prev = np.empty((buf_size, NFEAT))
-    Phi_next = np.empty((buf_size, NFEAT))
-    rho_prev = np.empty(buf_size)
+    H = np.zeros((NFEAT, NFEAT))
+    C = np.zeros((NFEAT, NFEAT))
+    d = np.zeros(NFEAT)
     # statistics: solves, iterations sum, iterations max, not converged, failed,
     # critic updates, critic failures
     stats = np.zeros(7, dtype=np.int64)
@@ -789,15 +818,25 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
     steps = 0
     for k in range(n_steps):
         # --- critic
+        if use_critic and k >= 2:
+            # transitions j = max(1, k - buf_size) .. k - 1 (pairs j-1 -> j, both applied)
+            if (k - 1) % buf_size == 0:
+                H[:, :] = 0.0
+                C[:, :] = 0.0
+                d[:] = 0.0
+                for jn in range(max(1, k - buf_size), k):
+                    critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                                      brho[(jn - 1) % nb], 1.0)
+            else:
+                jn = k - 1
+                critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                                  brho[(jn - 1) % nb], 1.0)
+                jo = k - 1 - buf_size
+                if jo >= 1:
+                    critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
+                                      brho[(jo - 1) % nb], -1.0)
         if use_critic and k >= 2 and k % critic_period == 0:
-            m = min(k - 1, buf_size)
-            for r in range(m):
-                jn = k - 1 - r  # transition (jn - 1 -> jn), jn <= k - 1
-                Phi_next[r, :] = bphi[jn % nb]
-                Phi_prev[r, :] = bphi[(jn - 1) % nb]
-                rho_prev[r] = brho[(jn - 1) % nb]
-            ok = critic_fit(Phi_prev[:m], Phi_next[:m], rho_prev[:m], theta, gamma, ridge,
-                            wmin, wmax, theta_new)
+            ok = critic_solve(H, C, d, theta, gamma, ridge, wmin, wmax, theta_new)
             stats[5] += 1
             if ok:
                 theta[:] = theta_new
