@@ -3,9 +3,19 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
-QUICK  ?=
 
-.PHONY: test bench lint clean install
+# Sweeps: `make sweep-sampling` (full size), `make sweep-sampling QUICK=1` (3 runs x 5 s per
+# experiment, written to results/<study>-quick), extra Hydra overrides in ARGS, e.g.
+# `make sweep-horizon ARGS="runner.n_jobs=-1"`. Rerunning a target resumes the study.
+QUICK   ?=
+ARGS    ?=
+RESULTS ?= results
+STUDIES := sampling step horizon
+QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
+quick      = $(filter 1 yes true,$(QUICK))
+study_name = $(if $(quick),$(1)-quick,$(1))
+
+.PHONY: test bench lint clean install sweeps figures $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -23,6 +33,22 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check predrl analysis tests
+
+# one study = sweeps/<study>.yaml run by the Hydra app, then its analysis (tables, figures)
+$(addprefix sweep-,$(STUDIES)): sweep-%: $(STAMP)
+	$(PY) -m predrl --config-dir sweeps --config-name $* results_dir=$(RESULTS) \
+	    study=$(call study_name,$*) $(if $(quick),$(QUICK_OVERRIDES)) $(ARGS)
+	$(PY) -m analysis $(RESULTS)/$(call study_name,$*)
+
+sweeps: $(addprefix sweep-,$(STUDIES))
+
+# the analysis of every study under $(RESULTS) that has runs
+figures: $(STAMP)
+	@set -e; for d in $(RESULTS)/*/; do \
+	    if [ -d "$$d/runs" ]; then \
+	        echo "$(PY) -m analysis $${d%/}"; $(PY) -m analysis "$${d%/}"; \
+	    fi; \
+	done
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench

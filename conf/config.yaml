@@ -14,6 +14,7 @@ results_dir: results
 
 hydra:
   job:
+    name: predrl        # Hydra's log file <output dir>/predrl.log and the SLURM job name
     chdir: false
   run:
     dir: ${results_dir}/${study}/hydra/${now:%Y-%m-%d_%H-%M-%S}

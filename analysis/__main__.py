@@ -1,0 +1,98 @@
+"""CLI: `python -m analysis STUDY [STUDY ...]`, `--all ROOT` (every study under ROOT), or
+`--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders).
+
+Exit codes: 0 done; 1 done but some run files were unreadable and --strict was given;
+2 nothing could be analysed (missing or empty folder, no readable run, bad arguments).
+Every unreadable run file is named on stderr (one line each) and listed in REPORT.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from analysis.load import AnalysisError
+
+
+def study_folders(root: Path) -> list[Path]:
+    """Every folder under `root` (itself included) that holds a runs/ folder, not looking
+    inside runs/ trees."""
+    out = []
+    if not root.is_dir():
+        return out
+    stack = [root]
+    while stack:
+        d = stack.pop()
+        if (d / "runs").is_dir():
+            out.append(d)
+        stack += [c for c in d.iterdir() if c.is_dir() and c.name != "runs"
+                  and not c.name.startswith(".") and c.name != "figures"]
+    return sorted(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m analysis",
+        description="Summaries, figures and REPORT.md of predrl studies.")
+    ap.add_argument("studies", nargs="*", type=Path, metavar="STUDY",
+                    help="study folder(s), e.g. results/sampling (holding runs/)")
+    ap.add_argument("--all", type=Path, metavar="ROOT", dest="all_root",
+                    help="analyse every study folder (one holding runs/) under ROOT")
+    ap.add_argument("--combine", type=Path, metavar="DIR",
+                    help="write DIR/REPORT.md over the studies in DIR's sub-folders")
+    ap.add_argument("--only", help="with --combine: comma-separated sub-folders to use")
+    ap.add_argument("--reanalyze", action="store_true",
+                    help="with --combine: analyse every study again first")
+    ap.add_argument("--no-trajectories", action="store_true",
+                    help="skip the default trajectory figures (they read trajectories)")
+    ap.add_argument("--strict", action="store_true",
+                    help="exit 1 when any run file is unreadable (default: report it, exit 0)")
+    args = ap.parse_args(argv)
+    if not args.studies and not args.combine and not args.all_root:
+        ap.print_usage(sys.stderr)
+        print("error: give a study folder, --all ROOT or --combine DIR", file=sys.stderr)
+        return 2
+    if args.all_root:
+        found = study_folders(args.all_root)
+        if not found:
+            print(f"error: no study folder (holding runs/) under {args.all_root}",
+                  file=sys.stderr)
+            return 2
+        args.studies = [*args.studies, *found]
+
+    from analysis.load import load_study
+    from analysis.report import analyse, combine
+
+    code = 0
+    for s in args.studies:
+        try:
+            study = load_study(s)
+            for b in study.bad_files:
+                print(b.line(), file=sys.stderr)
+            o = analyse(study, trajectories=not args.no_trajectories)
+        except AnalysisError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = max(code, 2)
+            continue
+        if o.study.bad_files and args.strict:
+            code = max(code, 1)
+        print(f"{s}: {len(o.study.runs)} runs, {len(o.study.bad_files)} unreadable; "
+              f"wrote {s / 'REPORT.md'}")
+        for v in o.variants:
+            verdicts = ", ".join(f"{c.number}: {c.verdict}" for c in v.claims)
+            print(f"  claims{f' [{v.config_hash}]' if v.label else ''}: {verdicts}")
+    if args.combine:
+        try:
+            only = [x for x in (args.only or "").split(",") if x] or None
+            out = combine(args.combine, only=only, reanalyze=args.reanalyze,
+                          trajectories=not args.no_trajectories)
+            print(f"wrote {out}")
+        except AnalysisError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = max(code, 2)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

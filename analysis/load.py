@@ -1,0 +1,286 @@
+"""Read a study's run summaries from the `predrl` key-value metadata of its Parquet files.
+
+Layout (written by the sweep pipeline)::
+
+    <study>/runs/agent=<a>/sampling_time=<δ>/step_multiplier=<s>/horizon=<N>/config=<h>/run=<jj>.parquet
+
+Only the file footers are read (no trajectory), one tidy row per run. A file that cannot be read,
+has no or malformed `predrl` metadata, an unknown schema version, or whose metadata disagrees with
+its path is a `BadFile`: it is named (one line each) and counted, never dropped without a trace.
+Hidden files (name starting with '.', e.g. a writer's temporary file) are not run files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = 1
+SUPPORTED_SCHEMA_VERSIONS = (1,)
+METADATA_KEY = b"predrl"
+
+HP_KEYS = ("sampling_time", "step_multiplier", "horizon")
+BASELINE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
+AGENT_ORDER = ("mpc", "rql", "sql")
+STATUSES = ("ok", "diverged", "failed")
+
+TRAJECTORY_COLUMNS = ("t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost")
+
+_RUN_NAME_RE = re.compile(r"^run=(\d+)\.parquet$")
+_PART_RE = re.compile(r"^(agent|sampling_time|step_multiplier|horizon|config)=(.+)$")
+_REQUIRED = ("schema_version", "agent", "sampling_time", "step_multiplier", "horizon", "run",
+             "status")
+
+# Tidy columns of one run, in order.
+RUN_COLUMNS = (
+    "agent", "sampling_time", "step_multiplier", "horizon", "config_hash", "run", "seed",
+    "theta0", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
+    "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
+    "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
+    "predrl_version", "schema_version", "file",
+)
+
+
+class AnalysisError(Exception):
+    """Input the analysis cannot work with; the message is one line naming the path."""
+
+
+@dataclass
+class BadFile:
+    path: Path
+    reason: str
+
+    def line(self) -> str:
+        return f"unreadable run file {self.path}: {self.reason}"
+
+
+@dataclass
+class Study:
+    """The runs of one study folder: tidy run table, the config of each config hash, bad files."""
+
+    path: Path
+    runs: pd.DataFrame
+    configs: dict[str, dict] = field(default_factory=dict)
+    bad_files: list[BadFile] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+
+def _float(v) -> float:
+    if v is None:
+        return math.nan
+    return float(v)
+
+
+def _partitions(path: Path, runs_dir: Path) -> dict[str, str]:
+    parts = {}
+    for p in path.relative_to(runs_dir).parts[:-1]:
+        m = _PART_RE.match(p)
+        if m:
+            parts[m.group(1)] = m.group(2)
+    return parts
+
+
+def read_metadata(path: Path) -> dict:
+    """The decoded `predrl` metadata of one run file; raises AnalysisError (one line) if bad."""
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except Exception as exc:  # any pyarrow/OS error: the file is not readable Parquet
+        raise AnalysisError(f"not a readable Parquet file ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    if METADATA_KEY not in meta:
+        raise AnalysisError("no 'predrl' metadata key")
+    try:
+        d = json.loads(meta[METADATA_KEY].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AnalysisError(f"'predrl' metadata is not JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise AnalysisError("'predrl' metadata is not a JSON object")
+    missing = [k for k in _REQUIRED if k not in d]
+    if missing:
+        raise AnalysisError(f"'predrl' metadata lacks {', '.join(missing)}")
+    if d["schema_version"] not in SUPPORTED_SCHEMA_VERSIONS:
+        known = ", ".join(map(str, SUPPORTED_SCHEMA_VERSIONS))
+        raise AnalysisError(f"unknown schema_version {d['schema_version']!r} "
+                            f"(this analysis reads {known})")
+    if d["status"] not in STATUSES:
+        raise AnalysisError(f"unknown status {d['status']!r}")
+    return d
+
+
+def _check_path(d: dict, path: Path, parts: dict[str, str]) -> None:
+    """The partition values in the path must be those in the metadata."""
+    m = _RUN_NAME_RE.match(path.name)
+    if int(m.group(1)) != int(d["run"]):
+        raise AnalysisError(f"file name says run {int(m.group(1))}, metadata says {d['run']}")
+    if "agent" in parts and parts["agent"] != d["agent"]:
+        raise AnalysisError(f"path says agent={parts['agent']}, metadata says {d['agent']!r}")
+    for k in HP_KEYS:
+        if k in parts:
+            try:
+                pv = float(parts[k])
+            except ValueError:
+                raise AnalysisError(f"path value {k}={parts[k]!r} is not a number") from None
+            if not math.isclose(pv, float(d[k]), rel_tol=1e-9, abs_tol=0.0):
+                raise AnalysisError(f"path says {k}={parts[k]}, metadata says {d[k]!r}")
+    h = d.get("config_hash")
+    if "config" in parts and h is not None and parts["config"] != h:
+        raise AnalysisError(f"path says config={parts['config']}, metadata says {h!r}")
+
+
+def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
+    solver = d.get("solver") or {}
+    critic = d.get("critic") or {}
+    return {
+        "agent": str(d["agent"]),
+        "sampling_time": float(d["sampling_time"]),
+        "step_multiplier": float(d["step_multiplier"]),
+        "horizon": int(d["horizon"]),
+        "config_hash": str(d.get("config_hash") or parts.get("config", "")),
+        "run": int(d["run"]),
+        "seed": d.get("seed"),
+        "theta0": _float(d.get("theta0")),
+        "status": d["status"],
+        "total_cost": _float(d.get("total_cost")),
+        "parked": bool(d.get("parked") or False),
+        "t_park": _float(d.get("t_park")),
+        "parked_at_end": bool(d.get("parked_at_end") or False),
+        "steps": _float(d.get("steps")),
+        "t_end": _float(d.get("t_end")),
+        "wall_time_s": _float(d.get("wall_time_s")),
+        "solver_iterations_mean": _float(solver.get("iterations_mean")),
+        "solver_iterations_max": _float(solver.get("iterations_max")),
+        "solver_not_converged": _float(solver.get("not_converged")),
+        "solver_failed": _float(solver.get("failed")),
+        "solver_solves": _float(solver.get("solves")),
+        "critic_updates": _float(critic.get("updates")),
+        "critic_failed": _float(critic.get("failed")),
+        "error": d.get("error"),
+        "predrl_version": d.get("predrl_version"),
+        "schema_version": int(d["schema_version"]),
+        "file": rel,
+    }
+
+
+def run_files(study_dir: Path) -> list[Path]:
+    """Every run file candidate under <study>/runs/ (sorted; hidden files excluded)."""
+    runs_dir = study_dir / "runs"
+    return sorted(p for p in runs_dir.rglob("*.parquet")
+                  if not p.name.startswith(".") and p.is_file())
+
+
+def load_study(study_dir: str | Path) -> Study:
+    """Load every run summary of a study folder.
+
+    Raises AnalysisError if the folder or its runs/ subfolder is missing or holds no run file.
+    Individual bad files are returned in `Study.bad_files` (the caller names them).
+    """
+    study_dir = Path(study_dir)
+    if not study_dir.is_dir():
+        raise AnalysisError(f"study folder {study_dir} does not exist")
+    runs_dir = study_dir / "runs"
+    if not runs_dir.is_dir():
+        raise AnalysisError(f"study folder {study_dir} has no runs/ folder (nothing to analyse)")
+    files = run_files(study_dir)
+    if not files:
+        raise AnalysisError(f"no run files (*.parquet) under {runs_dir}")
+    rows, bad, configs = [], [], {}
+    for path in files:
+        rel = path.relative_to(study_dir).as_posix()
+        if not _RUN_NAME_RE.match(path.name):
+            bad.append(BadFile(path, "file name is not run=<jj>.parquet"))
+            continue
+        parts = _partitions(path, runs_dir)
+        try:
+            d = read_metadata(path)
+            _check_path(d, path, parts)
+            row = _row(d, rel, parts)
+        except AnalysisError as exc:
+            bad.append(BadFile(path, str(exc)))
+            continue
+        except (TypeError, ValueError) as exc:
+            bad.append(BadFile(path, f"malformed metadata value ({exc})"))
+            continue
+        rows.append(row)
+        cfg = d.get("config")
+        if isinstance(cfg, dict) and row["config_hash"] not in configs:
+            configs[row["config_hash"]] = cfg
+    runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
+    if len(runs):
+        runs = runs.astype({"horizon": "int64", "run": "int64", "parked": "bool",
+                            "parked_at_end": "bool"})
+        runs = sort_runs(runs)
+    return Study(path=study_dir, runs=runs, configs=configs, bad_files=bad)
+
+
+def agent_sort_key(agent: str) -> tuple[int, str]:
+    return (AGENT_ORDER.index(agent) if agent in AGENT_ORDER else len(AGENT_ORDER), agent)
+
+
+def agents_in(df: pd.DataFrame) -> list[str]:
+    return sorted(df["agent"].unique(), key=agent_sort_key)
+
+
+def sort_runs(df: pd.DataFrame) -> pd.DataFrame:
+    order = df["agent"].map(lambda a: agent_sort_key(a)[0])
+    cols = [c for c in ("config_hash", *HP_KEYS, "run") if c in df.columns]
+    return (df.assign(_a=order).sort_values(["_a", "agent", *cols], kind="stable")
+            .drop(columns="_a").reset_index(drop=True))
+
+
+def read_trajectory(path: str | Path) -> pd.DataFrame:
+    """The trajectory columns of one run file (may have 0 rows for a failed run)."""
+    return pq.ParquetFile(path).read().to_pandas()
+
+
+# ---------------------------------------------------------------------------- variants
+
+_NON_VARIANT_KEYS = {"agent.name", *HP_KEYS, "experiment.runs", "study", "results_dir"}
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def flatten_config(cfg: dict) -> dict:
+    return _flatten(cfg)
+
+
+def _text(v) -> str:
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def variant_labels(configs: dict[str, dict], hashes) -> dict[str, str]:
+    """A short label per config hash naming the settings in which the hashes differ
+    (e.g. 'agent.solver=slsqp'); the hash itself when the configs are unknown or equal."""
+    hashes = sorted(set(hashes))
+    if len(hashes) <= 1:
+        return {h: "" for h in hashes}
+    flat = {h: {k: v for k, v in flatten_config(configs.get(h, {})).items()
+                if k not in _NON_VARIANT_KEYS and not k.startswith("runner.")}
+            for h in hashes}
+    keys = sorted(set().union(*(f.keys() for f in flat.values())))
+    differing = [k for k in keys if len({json.dumps(f.get(k), sort_keys=True)
+                                          for f in flat.values()}) > 1]
+    labels = {}
+    for h in hashes:
+        if not configs.get(h) or not differing:
+            labels[h] = f"config={h}"
+        else:
+            labels[h] = ", ".join(f"{k}={_text(flat[h].get(k))}" for k in differing)
+    return labels

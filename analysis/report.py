@@ -1,0 +1,488 @@
+"""Analyse one study folder end to end, and combine several studies into one report.
+
+`analyse(study_dir)` writes into the study folder:
+    summary.csv, summary.md   per agent × (δ, s, N) statistics (analysis.stats.summarize)
+    paired.csv                paired agent comparisons (analysis.stats.paired_comparisons)
+    runs.parquet              one row per run (the run summaries read from the metadata)
+    claims.json               the claim verdicts (analysis.claims), read by `combine`
+    figures/                  cost_vs_<key>, parking_vs_<key>, paired_vs_<key>, trajectories_*
+    REPORT.md                 all of the above explained, figures embedded
+When a study holds runs of more than one config hash (e.g. two solver settings), every per-key
+figure and the claims are made per config ("variant"), with the hash in the file names.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis import claims as C
+from analysis import figures as F
+from analysis import trajectories as T
+from analysis.design import (
+    NAMES,
+    SYMBOLS,
+    describe_levels,
+    fixed_levels,
+    fmt_value,
+    on_slice,
+    swept_keys,
+)
+from analysis.load import (
+    HP_KEYS,
+    SCHEMA_VERSION,
+    AnalysisError,
+    Study,
+    flatten_config,
+    load_study,
+    variant_labels,
+)
+from analysis.stats import LEVEL, paired_comparisons, summarize
+
+
+@dataclass
+class Variant:
+    config_hash: str
+    label: str  # "" when the study has a single config
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    paired: pd.DataFrame
+    claims: list = field(default_factory=list)
+    figures: dict = field(default_factory=dict)  # key -> [png paths]
+
+    @property
+    def suffix(self) -> str:
+        return f"_{self.config_hash}" if self.label else ""
+
+
+@dataclass
+class Outcome:
+    study: Study
+    summary: pd.DataFrame
+    paired: pd.DataFrame
+    variants: list[Variant]
+    trajectory_figures: list[Path]
+    written: list[Path]
+
+
+# ---------------------------------------------------------------------------- markdown
+
+def _num(x, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    return f"{x:.{digits}g}"
+
+
+def md_table(rows: list[list], header: list[str], align: str | None = None) -> str:
+    align = align or ("l" * len(header))
+    sep = ["---:" if a == "r" else "---" for a in align]
+    esc = [[str(c).replace("|", "\\|") for c in r] for r in rows]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(sep) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in esc]
+    return "\n".join(lines)
+
+
+def summary_markdown(summary: pd.DataFrame, labels: dict[str, str] | None = None) -> str:
+    has_var = "config_hash" in summary.columns
+    header = ["agent", "δ [s]", "s", "N", *(["config"] if has_var else []), "runs", "n",
+              "mean cost", "95 % CI", "median", "parked", "parked at end", "diverged", "failed",
+              "solver iter.", "failed solves"]
+    rows = []
+    for r in summary.itertuples():
+        ci = (f"[{_num(r.ci_low)}, {_num(r.ci_high)}]" if math.isfinite(r.ci_low) else "–")
+        fr = r.solver_failed_fraction
+        rows.append([r.agent.upper(), fmt_value("sampling_time", r.sampling_time),
+                     fmt_value("step_multiplier", r.step_multiplier),
+                     fmt_value("horizon", r.horizon),
+                     *([(labels or {}).get(r.config_hash, r.config_hash)] if has_var else []),
+                     r.runs, r.n, _num(r.mean_cost), ci, _num(r.median_cost), r.parked,
+                     r.parked_at_end, r.diverged, r.failed, _num(r.solver_iterations_mean, 3),
+                     "–" if not math.isfinite(fr) else f"{100 * fr:.2g} %"])
+    align = "lrrr" + ("l" if has_var else "") + "rrrlrrrrrrr"
+    return md_table(rows, header, align)
+
+
+def paired_markdown(paired: pd.DataFrame) -> str:
+    header = ["A − B", "δ [s]", "s", "N", "pairs", "mean diff", "95 % CI", "rel. [%]",
+              "Wilcoxon p", "A wins", "B wins", "ties", "parked A", "parked B", "McNemar p"]
+    rows = []
+    for r in paired.itertuples():
+        rel = 100 * r.mean_diff / r.mean_cost_b if r.mean_cost_b else math.nan
+        ci = f"[{_num(r.ci_low)}, {_num(r.ci_high)}]" if math.isfinite(r.ci_low) else "–"
+        rows.append([f"{r.a.upper()} − {r.b.upper()}",
+                     fmt_value("sampling_time", r.sampling_time),
+                     fmt_value("step_multiplier", r.step_multiplier),
+                     fmt_value("horizon", r.horizon), r.n_pairs, _num(r.mean_diff), ci,
+                     _num(rel, 3), _num(r.wilcoxon_p, 2), r.a_wins, r.b_wins, r.ties,
+                     r.a_parked, r.b_parked, _num(r.parking_p, 2)])
+    return md_table(rows, header, "lrrrrrlrrrrrrrr")
+
+
+# ---------------------------------------------------------------------------- machine
+
+def machine_info() -> dict:
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    return {"nproc": usable, "cpu_count": os.cpu_count(), "cpu_model": model,
+            "platform": platform.platform(), "python": platform.python_version()}
+
+
+def _hours(s: float) -> str:
+    if not math.isfinite(s):
+        return "–"
+    if s < 120:
+        return f"{s:.1f} s"
+    if s < 7200:
+        return f"{s / 60:.1f} min"
+    return f"{s / 3600:.2f} h"
+
+
+# ---------------------------------------------------------------------------- analysis
+
+def _write_csv(df: pd.DataFrame, path: Path) -> None:
+    df.to_csv(path, index=False, float_format="%.10g")
+
+
+def _variant_title(v: Variant) -> str:
+    return f"config {v.config_hash} ({v.label})" if v.label else ""
+
+
+def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
+    """Analyse one study folder, or an already loaded Study (see the module docstring).
+    Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
+    are in `Outcome.study.bad_files`."""
+    if not isinstance(study, Study):
+        study = load_study(study)
+    if study.runs.empty:
+        raise AnalysisError(f"no readable run file in {study.path / 'runs'} "
+                            f"({len(study.bad_files)} unreadable)")
+    out = study.path
+    figdir = out / "figures"
+    figdir.mkdir(exist_ok=True)
+    runs = study.runs
+    labels = variant_labels(study.configs, runs["config_hash"])
+    summary = summarize(runs)
+    paired = paired_comparisons(runs)
+    written = []
+
+    s_out = summary.copy()
+    p_out = paired.copy()
+    if "config_hash" in s_out.columns:
+        s_out.insert(s_out.columns.get_loc("config_hash") + 1, "variant",
+                     s_out["config_hash"].map(labels))
+        p_out.insert(p_out.columns.get_loc("config_hash") + 1, "variant",
+                     p_out["config_hash"].map(labels))
+    for df, name in ((s_out, "summary.csv"), (p_out, "paired.csv")):
+        _write_csv(df, out / name)
+        written.append(out / name)
+    (out / "summary.md").write_text(summary_markdown(summary, labels) + "\n")
+    written.append(out / "summary.md")
+    runs.to_parquet(out / "runs.parquet", index=False)
+    written.append(out / "runs.parquet")
+
+    variants = []
+    for h in sorted(runs["config_hash"].unique()):
+        vr = runs[runs["config_hash"] == h].reset_index(drop=True)
+        v = Variant(h, labels[h], vr, summarize(vr), paired_comparisons(vr))
+        ctx = C.Context(vr, v.summary, v.paired)
+        v.claims = C.evaluate_claims(ctx)
+        note = _variant_title(v)
+        for key in swept_keys(vr):
+            levels = fixed_levels(vr, key)
+            sl = on_slice(v.summary, levels)
+            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note)
+            paths += F.parking_figure(sl, key, levels, figdir, f"parking_vs_{key}{v.suffix}",
+                                      note)
+            ps = on_slice(v.paired, levels)
+            if not ps.empty:
+                paths += F.paired_figure(ps, key, levels, figdir, f"paired_vs_{key}{v.suffix}",
+                                         note)
+            v.figures[key] = paths
+            written += paths
+        variants.append(v)
+    traj = T.default_figures(study, figdir) if trajectories else []
+    written += traj
+    outcome = Outcome(study, summary, paired, variants, traj, written)
+    (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
+                                                ensure_ascii=False) + "\n")
+    written.append(out / "claims.json")
+    (out / "REPORT.md").write_text(report_markdown(outcome))
+    written.append(out / "REPORT.md")
+    return outcome
+
+
+def claims_document(o: Outcome) -> dict:
+    runs = o.study.runs
+    return {
+        "study": o.study.name,
+        "schema_version": SCHEMA_VERSION,
+        "runs": len(runs),
+        "unreadable_files": [str(b.path) for b in o.study.bad_files],
+        "status_counts": {k: int(v) for k, v in runs["status"].value_counts().items()},
+        "wall_time_s": float(np.nansum(runs["wall_time_s"])),
+        "swept": swept_keys(runs),
+        "agents": sorted(runs["agent"].unique()),
+        "variants": [{"config_hash": v.config_hash, "label": v.label,
+                      "claims": [c.to_dict() for c in v.claims]} for v in o.variants],
+    }
+
+
+def _rel(p: Path, base: Path) -> str:
+    return p.relative_to(base).as_posix()
+
+
+def _claims_markdown(claims: list, level: str = "###") -> list[str]:
+    lines = [md_table([[str(c.number), c.claim, f"**{c.verdict}**", c.summary] for c in claims],
+                      ["#", "claim (paper)", "verdict", "deciding numbers"], "rlll"), ""]
+    for c in claims:
+        lines += [f"{level} Claim {c.number}: {c.verdict}", "", f"*{c.claim}*", "",
+                  f"Rule: {c.rule}", ""]
+        lines += [f"- {e}" for e in c.evidence] or ["- (no numbers: " + c.summary + ")"]
+        lines.append("")
+    return lines
+
+
+def _config_markdown(study: Study, runs: pd.DataFrame) -> list[str]:
+    lines = []
+    values = {"agent": ", ".join(sorted(runs["agent"].unique()))}
+    for k in HP_KEYS:
+        values[f"{k} ({SYMBOLS[k]})"] = ", ".join(fmt_value(k, v) for v in sorted(runs[k].unique()))
+    lines += ["Values in this study:", ""]
+    lines += [f"- {k}: {v}" for k, v in values.items()]
+    lines.append("")
+    for h in sorted(runs["config_hash"].unique()):
+        cfg = study.configs.get(h)
+        if not cfg:
+            lines += [f"Config {h}: no resolved config in the metadata.", ""]
+            continue
+        flat = flatten_config(cfg)
+        skip = {"agent.name", *HP_KEYS, "study", "results_dir"}
+        rows = [[f"`{k}`", f"`{json.dumps(v)}`"] for k, v in flat.items() if k not in skip]
+        lines += [f"<details><summary>Resolved config {h} (all other settings, as in the "
+                  f"run files)</summary>", "", md_table(rows, ["key", "value"]), "",
+                  "</details>", ""]
+    return lines
+
+
+def report_markdown(o: Outcome) -> str:
+    study, runs = o.study, o.study.runs
+    base = study.path
+    mi = machine_info()
+    st = runs["status"].value_counts()
+    swept = swept_keys(runs)
+    lines = [f"# Study `{study.name}`", "",
+             f"Generated by `python -m analysis {study.path}` from the run summaries stored in "
+             f"the metadata of {len(runs)} run files (schema version {SCHEMA_VERSION}).", ""]
+    lines += ["## Overview", ""]
+    lines.append(f"- Runs: {len(runs)} ({int(st.get('ok', 0))} ok, "
+                 f"{int(st.get('diverged', 0))} diverged, {int(st.get('failed', 0))} failed); "
+                 f"unreadable files: {len(study.bad_files)}"
+                 + (" (listed at the end)" if study.bad_files else "") + ".")
+    lines.append(f"- Agents: {', '.join(a.upper() for a in sorted(runs['agent'].unique()))}.")
+    if swept:
+        for k in swept:
+            lv = fixed_levels(runs, k)
+            vals = ", ".join(fmt_value(k, v) for v in sorted(runs[k].unique()))
+            lines.append(f"- Swept: {NAMES[k]} {SYMBOLS[k]} ∈ {{{vals}}}, read at "
+                         f"{describe_levels(lv)}.")
+    else:
+        one = runs.iloc[0]
+        lines.append("- No hyper-parameter varies: one configuration, "
+                     + describe_levels({k: one[k] for k in HP_KEYS}) + ".")
+    if len(o.variants) > 1:
+        lines.append("- Config variants (each analysed separately): "
+                     + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
+    wall = float(np.nansum(runs["wall_time_s"]))
+    lines.append(f"- Total wall time: {_hours(wall)} (sum of the runs' `wall_time_s`; with "
+                 f"parallel workers the elapsed time is about this divided by their number).")
+    lines.append(f"- Machine running this analysis: {mi['nproc']} usable cores (nproc), "
+                 f"CPU {mi['cpu_model']}, {mi['platform']}, Python {mi['python']}.")
+    vers = sorted({str(v) for v in runs["predrl_version"].dropna()})
+    lines.append(f"- predrl version in the run files: {', '.join(vers) or 'unknown'}.")
+    lines.append("")
+
+    lines += ["## The paper's claims checked on this study", "",
+              "Each verdict comes from the decision rule in `analysis/claims.py` (given below each "
+              "claim), applied to the numbers of this study. *Not applicable*: the study does "
+              "not sweep the hyper-parameter the claim is about.", ""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"### Variant {_variant_title(v)}", ""]
+        lines += _claims_markdown(v.claims, "####" if v.label else "###")
+
+    lines += ["## Figures", ""]
+    for v in o.variants:
+        for key, paths in v.figures.items():
+            pngs = [p for p in paths if p.suffix == ".png"]
+            title = f"{NAMES[key]} {SYMBOLS[key]}" + (f" — {_variant_title(v)}" if v.label else "")
+            lines += [f"### {title[0].upper()}{title[1:]}", ""]
+            for p in pngs:
+                lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+            lines.append("PDF versions: " + ", ".join(
+                f"[{p.name}]({_rel(p, base)})" for p in paths if p.suffix == ".pdf") + ".")
+            lines.append("")
+    if not any(v.figures for v in o.variants):
+        lines += ["No hyper-parameter is swept, so there are no cost or parking curves.", ""]
+    if o.trajectory_figures:
+        lines += ["### Trajectories", "",
+                  "Left: x–y paths of all runs of one configuration (dashed: start circle; green "
+                  "disc: goal; white dots: starts). Right: time series of one run (dotted green "
+                  "line: first parking). Other configurations: `python -m analysis.trajectories "
+                  f"{study.path} --agent A --sampling-time δ --step-multiplier s --horizon N`.", ""]
+        for p in o.trajectory_figures:
+            if p.suffix == ".png":
+                lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+
+    lines += ["## Summary table", "",
+              "Per agent and configuration. *runs*: run files; *n*: runs in the cost statistics "
+              "(status ok); *95 % CI*: Student-t interval of the mean cost with n − 1 degrees of "
+              "freedom; *parked*: runs that entered the goal disc within the angle tolerance at "
+              "some time; *parked at end*: parked at the final time; *solver iter.*: mean actor "
+              "iterations per control step; *failed solves*: Σ failed / Σ solves. Also in "
+              "[summary.csv](summary.csv).", ""]
+    lines += [summary_markdown(o.summary, {v.config_hash: v.label for v in o.variants}), ""]
+
+    lines += ["## Paired comparisons", "",
+              "Run j starts in the same state for every agent, so runs are paired by run index "
+              "within each configuration. *mean diff*: mean of cost(A) − cost(B) over the pairs "
+              "where both runs are ok (negative: A cheaper), with its Student-t 95 % CI; "
+              "*rel.*: mean diff in % of B's mean cost; *Wilcoxon p*: two-sided signed-rank test "
+              "(scipy.stats.wilcoxon; zero differences discarded, p = 1 if all are zero); "
+              "*wins*: pairs where A (B) is cheaper; *McNemar p*: exact test on the pairs where "
+              "exactly one agent parked. Also in [paired.csv](paired.csv).", ""]
+    if o.paired.empty:
+        lines += ["No pair of agents to compare.", ""]
+    else:
+        for v in o.variants:
+            if v.label:
+                lines += [f"### {_variant_title(v)}", ""]
+            lines += [paired_markdown(v.paired), ""]
+
+    lines += ["## Wall time", ""]
+    rows = []
+    for a, g in runs.groupby("agent"):
+        w = float(np.nansum(g["wall_time_s"]))
+        steps = float(np.nansum(g["steps"]))
+        rows.append([a.upper(), len(g), _hours(w), _num(w / len(g), 3),
+                     _num(1e6 * w / steps, 3) if steps > 0 else "–"])
+    lines += [md_table(rows, ["agent", "runs", "total", "mean per run [s]",
+                              "per control step [µs]"], "lrrrr"), "",
+              "Wall time per run includes the whole episode (simulation, actor, critic).", ""]
+
+    lines += ["## Configuration", ""] + _config_markdown(study, runs)
+    lines += ["## Statistics used", "",
+              f"- Confidence intervals: Student t at {LEVEL:.0%}, n − 1 degrees of freedom, "
+              f"mean ± t·sd/√n (sd with ddof = 1); no interval for n < 2.",
+              "- Costs: runs with status ok only; diverged and failed runs are counted in the "
+              "tables and marked in the figures. Parking counts are over all runs, as recorded "
+              "in each run's metadata.",
+              "- Paired tests: Wilcoxon signed-rank (costs), exact McNemar (parking), "
+              "significance level 0.05.", ""]
+    if study.bad_files:
+        lines += ["## Unreadable files", "",
+                  f"{len(study.bad_files)} file(s) under runs/ could not be used; they are not "
+                  f"in any number above:", ""]
+        lines += [f"- `{_rel(b.path, base)}`: {b.reason}" for b in study.bad_files]
+        lines.append("")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- combining
+
+def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
+            trajectories: bool = True) -> Path:
+    """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
+    study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
+    The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
+    paper_dir = Path(paper_dir)
+    if not paper_dir.is_dir():
+        raise AnalysisError(f"folder {paper_dir} does not exist")
+    subs = sorted(p for p in paper_dir.iterdir() if p.is_dir()
+                  and ((p / "claims.json").is_file() or (p / "runs").is_dir()))
+    if only:
+        missing = [s for s in only if not (paper_dir / s).is_dir()]
+        if missing:
+            raise AnalysisError(f"no study folder {paper_dir / missing[0]}")
+        subs = [paper_dir / s for s in only]
+    if not subs:
+        raise AnalysisError(f"no study folder (with runs/ or claims.json) under {paper_dir}")
+    docs = []
+    for s in subs:
+        if reanalyze or not (s / "claims.json").is_file():
+            study = load_study(s)
+            for b in study.bad_files:
+                print(b.line(), file=sys.stderr)
+            analyse(study, trajectories=trajectories)
+        try:
+            docs.append((s, json.loads((s / "claims.json").read_text())))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise AnalysisError(f"cannot read {s / 'claims.json'}: {exc}") from None
+    mi = machine_info()
+    lines = [f"# Combined report: {paper_dir.name}", "",
+             f"Studies: {', '.join(f'[{s.name}]({s.name}/REPORT.md)' for s, _ in docs)}. "
+             f"Generated by `python -m analysis --combine {paper_dir}`.", ""]
+    rows = []
+    total = 0.0
+    for s, d in docs:
+        total += d.get("wall_time_s", 0.0)
+        st = d.get("status_counts", {})
+        rows.append([f"[{s.name}]({s.name}/REPORT.md)",
+                     ", ".join(SYMBOLS.get(k, k) for k in d.get("swept", [])) or "–",
+                     d.get("runs", 0), st.get("ok", 0), st.get("diverged", 0),
+                     st.get("failed", 0), len(d.get("unreadable_files", [])),
+                     _hours(d.get("wall_time_s", math.nan))])
+    lines += [md_table(rows, ["study", "swept", "runs", "ok", "diverged", "failed",
+                              "unreadable", "wall time (sum)"], "llrrrrrr"), "",
+              f"Total wall time (sum over runs): {_hours(total)}. Machine running the analysis: "
+              f"{mi['nproc']} cores, {mi['cpu_model']}.", ""]
+    cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
+            for s, d in docs for v in d["variants"]]
+    header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
+    rows = []
+    for i, text in C.CLAIM_TEXTS.items():
+        verdicts = []
+        for _, v in cols:
+            c = next((c for c in v["claims"] if c["number"] == i), None)
+            verdicts.append(c["verdict"] if c else C.NA)
+        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(verdicts)}**"])
+    lines += ["## Claims", "",
+              "Overall: holds if it holds in every study where it applies, does not hold if it "
+              "does not hold in every one of them, mixed otherwise; not applicable if no "
+              "study has what the claim needs.", "",
+              md_table(rows, header, "rl" + "l" * (len(cols) + 1)), ""]
+    for i, _text in C.CLAIM_TEXTS.items():
+        lines += [f"### Claim {i}", ""]
+        for name, v in cols:
+            c = next((c for c in v["claims"] if c["number"] == i), None)
+            if c and c["verdict"] != C.NA:
+                lines.append(f"- {name}: **{c['verdict']}** — {c['summary']}")
+        lines.append("")
+    lines += ["## Figures", ""]
+    for s, _ in docs:
+        for f in sorted((s / "figures").glob("cost_vs_*.png")) + sorted(
+                (s / "figures").glob("parking_vs_*.png")):
+            lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
+    out = paper_dir / "REPORT.md"
+    out.write_text("\n".join(lines))
+    return out
+

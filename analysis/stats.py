@@ -1,0 +1,199 @@
+"""Statistics of a study: per-configuration summary and paired agent comparisons.
+
+* Confidence interval of a mean: Student t with n − 1 degrees of freedom,
+  mean ± t_{0.975, n−1} · sd / √n (sd with ddof = 1); undefined (NaN) for n < 2.
+* Cost statistics use the runs with status `ok` and a finite accumulated cost; runs that
+  diverged or failed are counted (columns `diverged`, `failed`) and count as not parked.
+* Paired comparison A − B: run j starts in the same state for every agent, so the runs of two
+  agents are paired by run index within the same (δ, s, N, config hash). Cost differences of the
+  pairs where both runs are `ok`: mean, Student-t 95 % CI, Wilcoxon signed-rank p-value
+  (scipy.stats.wilcoxon, two-sided, zero differences discarded; all differences zero → p = 1),
+  win counts. Parking: McNemar's exact test on the discordant pairs (binomial test of
+  "A parked, B not" against "B parked, A not" with p = ½; no discordant pair → p = 1).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from analysis.load import HP_KEYS, agents_in, sort_runs
+
+LEVEL = 0.95
+ALPHA = 1 - LEVEL
+
+# Paired comparisons reported (A, B): differences A − B.
+COMPARISONS = (("sql", "mpc"), ("rql", "mpc"), ("sql", "rql"))
+
+
+def mean_ci(values, level: float = LEVEL) -> tuple[int, float, float, float, float]:
+    """(n, mean, ci_low, ci_high, half_width) of the finite values; Student t, n − 1 dof."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return 0, math.nan, math.nan, math.nan, math.nan
+    m = float(x.mean())
+    if n < 2:
+        return n, m, math.nan, math.nan, math.nan
+    sd = float(x.std(ddof=1))
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * sd / math.sqrt(n))
+    return n, m, m - half, m + half, half
+
+
+def wilcoxon_p(d) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of paired differences d (NaN if no pair;
+    1.0 if every difference is zero: no evidence of a difference)."""
+    d = np.asarray(d, dtype=float)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return math.nan
+    if not np.any(d != 0):
+        return 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # small-sample / ties notes from scipy
+        return float(stats.wilcoxon(d).pvalue)
+
+
+def mcnemar_p(a_only: int, b_only: int) -> float:
+    """Exact McNemar p-value from the discordant pair counts (1.0 when there are none)."""
+    n = int(a_only) + int(b_only)
+    if n == 0:
+        return 1.0
+    return float(stats.binomtest(int(a_only), n, 0.5).pvalue)
+
+
+def group_columns(runs: pd.DataFrame) -> list[str]:
+    """Grouping of runs into configurations: agent × (δ, s, N), and the config hash when a study
+    holds more than one (e.g. two solver settings)."""
+    cols = ["agent", *HP_KEYS]
+    if "config_hash" in runs.columns and runs["config_hash"].nunique() > 1:
+        cols.append("config_hash")
+    return cols
+
+
+def _ok_costs(g: pd.DataFrame) -> np.ndarray:
+    ok = g[(g["status"] == "ok") & np.isfinite(g["total_cost"])]
+    return ok["total_cost"].to_numpy(float)
+
+
+SUMMARY_STATS = (
+    "runs", "n", "mean_cost", "ci_low", "ci_high", "ci_half", "sd_cost", "median_cost",
+    "parked", "parked_at_end", "ok", "diverged", "failed", "t_park_median",
+    "solver_iterations_mean", "solver_failed_fraction",
+)
+
+
+def summarize(runs: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
+    """One row per configuration (see `group_columns`) with the columns of SUMMARY_STATS:
+
+    runs: run files; n: runs in the cost statistics (status ok, finite cost); mean_cost,
+    ci_low/ci_high/ci_half: Student-t CI of the mean; sd_cost, median_cost; parked: runs that
+    parked at some time; parked_at_end: runs parked at the end; ok/diverged/failed counts;
+    t_park_median over the parked runs; solver_iterations_mean: mean iterations per solve
+    (per-run means weighted by their solve counts); solver_failed_fraction:
+    Σ solver.failed / Σ solver.solves.
+    """
+    cols = group_columns(runs)
+    rows = []
+    for key, g in runs.groupby(cols, sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        n, m, lo, hi, half = mean_ci(_ok_costs(g), level)
+        costs = _ok_costs(g)
+        solves = g["solver_solves"].to_numpy(float)
+        it = g["solver_iterations_mean"].to_numpy(float)
+        okw = np.isfinite(solves) & np.isfinite(it) & (solves > 0)
+        if okw.any():
+            iters = float(np.sum(it[okw] * solves[okw]) / np.sum(solves[okw]))
+        else:
+            iters = float(np.nanmean(it)) if np.isfinite(it).any() else math.nan
+        fs = g["solver_failed"].to_numpy(float)
+        okf = np.isfinite(fs) & np.isfinite(solves)
+        total_solves = float(np.sum(solves[okf]))
+        failed_frac = float(np.sum(fs[okf]) / total_solves) if total_solves > 0 else math.nan
+        tpark = g.loc[g["parked"], "t_park"].to_numpy(float)
+        tpark = tpark[np.isfinite(tpark)]
+        rows.append({
+            **dict(zip(cols, key, strict=True)),
+            "runs": len(g),
+            "n": n,
+            "mean_cost": m,
+            "ci_low": lo,
+            "ci_high": hi,
+            "ci_half": half,
+            "sd_cost": float(np.std(costs, ddof=1)) if n > 1 else math.nan,
+            "median_cost": float(np.median(costs)) if n else math.nan,
+            "parked": int(g["parked"].sum()),
+            "parked_at_end": int(g["parked_at_end"].sum()),
+            "ok": int((g["status"] == "ok").sum()),
+            "diverged": int((g["status"] == "diverged").sum()),
+            "failed": int((g["status"] == "failed").sum()),
+            "t_park_median": float(np.median(tpark)) if tpark.size else math.nan,
+            "solver_iterations_mean": iters,
+            "solver_failed_fraction": failed_frac,
+        })
+    out = pd.DataFrame(rows, columns=[*cols, *SUMMARY_STATS])
+    if len(out):
+        out = sort_runs(out.assign(run=0)).drop(columns="run")
+    return out
+
+
+PAIRED_STATS = (
+    "n_pairs", "mean_diff", "ci_low", "ci_high", "median_diff", "wilcoxon_p",
+    "a_wins", "b_wins", "ties", "mean_cost_b", "a_parked", "b_parked", "a_only_parked",
+    "b_only_parked", "parking_p",
+)
+
+
+def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
+                       level: float = LEVEL) -> pd.DataFrame:
+    """Paired differences A − B per configuration (δ, s, N [, config hash]).
+
+    Columns: comparison ('sql-mpc'), a, b, the configuration, then PAIRED_STATS:
+    n_pairs (runs present for both agents with both `ok`), mean_diff and its Student-t CI,
+    median_diff, wilcoxon_p, a_wins (A cheaper), b_wins, ties, mean_cost_b (mean cost of B on the
+    pairs, for relative differences); parking over every run index present for both agents
+    (whatever the status): a_parked, b_parked, a_only_parked, b_only_parked, parking_p (McNemar).
+    """
+    cols = [c for c in group_columns(runs) if c != "agent"]
+    present = set(agents_in(runs)) if len(runs) else set()
+    rows = []
+    for a, b in comparisons:
+        if a not in present or b not in present:
+            continue
+        keep = [*cols, "run", "status", "total_cost", "parked"]
+        both = runs.loc[runs["agent"] == a, keep].merge(
+            runs.loc[runs["agent"] == b, keep], on=[*cols, "run"], how="inner",
+            suffixes=("_a", "_b"))
+        if both.empty:
+            continue
+        for key, g in both.groupby(cols, sort=True):
+            key = key if isinstance(key, tuple) else (key,)
+            okp = ((g["status_a"] == "ok") & (g["status_b"] == "ok")
+                   & np.isfinite(g["total_cost_a"]) & np.isfinite(g["total_cost_b"]))
+            ca = g.loc[okp, "total_cost_a"].to_numpy(float)
+            cb = g.loc[okp, "total_cost_b"].to_numpy(float)
+            d = ca - cb
+            n, m, lo, hi, _ = mean_ci(d, level)
+            pa = g["parked_a"].to_numpy(bool)
+            pb = g["parked_b"].to_numpy(bool)
+            a_only = int(np.sum(pa & ~pb))
+            b_only = int(np.sum(pb & ~pa))
+            rows.append({
+                "comparison": f"{a}-{b}", "a": a, "b": b,
+                **dict(zip(cols, key, strict=True)),
+                "n_pairs": n, "mean_diff": m, "ci_low": lo, "ci_high": hi,
+                "median_diff": float(np.median(d)) if n else math.nan,
+                "wilcoxon_p": wilcoxon_p(d),
+                "a_wins": int(np.sum(d < 0)), "b_wins": int(np.sum(d > 0)),
+                "ties": int(np.sum(d == 0)),
+                "mean_cost_b": float(cb.mean()) if n else math.nan,
+                "a_parked": int(pa.sum()), "b_parked": int(pb.sum()),
+                "a_only_parked": a_only, "b_only_parked": b_only,
+                "parking_p": mcnemar_p(a_only, b_only),
+            })
+    return pd.DataFrame(rows, columns=["comparison", "a", "b", *cols, *PAIRED_STATS])

@@ -1,0 +1,235 @@
+"""Trajectory figures: x–y paths of all runs of one configuration (start circle, start points,
+goal disc) next to the time series of one run (position, heading, actions, accumulated cost).
+
+    python -m analysis.trajectories <results_dir>/<study> [--agent mpc] [--sampling-time 0.01]
+        [--step-multiplier 2] [--horizon 5] [--config HASH] [--run 0] [--out DIR]
+
+Without a selection: one figure per agent at the baseline configuration (δ = 0.01 s, s = 2,
+N = 5), or at the first configuration of the study when the baseline is absent. A key that is not
+given is taken at its baseline value if the study has it, else at its smallest value.
+Figures go to <study>/figures/ (or --out) as trajectories_<agent>_d<δ>_s<s>_N<N>.png|pdf.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis.figures import agent_color, agent_label, plt, save, sns
+from analysis.load import (
+    BASELINE,
+    HP_KEYS,
+    AnalysisError,
+    Study,
+    agents_in,
+    load_study,
+    read_trajectory,
+)
+
+_DEFAULT_RADIUS = 5.0
+_DEFAULT_PARK_RADIUS = 0.5
+
+
+def _pick(values, key: str, wanted=None):
+    vals = sorted(set(values))
+    if wanted is not None:
+        for v in vals:
+            if math.isclose(float(v), float(wanted)):
+                return v
+        raise AnalysisError(f"{key}={wanted} is not in the study (values: "
+                            f"{', '.join(f'{v:g}' for v in vals)})")
+    for v in vals:
+        if math.isclose(float(v), float(BASELINE[key])):
+            return v
+    return vals[0]
+
+
+def select(runs: pd.DataFrame, agent: str | None = None, sampling_time=None,
+           step_multiplier=None, horizon=None, config: str | None = None) -> list[pd.DataFrame]:
+    """The run groups (one per agent) of the selected configuration.
+    Keys not given: baseline value if present (for that agent), else the smallest value."""
+    wanted = {"sampling_time": sampling_time, "step_multiplier": step_multiplier,
+              "horizon": horizon}
+    agents = [agent] if agent else agents_in(runs)
+    groups = []
+    for a in agents:
+        g = runs[runs["agent"] == a]
+        if g.empty:
+            raise AnalysisError(f"agent {a!r} is not in the study (agents: "
+                                f"{', '.join(agents_in(runs))})")
+        if config:
+            g = g[g["config_hash"] == config]
+            if g.empty:
+                raise AnalysisError(f"config={config} has no runs of agent {a}")
+        for k in HP_KEYS:
+            v = _pick(g[k], k, wanted[k])
+            g = g[g[k] == v]
+        if g["config_hash"].nunique() > 1:
+            g = g[g["config_hash"] == sorted(g["config_hash"].unique())[0]]
+        groups.append(g.sort_values("run"))
+    return groups
+
+
+def _stem(g: pd.DataFrame, with_hash: bool) -> str:
+    r = g.iloc[0]
+    s = (f"trajectories_{r.agent}_d{r.sampling_time:g}_s{r.step_multiplier:g}_"
+         f"N{int(r.horizon)}")
+    return s + (f"_{r.config_hash}" if with_hash else "")
+
+
+def _exp(study: Study, h: str, key: str, default: float) -> float:
+    try:
+        return float(study.configs[h]["experiment"][key])
+    except (KeyError, TypeError, ValueError):
+        return default
+
+
+def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
+                      with_hash: bool = False) -> list[Path]:
+    """One figure for the runs in `group` (one agent, one configuration)."""
+    sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
+    first = group.iloc[0]
+    h = first.config_hash
+    radius = _exp(study, h, "radius", _DEFAULT_RADIUS)
+    park_r = _exp(study, h, "park_radius", _DEFAULT_PARK_RADIUS)
+    col = agent_color(first.agent)
+    trajs = {}
+    for r in group.itertuples():
+        try:
+            trajs[r.run] = (r, read_trajectory(study.path / r.file))
+        except Exception as exc:  # a file that became unreadable since loading
+            raise AnalysisError(f"cannot read trajectory {study.path / r.file}: {exc}") from None
+    empty = [j for j, (_, t) in trajs.items() if len(t) == 0]
+    nonempty = [j for j in trajs if j not in empty]
+    if run is None:
+        run = nonempty[0] if nonempty else int(group["run"].iloc[0])
+    if run not in trajs:
+        raise AnalysisError(f"run {run} is not among the runs of this configuration "
+                            f"({', '.join(map(str, trajs))})")
+
+    fig = plt.figure(figsize=(13, 7.4))
+    gs = fig.add_gridspec(5, 2, width_ratios=[1.15, 1.0], hspace=0.12, wspace=0.22)
+    ax = fig.add_subplot(gs[:, 0])
+    th = np.linspace(0, 2 * np.pi, 361)
+    ax.plot(radius * np.cos(th), radius * np.sin(th), color="0.45", linestyle="--", linewidth=1,
+            label=f"start circle ({radius:g} m)")
+    ax.add_patch(plt.Circle((0, 0), park_r, color="tab:green", alpha=0.35,
+                            label=f"goal disc ({park_r:g} m)"))
+    far = 0.0
+    ends_ok, ends_bad, starts = [], [], []
+    for j in nonempty:
+        r, t = trajs[j]
+        ax.plot(t["x"], t["y"], color=col, linewidth=0.9, alpha=0.65)
+        starts.append((t["x"].iloc[0], t["y"].iloc[0]))
+        (ends_ok if r.parked_at_end else ends_bad).append((t["x"].iloc[-1], t["y"].iloc[-1]))
+        far = max(far, float(np.nanmax(np.hypot(t["x"], t["y"]))))
+    if starts:
+        s = np.array(starts)
+        ax.plot(s[:, 0], s[:, 1], "o", markersize=5, markerfacecolor="white",
+                markeredgecolor="black", label="start")
+    if ends_ok:
+        e = np.array(ends_ok)
+        ax.plot(e[:, 0], e[:, 1], "o", markersize=4, color=col, markeredgecolor="black",
+                label="end, parked")
+    if ends_bad:
+        e = np.array(ends_bad)
+        ax.plot(e[:, 0], e[:, 1], "x", markersize=6, color="tab:red", label="end, not parked")
+    lim = radius * 1.25
+    clipped = far > 3 * radius
+    lim = max(lim, min(far * 1.05, 3 * radius))
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    parked = int(group["parked"].sum())
+    note = f"; {len(empty)} run(s) without trajectory" if empty else ""
+    note += f"; view clipped at {lim:g} m" if clipped else ""
+    ax.set_title(f"{agent_label(first.agent)}, δ = {first.sampling_time:g} s, "
+                 f"s = {first.step_multiplier:g}, N = {int(first.horizon)}\n"
+                 f"{len(group)} runs, {parked} parked{note}", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, frameon=False,
+              fontsize=8)
+
+    r, t = trajs[run]
+    axes = [fig.add_subplot(gs[i, 1]) for i in range(5)]
+    for a in axes[1:]:
+        a.sharex(axes[0])
+    tt = t["t"] if len(t) else []
+    if len(t):
+        axes[0].plot(tt, t["x"], label="x", color=col)
+        axes[0].plot(tt, t["y"], label="y", color=col, linestyle="--")
+        axes[0].legend(loc="best", fontsize=7, ncol=2, frameon=True, framealpha=0.8)
+        axes[1].plot(tt, np.degrees(t["alpha"]), color=col)
+        axes[2].plot(tt, t["F"], color=col, linewidth=0.8)
+        axes[3].plot(tt, t["M"], color=col, linewidth=0.8)
+        axes[4].plot(tt, t["cost"], color=col)
+        if np.isfinite(r.t_park):
+            for a in axes:
+                a.axvline(r.t_park, color="tab:green", linewidth=0.8, linestyle=":")
+    else:
+        axes[2].text(0.5, 0.5, "no trajectory rows (failed run)", transform=axes[2].transAxes,
+                     ha="center")
+    labels = ["position [m]", "heading α [°]", "force F [N]", "torque M [N m]",
+              "accumulated\ncost"]
+    for a, lab in zip(axes, labels, strict=True):
+        a.set_ylabel(lab, fontsize=8)
+        a.tick_params(labelsize=7)
+    for a in axes[:-1]:
+        a.tick_params(labelbottom=False)
+    axes[-1].set_xlabel("time t [s]")
+    tp = f"parked at t = {r.t_park:.3g} s" if np.isfinite(r.t_park) else "never parked"
+    th0 = f"θ₀ = {math.degrees(r.theta0):.0f}°, " if np.isfinite(r.theta0) else ""
+    cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
+    axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
+    return save(fig, out_dir, _stem(group, with_hash))
+
+
+def default_figures(study: Study, out_dir: Path) -> list[Path]:
+    """One trajectory figure per agent (and config variant) at the baseline configuration."""
+    paths = []
+    hashes = sorted(study.runs["config_hash"].unique())
+    for h in hashes:
+        for g in select(study.runs[study.runs["config_hash"] == h]):
+            paths += trajectory_figure(study, g, out_dir, with_hash=len(hashes) > 1)
+    return paths
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m analysis.trajectories",
+                                 description="Trajectory figures of one configuration.")
+    ap.add_argument("study", help="study folder, e.g. results/sampling")
+    ap.add_argument("--agent")
+    ap.add_argument("--sampling-time", type=float)
+    ap.add_argument("--step-multiplier", type=float)
+    ap.add_argument("--horizon", type=int)
+    ap.add_argument("--config", help="config hash (when the study holds several)")
+    ap.add_argument("--run", type=int, help="run shown in the time series (default: first)")
+    ap.add_argument("--out", type=Path, help="output folder (default: <study>/figures)")
+    args = ap.parse_args(argv)
+    try:
+        study = load_study(args.study)
+        for b in study.bad_files:
+            print(b.line(), file=sys.stderr)
+        if study.runs.empty:
+            raise AnalysisError(f"no readable run in {args.study}")
+        out = args.out or (Path(args.study) / "figures")
+        groups = select(study.runs, args.agent, args.sampling_time, args.step_multiplier,
+                        args.horizon, args.config)
+        for g in groups:
+            paths = trajectory_figure(study, g, out, run=args.run,
+                                      with_hash=study.runs["config_hash"].nunique() > 1)
+            print(paths[0])
+    except AnalysisError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

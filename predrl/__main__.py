@@ -1,0 +1,166 @@
+"""`python -m predrl [overrides]`: the Hydra app. One job = one experiment (experiment.runs runs
+of one config); `-m` sweeps any key, e.g. `python -m predrl -m agent=mpc,rql,sql horizon=1,2,3`;
+`--config-dir sweeps --config-name sampling` runs one of the paper's studies.
+
+Before Hydra runs anything (and creates its output directory), every job of the command line is
+composed and validated; a bad value prints one line to stderr and exits with code 2, writing no
+file. Exit codes:
+
+    0        every run stored with status ok or diverged
+    1        unexpected error outside the runs (traceback printed)
+    2        invalid configuration or command line; nothing ran, nothing written
+    10 + n   n runs failed or are missing (n capped at 100, so 11..110)
+    130/143  interrupted by SIGINT / SIGTERM (finished runs are kept; rerun to resume)
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from predrl import runner
+from predrl.config import ConfigError, validate
+
+EXIT_CONFIG = 2
+EXIT_FAILED_BASE = 10
+MAX_FAILED_CODE = 100
+_BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+_DEFAULT_CONFIG_PATH = "../conf"
+_DEFAULT_CONFIG_NAME = "config"
+
+
+def _task(cfg: DictConfig) -> int:
+    return runner.hydra_task(cfg)
+
+
+# Hydra resolves config_path against the file of a task function from `__main__` and against
+# the package of one from an imported module (where "../conf" is not a package); mark the task
+# as `__main__`'s so that `main()` finds conf/ also when this module is imported.
+_task.__module__ = "__main__"
+app = hydra.main(version_base="1.3", config_path=_DEFAULT_CONFIG_PATH,
+                 config_name=_DEFAULT_CONFIG_NAME)(_task)
+
+
+# ----------------------------------------------------------------------------- pre-flight check
+
+def _one_line(exc: BaseException) -> str:
+    """Hydra's and OmegaConf's composition errors on a single line (they span several)."""
+    from hydra.errors import MissingConfigException
+
+    def lines(e: BaseException) -> list[str]:
+        text = getattr(e, "msg", None) or str(e)
+        return [ln.strip() for ln in text.strip().splitlines()
+                if ln.strip() and not ln.strip().startswith(
+                    ("full_key:", "object_type=", "reference_type=", "Config search path"))]
+
+    if isinstance(exc, MissingConfigException) and exc.options:
+        return f"{lines(exc)[0]} (available: {', '.join(exc.options)})"
+    parts = lines(exc)
+    if exc.__cause__ is not None:
+        parts += [ln for ln in lines(exc.__cause__)[:1] if ln not in parts]
+    return ": ".join(p.rstrip(".:") for p in parts) or type(exc).__name__
+
+
+def _strip_hydra(cfg: DictConfig) -> DictConfig:
+    return OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+
+
+def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
+    """Compose and validate every job of the command line, as Hydra will compose them.
+
+    Returns (job configs, multirun?) or None when the command does not run jobs (--help, --cfg,
+    --info, ...: left to Hydra). Raises ConfigError with a one-line message on a bad config."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_automatic_config_search_path, get_args_parser
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.types import RunMode
+
+    args = get_args_parser().parse_args(argv)
+    commands = (args.run + args.multirun + (args.cfg is not None) + args.shell_completion
+                + (args.info is not None))
+    if commands > 1:
+        raise ConfigError("invalid command line: only one of --run, --multirun, --cfg, --info "
+                          "and --shell-completion can be given")
+    if (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion
+            or args.resolve or getattr(args, "experimental_rerun", None)):
+        return None
+    config_name = args.config_name or _DEFAULT_CONFIG_NAME
+    search_path = create_automatic_config_search_path(
+        __file__, None, args.config_path or _DEFAULT_CONFIG_PATH)
+    if args.config_dir is not None:
+        from hydra.core.config_search_path import SearchPathQuery
+
+        d = os.path.abspath(args.config_dir)
+        if not os.path.isdir(d):
+            raise ConfigError(f"invalid command line: config directory {d!r} not found")
+        search_path.prepend(provider="command-line", path=f"file://{d}",
+                            anchor=SearchPathQuery(provider="schema"))
+    overrides = list(args.overrides)
+    try:
+        h = Hydra.create_main_hydra2(task_name="predrl", config_search_path=search_path)
+        mode = RunMode.MULTIRUN if args.multirun else h.get_mode(config_name, overrides)
+        mode = mode or RunMode.RUN
+        cfg = h.compose_config(config_name=config_name, overrides=overrides, run_mode=mode,
+                               with_log_configuration=False)
+        if mode == RunMode.RUN:
+            jobs = [cfg]
+        elif cfg.hydra.sweeper.get("_target_") == _BASIC_SWEEPER:
+            params = cfg.hydra.sweeper.get("params") or {}
+            lines = [f"{k}={v}" for k, v in params.items()]
+            lines += OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
+            parsed = OverridesParser.create(config_loader=h.config_loader).parse_overrides(lines)
+            jobs = [h.config_loader.load_sweep_config(cfg, list(ov))
+                    for batch in BasicSweeper.split_arguments(parsed, None) for ov in batch]
+        else:  # another sweeper decides the jobs: each job validates itself when it starts
+            jobs = []
+        jobs = [_strip_hydra(j) for j in jobs]
+        for j in jobs:
+            validate(j)
+            runner.check_schema(j)
+    except ConfigError:
+        raise
+    except Exception as e:
+        raise ConfigError(f"invalid config: {_one_line(e)}") from e
+    finally:
+        GlobalHydra.instance().clear()
+    return jobs, mode == RunMode.MULTIRUN
+
+
+# ----------------------------------------------------------------------------- entry point
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        checked = precheck(argv)
+    except ConfigError as e:
+        print(str(e).replace("\n", " "), file=sys.stderr)
+        return EXIT_CONFIG
+    previous = runner.install_signal_handlers()
+    saved_argv = sys.argv
+    sys.argv = [saved_argv[0], *argv]
+    try:
+        app()
+    except runner.Interrupted as e:
+        print(f"predrl: interrupted ({e}); finished runs are stored, rerun the same command "
+              "to resume", file=sys.stderr)
+        return 128 + e.signum
+    finally:
+        sys.argv = saved_argv
+        runner.restore_signal_handlers(previous)
+    if not checked or not checked[0]:
+        return 0
+    jobs, multirun = checked
+    bad, total = runner.count_failed(jobs)
+    if multirun:
+        print(f"predrl: {len(jobs)} experiments, {total} runs, {bad} failed or missing",
+              file=sys.stderr)
+    return EXIT_FAILED_BASE + min(bad, MAX_FAILED_CODE) if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,321 @@
+"""Run one experiment (experiment.runs closed-loop runs of one config) and store its runs.
+
+Parallelism lives here and only here: the runs of an experiment are joblib tasks (loky
+backend, `runner.n_jobs` workers). Each worker runs an episode, writes the run's Parquet file
+itself (atomically) and sends back only a small summary, consumed as tasks finish, so memory
+does not grow with the number of runs. A run that raises is stored with status `failed`
+and its error text; the other runs go on.
+
+Resume: before dispatching, every run whose file exists, reads back and matches the config
+hash, run index, schema and package version is reused; missing, corrupt, stale and failed
+runs are (re)computed. `runner.overwrite=true` recomputes all.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+import predrl
+from predrl import storage
+from predrl.config import Config, ConfigError, config_hash, format_value, to_plain, validate
+
+log = logging.getLogger(__name__)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; `signum` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def install_signal_handlers() -> dict:
+    """Turn the first SIGINT / SIGTERM into an `Interrupted` exception in the main thread, so
+    that cleanup code runs (workers stopped, temporary files removed). A second signal gets
+    the default behaviour. Returns the previous handlers (for `restore_signal_handlers`)."""
+
+    def handler(signum, frame):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise Interrupted(signum)
+
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in previous:
+        signal.signal(s, handler)
+    return previous
+
+
+def restore_signal_handlers(previous: dict) -> None:
+    for s, h in previous.items():
+        signal.signal(s, h)
+
+
+# ----------------------------------------------------------------------------- one run
+
+@lru_cache(maxsize=8)
+def _config_from_json(blob: str) -> DictConfig:
+    """The experiment config rebuilt over the typed schema (the same object type for an
+    in-process run and for a worker process, so that both compute identical numbers)."""
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), json.loads(blob))
+    OmegaConf.set_readonly(cfg, True)
+    return cfg
+
+
+def check_schema(cfg: DictConfig) -> None:
+    """Raise ConfigError if cfg has a key the schema does not know (e.g. added with `+key=`)."""
+    try:
+        _config_from_json(json.dumps(to_plain(cfg), sort_keys=True))
+    except Exception as e:
+        msg = (getattr(e, "msg", None) or str(e)).strip().splitlines()[0]
+        raise ConfigError(f"invalid config: {msg} (not in the schema, see predrl/config.py)") from e
+
+
+def _episode(cfg: DictConfig, run: int):
+    return predrl.run_episode(cfg, run)
+
+
+def _error_text(exc: BaseException) -> str:
+    return "".join(traceback.format_exception(exc)).rstrip()
+
+
+def build_meta(cfg: DictConfig, run: int, info: dict | None, *, status: str,
+               error: str | None, wall_time_s: float, cfg_hash: str) -> dict:
+    """The `predrl` metadata of one run file (schema version 1)."""
+    info = info or {}
+    solver = info.get("solver") or {k: None for k in storage.SOLVER_KEYS}
+    critic = info.get("critic") or {k: None for k in storage.CRITIC_KEYS}
+    return {
+        "schema_version": storage.SCHEMA_VERSION,
+        "predrl_version": predrl.__version__,
+        "agent": cfg.agent.name,
+        "sampling_time": float(cfg.sampling_time),
+        "step_multiplier": float(cfg.step_multiplier),
+        "horizon": int(cfg.horizon),
+        "run": int(run),
+        "seed": int(info.get("seed", cfg.experiment.seed)),
+        "config_hash": cfg_hash,
+        "theta0": info.get("theta0"),
+        "total_cost": info.get("total_cost"),
+        "parked": info.get("parked"),
+        "t_park": info.get("t_park"),
+        "parked_at_end": info.get("parked_at_end"),
+        "status": status,
+        "error": error,
+        "steps": info.get("steps"),
+        "t_end": info.get("t_end"),
+        "wall_time_s": wall_time_s,
+        "solver": solver,
+        "critic": critic,
+        "config": to_plain(cfg),
+    }
+
+
+def _ignore_sigint_in_worker(main_pid: int) -> None:
+    """In a worker process, Ctrl-C (SIGINT to the whole process group) is left to the main
+    process, which stops the workers and cleans up; the workers themselves ignore it."""
+    if os.getpid() != main_pid and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the main thread of the worker
+            pass
+
+
+def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int = 0) -> dict:
+    """Task body (in a worker or in-process): run the episode, write the file, return a small
+    summary. Only an error in writing the file propagates."""
+    _ignore_sigint_in_worker(main_pid or os.getpid())
+    cfg = _config_from_json(cfg_json)
+    episode = episode or _episode
+    t0 = time.perf_counter()
+    try:
+        df, info = episode(cfg, run)
+        status = info["status"]
+        if status not in ("ok", "diverged"):
+            raise ValueError(f"episode returned status {status!r}")
+        error = None
+    except Exception as exc:
+        df, info, status, error = storage.empty_trajectory(), None, "failed", _error_text(exc)
+    wall = time.perf_counter() - t0
+    meta = build_meta(cfg, run, info, status=status, error=error, wall_time_s=wall,
+                      cfg_hash=config_hash(cfg))
+    storage.write_run(path, df, meta)
+    return {"run": run, "status": status, "parked": meta["parked"],
+            "total_cost": storage.plain_json(meta["total_cost"]), "wall_time_s": wall,
+            "task_time_s": time.perf_counter() - t0, "error": error, "reused": False}
+
+
+def _summary_from_meta(meta: dict) -> dict:
+    return {"run": meta["run"], "status": meta["status"], "parked": meta["parked"],
+            "total_cost": meta["total_cost"], "wall_time_s": meta["wall_time_s"],
+            "task_time_s": None, "error": meta["error"], "reused": True}
+
+
+# ----------------------------------------------------------------------------- one experiment
+
+@dataclass
+class ExperimentResult:
+    directory: Path
+    config_hash: str
+    runs: list[dict] = field(default_factory=list)  # one summary per run, sorted by run
+    wall_time_s: float = 0.0
+
+    def count(self, status: str) -> int:
+        return sum(r["status"] == status for r in self.runs)
+
+    @property
+    def failed(self) -> int:
+        return self.count("failed")
+
+    @property
+    def parked(self) -> int:
+        return sum(bool(r["parked"]) for r in self.runs)
+
+    @property
+    def reused(self) -> int:
+        return sum(r["reused"] for r in self.runs)
+
+    @property
+    def mean_cost(self) -> float:
+        costs = [r["total_cost"] for r in self.runs
+                 if r["status"] != "failed" and r["total_cost"] is not None]
+        return sum(costs) / len(costs) if costs else math.nan
+
+
+def describe(cfg: DictConfig) -> str:
+    return (f"agent={cfg.agent.name} sampling_time={format_value(cfg.sampling_time)} "
+            f"step_multiplier={format_value(cfg.step_multiplier)} "
+            f"horizon={format_value(cfg.horizon)}")
+
+
+def summary_line(cfg: DictConfig, res: ExperimentResult) -> str:
+    n = len(res.runs)
+    line = (f"{describe(cfg)} config={res.config_hash}: parked {res.parked}/{n}, "
+            f"mean cost {res.mean_cost:.6g}, diverged {res.count('diverged')}, "
+            f"failed {res.failed}, computed {n - res.reused}, reused {res.reused}, "
+            f"wall {res.wall_time_s:.2f} s")
+    if res.failed:
+        first = next(r for r in res.runs if r["status"] == "failed")
+        last_line = (first["error"] or "").strip().splitlines()[-1:] or [""]
+        line += f"; run {first['run']} failed: {last_line[0]}"
+    return line
+
+
+def results_root(cfg: DictConfig) -> Path:
+    """results_dir as an absolute path: relative paths are taken from the directory the
+    command was started in (Hydra's original cwd when running under Hydra)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    p = Path(str(cfg.results_dir))
+    if not p.is_absolute() and HydraConfig.initialized():
+        p = Path(HydraConfig.get().runtime.cwd) / p
+    return p.absolute()
+
+
+def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict]]:
+    """(experiment directory, config hash, runs to compute, summaries of reusable runs)."""
+    exp_dir = storage.experiment_dir(results_root(cfg), cfg)
+    h = config_hash(cfg)
+    todo, reused = [], []
+    for j in range(cfg.experiment.runs):
+        path = exp_dir / storage.run_filename(j)
+        if cfg.runner.overwrite:
+            todo.append(j)
+            continue
+        meta, reason = storage.reusable(path, config_hash=h, run=j, version=predrl.__version__)
+        if meta is None:
+            if reason != "missing":
+                log.info("run %d: %s; recomputing", j, reason)
+            todo.append(j)
+        else:
+            reused.append(_summary_from_meta(meta))
+    return exp_dir, h, todo, reused
+
+
+def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
+    """Compute (or reuse) every run of one experiment; returns the per-run summaries.
+
+    `episode(cfg, run) -> (DataFrame, dict)` replaces predrl.run_episode (for tests; it must
+    be importable by the worker processes when n_jobs != 1)."""
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    validate(cfg)
+    t0 = time.perf_counter()
+    exp_dir, h, todo, reused = plan(cfg)
+    removed = storage.clean_temp_files(exp_dir)
+    if removed:
+        log.info("removed %d leftover temporary file(s) in %s", len(removed), exp_dir)
+    result = ExperimentResult(directory=exp_dir, config_hash=h, runs=list(reused))
+    cfg_json = json.dumps(to_plain(cfg), sort_keys=True)
+    bar = tqdm(total=cfg.experiment.runs, initial=len(reused), desc=describe(cfg), unit="run",
+               disable=not cfg.runner.progress, file=sys.stderr, dynamic_ncols=True)
+    outputs = None
+    try:
+        if todo:
+            exp_dir.mkdir(parents=True, exist_ok=True)
+            parallel = Parallel(n_jobs=cfg.runner.n_jobs, backend="loky",
+                                return_as="generator_unordered")
+            tasks = (delayed(execute_run)(cfg_json, j, str(exp_dir / storage.run_filename(j)),
+                                          episode, os.getpid()) for j in todo)
+            outputs = parallel(tasks)
+            for out in outputs:
+                result.runs.append(out)
+                bar.update(1)
+    except BaseException:
+        # stop the workers first (closing the generator aborts the pool), then remove what a
+        # killed worker may have left behind
+        if outputs is not None:
+            outputs.close()
+        storage.clean_temp_files(exp_dir)
+        raise
+    finally:
+        bar.close()
+    result.runs.sort(key=lambda r: r["run"])
+    result.wall_time_s = time.perf_counter() - t0
+    log.info("%s", summary_line(cfg, result))
+    return result
+
+
+# ----------------------------------------------------------------------------- Hydra task
+
+def hydra_task(cfg: DictConfig) -> int:
+    """Body of the Hydra app: one job = one experiment. Returns the number of failed runs."""
+    try:
+        validate(cfg)
+        check_schema(cfg)
+    except ConfigError as e:
+        print(e, file=sys.stderr)
+        sys.exit(2)
+    return run_experiment(cfg).failed
+
+
+def count_failed(cfgs: list[DictConfig]) -> tuple[int, int]:
+    """(runs stored as failed or not stored at all, total runs) over experiments, from disk."""
+    bad = total = 0
+    for cfg in cfgs:
+        exp_dir = storage.experiment_dir(results_root(cfg), cfg)
+        h = config_hash(cfg)
+        for j in range(cfg.experiment.runs):
+            total += 1
+            path = exp_dir / storage.run_filename(j)
+            try:
+                meta = storage.read_meta(path)
+            except storage.StorageError:
+                bad += 1
+                continue
+            if meta["status"] == "failed" or meta["config_hash"] != h:
+                bad += 1
+    return bad, total

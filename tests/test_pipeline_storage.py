@@ -1,0 +1,205 @@
+"""Storage: file layout, schema, metadata, atomic writes, validation on read-back."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pyarrow.dataset as pads
+import pyarrow.parquet as pq
+import pytest
+
+import predrl
+from predrl import storage
+from predrl.config import config_hash, load_config
+from predrl.runner import build_meta
+
+
+@pytest.fixture
+def cfg(tmp_path):
+    return load_config([f"results_dir={tmp_path}", "study=unit", "agent=rql",
+                        "sampling_time=0.005", "step_multiplier=3", "horizon=4"])
+
+
+def trajectory(n=4, offset=0.0):
+    return pd.DataFrame({c: np.arange(n, dtype=float) + i + offset
+                         for i, c in enumerate(storage.COLUMNS)})
+
+
+def info(run=0, **kw):
+    d = {"theta0": 0.5, "total_cost": 12.5, "parked": True, "t_park": 3.0,
+         "parked_at_end": True, "status": "ok", "steps": 400, "t_end": 2.0,
+         "solver": {"iterations_mean": 3.5, "iterations_max": 9, "not_converged": 1,
+                    "failed": 0, "solves": 400},
+         "critic": {"updates": 399, "failed": 0}}
+    d.update(kw)
+    return d
+
+
+def meta_for(cfg, run=0, **kw):
+    status = kw.pop("status", "ok")
+    return build_meta(cfg, run, info(run, status=status, **kw), status=status, error=None,
+                      wall_time_s=0.25, cfg_hash=config_hash(cfg))
+
+
+def test_path_layout_and_run_names(cfg, tmp_path):
+    p = storage.run_path(tmp_path, cfg, 7)
+    rel = p.relative_to(tmp_path).as_posix()
+    assert rel == (f"unit/runs/agent=rql/sampling_time=0.005/step_multiplier=3/horizon=4/"
+                   f"config={config_hash(cfg)}/run=07.parquet")
+    assert storage.run_filename(0) == "run=00.parquet"
+    assert storage.run_filename(123) == "run=123.parquet"
+    assert storage.run_index(p) == 7
+    assert storage.partition_values(p) == {
+        "agent": "rql", "sampling_time": 0.005, "step_multiplier": 3.0, "horizon": 4,
+        "config": config_hash(cfg), "run": 7}
+
+
+def test_roundtrip_columns_and_metadata(cfg, tmp_path):
+    p = storage.run_path(tmp_path, cfg, 3)
+    storage.write_run(p, trajectory(), meta_for(cfg, 3))
+    schema = pq.read_schema(p)
+    assert schema.names == list(storage.COLUMNS)
+    assert all(str(f.type) == "double" for f in schema)
+    raw = json.loads(schema.metadata[b"predrl"])
+    assert set(raw) == set(storage.META_KEYS)
+    assert raw["schema_version"] == 1 and raw["predrl_version"] == predrl.__version__
+    assert (raw["agent"], raw["sampling_time"], raw["step_multiplier"], raw["horizon"],
+            raw["run"]) == ("rql", 0.005, 3.0, 4, 3)
+    assert raw["config"]["agent"]["name"] == "rql" and raw["config"]["study"] == "unit"
+    df, meta = storage.read_run(p)
+    pd.testing.assert_frame_equal(df, trajectory())
+    assert meta == raw
+    assert [p] == storage.list_runs(tmp_path / "unit")
+
+
+def test_non_finite_numbers_are_stored_as_null(cfg, tmp_path):
+    p = storage.run_path(tmp_path, cfg, 0)
+    storage.write_run(p, trajectory(), meta_for(cfg, 0, status="diverged",
+                                                 total_cost=math.inf, theta0=np.float64(1.0)))
+    text = pq.read_schema(p).metadata[b"predrl"].decode()
+    assert "Infinity" not in text and "NaN" not in text
+    meta = storage.read_meta(p)
+    assert meta["total_cost"] is None and meta["theta0"] == 1.0 and meta["status"] == "diverged"
+
+
+def test_interrupted_write_leaves_no_file(cfg, tmp_path, monkeypatch):
+    p = storage.run_path(tmp_path, cfg, 1)
+
+    def write_half_then_interrupt(table, where, **kw):
+        with open(where, "wb") as f:
+            f.write(b"PAR1 partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(storage.pq, "write_table", write_half_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        storage.write_run(p, trajectory(), meta_for(cfg, 1))
+    assert list(p.parent.iterdir()) == []
+
+
+def test_existing_file_is_replaced_atomically(cfg, tmp_path):
+    p = storage.run_path(tmp_path, cfg, 2)
+    storage.write_run(p, trajectory(), meta_for(cfg, 2))
+    storage.write_run(p, trajectory(offset=10.0), meta_for(cfg, 2))
+    df, _ = storage.read_run(p)
+    assert df["t"].iloc[0] == 10.0
+    assert [q.name for q in p.parent.iterdir()] == ["run=02.parquet"]
+
+
+def test_read_run_rejects_bad_files(cfg, tmp_path):
+    d = storage.experiment_dir(tmp_path, cfg)
+    good = d / "run=00.parquet"
+    storage.write_run(good, trajectory(), meta_for(cfg, 0))
+    data = good.read_bytes()
+
+    truncated = d / "run=01.parquet"
+    truncated.write_bytes(data[: len(data) // 2])
+    no_meta = d / "run=02.parquet"
+    pq.write_table(pq.read_table(good).replace_schema_metadata(None), no_meta)
+    wrong_cols = d / "run=03.parquet"
+    t = pq.read_table(good).drop_columns(["cost"])
+    pq.write_table(t, wrong_cols)
+    old_schema = d / "run=04.parquet"
+    m = meta_for(cfg, 4)
+    m["schema_version"] = 0
+    t = pq.read_table(good)
+    pq.write_table(t.replace_schema_metadata({b"predrl": json.dumps(m).encode()}), old_schema)
+    for bad, words in [(truncated, "unreadable"), (no_meta, "no 'predrl' metadata"),
+                       (wrong_cols, "columns"), (old_schema, "schema_version")]:
+        with pytest.raises(storage.StorageError, match=words):
+            storage.read_run(bad)
+    assert storage.read_run(good)[1]["run"] == 0
+
+
+def test_reusable_decisions(cfg, tmp_path):
+    d = storage.experiment_dir(tmp_path, cfg)
+    h = config_hash(cfg)
+    v = predrl.__version__
+    storage.write_run(d / "run=00.parquet", trajectory(), meta_for(cfg, 0))
+    failed = build_meta(cfg, 1, None, status="failed", error="RuntimeError: x",
+                        wall_time_s=0.1, cfg_hash=h)
+    storage.write_run(d / "run=01.parquet", storage.empty_trajectory(), failed)
+    meta, why = storage.reusable(d / "run=00.parquet", config_hash=h, run=0, version=v)
+    assert meta is not None and why == ""
+    assert storage.reusable(d / "run=00.parquet", config_hash="0" * 10, run=0,
+                            version=v)[1].startswith("stale: config_hash")
+    assert storage.reusable(d / "run=00.parquet", config_hash=h, run=5,
+                            version=v)[1].startswith("stale: run")
+    assert storage.reusable(d / "run=00.parquet", config_hash=h, run=0,
+                            version="0.0.0")[1].startswith("stale: predrl_version")
+    assert storage.reusable(d / "run=01.parquet", config_hash=h, run=1,
+                            version=v)[0] is None
+    assert storage.reusable(d / "run=09.parquet", config_hash=h, run=9,
+                            version=v) == (None, "missing")
+
+
+def test_failed_run_file_has_empty_trajectory_and_null_numbers(cfg, tmp_path):
+    p = storage.run_path(tmp_path, cfg, 5)
+    m = build_meta(cfg, 5, None, status="failed", error="ValueError: bad", wall_time_s=0.1,
+                   cfg_hash=config_hash(cfg))
+    storage.write_run(p, storage.empty_trajectory(), m)
+    df, meta = storage.read_run(p)
+    assert len(df) == 0 and list(df.columns) == list(storage.COLUMNS)
+    assert (df.dtypes == np.float64).all()
+    assert meta["status"] == "failed" and meta["error"] == "ValueError: bad"
+    for k in ("theta0", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end"):
+        assert meta[k] is None, k
+    assert set(meta["solver"]) == set(storage.SOLVER_KEYS)
+    assert all(v is None for v in meta["solver"].values())
+
+
+def test_temp_files_are_ignored_by_readers_and_cleaned(cfg, tmp_path):
+    d = storage.experiment_dir(tmp_path, cfg)
+    storage.write_run(d / "run=00.parquet", trajectory(), meta_for(cfg, 0))
+    leftover = d / ".run=01.parquet.4242.deadbeef.tmp"
+    leftover.write_bytes(b"PAR1 half a file")
+    study = tmp_path / "unit"
+    assert [p.name for p in storage.list_runs(study)] == ["run=00.parquet"]
+    assert pads.dataset(str(study / "runs"), format="parquet",
+                        partitioning="hive").to_table().num_rows == 4
+    assert len(pd.read_parquet(study / "runs")) == 4
+    other = d / "notes.txt"
+    other.write_text("kept")
+    assert storage.clean_temp_files(d) == [leftover]
+    assert not leftover.exists() and other.exists()
+
+
+def test_dataset_and_trajectory_readers(cfg, tmp_path):
+    cfg2 = load_config([f"results_dir={tmp_path}", "study=unit", "agent=mpc", "horizon=2"])
+    for c in (cfg, cfg2):
+        for j in range(2):
+            storage.write_run(storage.run_path(tmp_path, c, j), trajectory(3, offset=j),
+                              meta_for(c, j))
+    study = tmp_path / "unit"
+    t = storage.open_dataset(study).to_table()
+    assert t.num_rows == 12
+    assert str(t.schema.field("sampling_time").type) == "double"
+    assert str(t.schema.field("horizon").type) == "int64"
+    df = storage.read_trajectories(study)
+    assert len(df) == 12
+    assert set(df.groupby(["agent", "horizon", "run"]).size()) == {3}
+    first = df[(df.agent == "mpc") & (df.run == 1)]
+    assert first["t"].tolist() == [1.0, 2.0, 3.0]
+    s = storage.summaries(storage.list_runs(study))
+    assert sorted(s["agent"]) == ["mpc", "mpc", "rql", "rql"]
+    assert s["solver.solves"].tolist() == [400] * 4
