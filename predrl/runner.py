@@ -145,6 +145,9 @@ def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int 
         status = info["status"]
         if status not in ("ok", "diverged"):
             raise ValueError(f"episode returned status {status!r}")
+        missing = [c for c in storage.COLUMNS if c not in df.columns]
+        if missing:
+            raise ValueError(f"episode trajectory lacks columns {', '.join(missing)}")
         error = None
     except Exception as exc:
         df, info, status, error = storage.empty_trajectory(), None, "failed", _error_text(exc)

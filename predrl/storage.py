@@ -279,6 +279,14 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str) -> tuple[d
     for key, want in checks:
         if meta.get(key) != want:
             return None, f"stale: {key} {meta.get(key)!r} != {want!r}"
+    try:
+        part = partition_values(path)
+    except StorageError:
+        part = None
+    if part is not None:
+        for key in ("agent", "sampling_time", "step_multiplier", "horizon"):
+            if meta.get(key) != part[key]:
+                return None, f"stale: {key} {meta.get(key)!r} != {part[key]!r} of the path"
     if meta["status"] == "failed":
         return None, "failed before: retrying"
     return meta, ""

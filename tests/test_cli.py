@@ -2,6 +2,7 @@
 submitit_local, exit codes. Every experiment here is tiny (a few runs of 1-4 s)."""
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -252,7 +253,24 @@ def failing_episode(cfg, run):
     return run_episode(cfg, run)
 
 
-def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def keep_logging():
+    """Hydra configures logging when it runs in-process (handlers on this test's captured
+    streams); put every logger back afterwards."""
+    loggers = [logging.getLogger()] + [lg for lg in logging.root.manager.loggerDict.values()
+                                       if isinstance(lg, logging.Logger)]
+    saved = [(lg, lg.handlers[:], lg.level, lg.propagate, lg.disabled) for lg in loggers]
+    yield
+    for lg in logging.root.manager.loggerDict.values():
+        if isinstance(lg, logging.Logger) and lg not in loggers:
+            lg.handlers[:] = []
+    for lg, handlers, level, propagate, disabled in saved:
+        lg.handlers[:] = handlers
+        lg.setLevel(level)
+        lg.propagate, lg.disabled = propagate, disabled
+
+
+def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_logging):
     """In-process (the failing episode is patched in; n_jobs=1 keeps the runs here)."""
     from predrl import __main__ as cli
     from predrl import runner

@@ -123,7 +123,8 @@ def test_episode_is_deterministic(agent):
 def test_slsqp_closed_loop_runs_through_the_same_loop():
     cfg = make_cfg("agent=rql", "agent.solver=slsqp", "experiment.t_final=0.2", "horizon=3")
     df, s = simulate(cfg, start_state(5.0, 0.3))
-    assert s["steps"] == 20 and s["solver"]["solves"] == 20 and s["critic"]["updates"] == 18  # from k = 2 on
+    assert s["steps"] == 20 and s["solver"]["solves"] == 20
+    assert s["critic"]["updates"] == 18  # from k = 2 on
     fast, sf = simulate(make_cfg("agent=rql", "experiment.t_final=0.2", "horizon=3"),
                         start_state(5.0, 0.3))
     # same objective, different optimizer: the first applied action agrees closely

@@ -25,8 +25,11 @@ def rollout(x, U, h, method):
     X = [np.asarray(x, float)]
     for i in range(len(U) - 1):
         xi, u = X[-1], U[i]
-        f = lambda z: np.array([z[3] * np.cos(z[2]), z[3] * np.sin(z[2]), z[4],  # noqa: E731
-                                u[0] / 10.0, u[1] / 1.0])
+
+        def f(z, u=u):
+            return np.array([z[3] * np.cos(z[2]), z[3] * np.sin(z[2]), z[4],
+                             u[0] / 10.0, u[1] / 1.0])
+
         if method == "euler":
             X.append(xi + h * f(xi))
         else:

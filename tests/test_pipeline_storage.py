@@ -149,6 +149,13 @@ def test_reusable_decisions(cfg, tmp_path):
                             version="0.0.0")[1].startswith("stale: predrl_version")
     assert storage.reusable(d / "run=01.parquet", config_hash=h, run=1,
                             version=v)[0] is None
+    moved = storage.experiment_dir(tmp_path, load_config(
+        [f"results_dir={tmp_path}", "study=unit", "agent=rql", "sampling_time=0.005",
+         "step_multiplier=3", "horizon=5"])).parent / f"config={h}" / "run=00.parquet"
+    moved.parent.mkdir(parents=True)
+    moved.write_bytes((d / "run=00.parquet").read_bytes())  # horizon=4 file under horizon=5
+    assert storage.reusable(moved, config_hash=h, run=0,
+                            version=v)[1].startswith("stale: horizon")
     assert storage.reusable(d / "run=09.parquet", config_hash=h, run=9,
                             version=v) == (None, "missing")
 

@@ -6,7 +6,7 @@
 defaults:
   - submitit_slurm
 
-partition: null         # your partition (required on most clusters)
+partition: null         # null: the cluster's default partition
 cpus_per_task: 2        # cores per experiment
 tasks_per_node: 1       # one Python process per experiment
 nodes: 1
