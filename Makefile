@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench lint clean install sweeps figures $(addprefix sweep-,$(STUDIES))
+.PHONY: test bench lint clean install sweeps figures paper paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -41,6 +41,14 @@ $(addprefix sweep-,$(STUDIES)): sweep-%: $(STAMP)
 	$(PY) -m analysis $(RESULTS)/$(call study_name,$*)
 
 sweeps: $(addprefix sweep-,$(STUDIES))
+
+# the paper's three studies at full size into results/paper/<study>/, then one report per
+# study and results/paper/REPORT.md; paper-sensitivity adds the solver-sensitivity study
+paper: $(STAMP)
+	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
+
+paper-sensitivity: $(STAMP)
+	$(PY) -m predrl.paper --root results/paper --studies sensitivity $(if $(quick),--quick) $(ARGS)
 
 # the analysis of every study under $(RESULTS) that has runs
 figures: $(STAMP)

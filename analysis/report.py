@@ -409,6 +409,23 @@ def report_markdown(o: Outcome) -> str:
 
 # ---------------------------------------------------------------------------- combining
 
+def _timings_section(path: Path, mi: dict) -> list[str]:
+    """Elapsed time of each study as measured by the driver that ran it (timings.json)."""
+    if not path.is_file():
+        return []
+    try:
+        t = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise AnalysisError(f"cannot read {path}: {exc}") from None
+    rows = [[k, f"{v['wall_time_s'] / 60:.1f} min", v.get("exit_code", ""),
+             v.get("finished", "")] for k, v in t.items()]
+    total = sum(v["wall_time_s"] for v in t.values())
+    return ["## Elapsed time", "",
+            md_table(rows, ["study", "elapsed", "exit code", "finished"], "lrrl"), "",
+            f"Elapsed in all: {total / 60:.1f} min on {mi['nproc']} cores ({mi['cpu_model']}).",
+            ""]
+
+
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
             trajectories: bool = True) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
@@ -455,6 +472,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                               "unreadable", "wall time (sum)"], "llrrrrrr"), "",
               f"Total wall time (sum over runs): {_hours(total)}. Machine running the analysis: "
               f"{mi['nproc']} cores, {mi['cpu_model']}.", ""]
+    lines += _timings_section(paper_dir / "timings.json", mi)
     cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
             for s, d in docs for v in d["variants"]]
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]

@@ -54,8 +54,6 @@ class Agent:
         """Forget the previous plan and restore the initial critic weights."""
         w0 = self._scale(self.initial_action)
         self._plan = np.tile(w0, (self.horizon, 1))
-        self._hinv = np.eye(self.horizon * K.NU)
-        self._solves = 0
         self._theta = np.full(K.NFEAT, float(self.critic.initial_weight))
         self._refresh_weights()
 
@@ -112,8 +110,7 @@ class Agent:
         it, conv, failed, J = K.actor_step(
             x, self._plan, self._P, self.h, self.mass, self.inertia, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
-            self.solver, self.max_iter, self.tol, self._hinv, self._solves > 0)
-        self._solves += 1
+            self.solver, self.max_iter, self.tol)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
                            "failed": bool(failed), "objective": float(J)}
         return self.center + self.radius * self._plan
@@ -130,7 +127,9 @@ class Agent:
                 self.solver, self.method, self.warm_start, self.initial_action, self.lo,
                 self.hi, self.mass, self.inertia, self.R, self.gamma, self.max_iter, self.tol,
                 int(c.buffer_size), int(c.period), float(c.ridge), float(c.weight_min),
-                float(c.weight_max), float(c.initial_weight), self.horizon, log_every,
+                float(c.weight_max), float(c.initial_weight), bool(c.psd_projection),
+                float(c.eigenvalue_max),
+                self.horizon, log_every,
                 float(e.park_radius), float(np.deg2rad(e.park_angle_deg)),
                 float(e.max_state_norm))
 

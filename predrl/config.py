@@ -32,10 +32,12 @@ class ConfigError(ValueError):
 class CriticConfig:
     buffer_size: int = 50  # M: number of TD terms in the critic cost
     period: int = 1  # update the critic every `period` control steps
-    ridge: float = 1e-6  # weight of the pull ½λ‖ϑ − ϑ⁻‖² towards the previous weights
-    weight_min: float = 0.0  # box bounds on the critic weights (rcognita: [0, 1e3])
-    weight_max: float = 1e3
+    ridge: float = 1e-6  # λ of the pull ½λ Σ (AᵀA)_ii (ϑ_i − ϑ⁻_i)² towards the previous weights
+    weight_min: float = -1e9  # box on each weight in the least squares (rcognita: [0, 1e3])
+    weight_max: float = 1e9
     initial_weight: float = 1.0  # all weights start at this value (rcognita: ones)
+    psd_projection: bool = True  # after each fit, clip the critic matrix's eigenvalues to
+    eigenvalue_max: float = 1e3  # [0, eigenvalue_max]: 0 <= Q̂ (ours; rcognita: the box only)
 
 
 @dataclass
@@ -47,7 +49,7 @@ class AgentConfig:
     predictor: str = "euler"  # euler | rk4
     gamma: float = 1.0  # discount factor
     max_iter: int = 100  # actor iterations per control step
-    tol: float = 1e-9  # actor convergence tolerance (scaled projected gradient)
+    tol: float = 1e-6  # actor tolerance: model decrease or projected gradient <= tol (1 + |J|)
     critic: CriticConfig = field(default_factory=CriticConfig)
 
 
@@ -160,6 +162,8 @@ def validate(cfg: DictConfig) -> None:
     if not c.weight_min < c.weight_max:
         _fail("agent.critic.weight_min", c.weight_min,
               f"must be < agent.critic.weight_max ({c.weight_max})")
+    if not (math.isfinite(c.eigenvalue_max) and c.eigenvalue_max > 0):
+        _fail("agent.critic.eigenvalue_max", c.eigenvalue_max, "must be a finite number > 0")
     if not c.weight_min <= c.initial_weight <= c.weight_max:
         _fail("agent.critic.initial_weight", c.initial_weight,
               f"must lie in [{c.weight_min}, {c.weight_max}]")

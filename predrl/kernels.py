@@ -311,21 +311,77 @@ def objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G):
 
 
 @njit(cache=True)
-def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol, B,
-               curvature_known):
+def gauss_newton_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hout):
+    """Gauss–Newton Hessian of the scaled objective, Σ_i S_iᵀ (2 P_i) S_i with the forward
+    sensitivities S_i = ∂z_i/∂W (7 × 2N) of the prediction, into Hout (2N × 2N). It is the
+    exact Hessian without the curvature of Φ itself, and positive semi-definite when every
+    P_i is (stage costs; a critic after `psd_project`)."""
+    N = W.shape[0]
+    n = N * NU
+    U = np.empty((N, NU))
+    for i in range(N):
+        for a in range(NU):
+            U[i, a] = center[a] + radius[a] * W[i, a]
+    x = x0.copy()
+    xn = np.empty(NX)
+    D = np.empty((NX, NZ))
+    work = np.empty((12, NZ))
+    S = np.zeros((NX, n))  # ∂x̂_i/∂W
+    Sn = np.zeros((NX, n))
+    Sz = np.zeros((NZ, n))
+    PS = np.empty((NZ, n))
+    Hout[:, :] = 0.0
+    for i in range(N):
+        m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+        for r in range(NX):
+            for c in range(m):
+                Sz[r, c] = S[r, c]
+        for r in range(NU):
+            for c in range(m):
+                Sz[NX + r, c] = 0.0
+            Sz[NX + r, NU * i + r] = radius[r]
+        for r in range(NZ):
+            for c in range(m):
+                acc = 0.0
+                for k in range(NZ):
+                    acc += P[i, r, k] * Sz[k, c]
+                PS[r, c] = acc
+        for r in range(m):
+            for c in range(r, m):
+                acc = 0.0
+                for k in range(NZ):
+                    acc += Sz[k, r] * PS[k, c]
+                Hout[r, c] += 2.0 * acc
+        if i < N - 1:
+            predict_step(x, U[i], h, mass, inertia, method, xn, D, work)
+            for r in range(NX):
+                for c in range(m):
+                    acc = 0.0
+                    for k in range(NX):
+                        acc += D[r, k] * S[k, c]
+                    Sn[r, c] = acc
+                for a in range(NU):
+                    Sn[r, NU * i + a] += D[r, NX + a] * radius[a]
+            S[:, :] = Sn
+            x[:] = xn
+    for r in range(n):
+        for c in range(r):
+            Hout[r, c] = Hout[c, r]
+
+
+@njit(cache=True)
+def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
-    [-1, 1]^{2N}), in place on W (the starting point on entry). Each iteration minimizes the
-    quadratic model gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, searches
-    along d (Armijo backtracking), and updates B by damped BFGS (Powell), which keeps it
-    positive-definite.
+    [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts as
+    the Gauss–Newton Hessian at the starting point (plus a tiny damping, raised until B is
+    positive-definite) and is refined by damped BFGS updates (Powell), which keep it
+    positive-definite. Each iteration minimizes gᵀd + ½ dᵀBd over the box with the active-set
+    method `box_qp`, then searches along d (Armijo backtracking).
 
     Converged when the projected gradient satisfies max|w - clip(w - ∇J)| ≤ tol·(1 + |J|), or
-    when a step no longer changes J by more than 1e-3·tol·(1 + |J|) with the projected
-    gradient below sqrt(tol)·(1 + |J|). A flat objective (zero gradient, e.g. MPC at N = 1, 2
-    under a position-only R) is converged at iteration 0 and returns the starting point.
-    B (2N × 2N) is the Hessian approximation to start from, updated in place; with
-    curvature_known False it is reset to the identity and scaled after the first step.
-    Returns (iterations, converged, J)."""
+    when the decrease predicted by the model, -(gᵀd + ½ dᵀBd), is at most tol·(1 + |J|). A flat
+    objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
+    iteration 0 and returns the starting point unchanged. Returns (iterations, converged, J)."""
     N = W.shape[0]
     n = N * NU
     w = W.reshape(n)
@@ -336,11 +392,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     J = objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G)
     if not math.isfinite(J):
         return 0, False, J
-    if not curvature_known:
-        B[:, :] = 0.0
-        for i in range(n):
-            B[i, i] = 1.0
-    scaled = curvature_known
+    B = np.empty((n, n))
     wn = np.empty(n)
     Wn = wn.reshape((N, NU))
     Gn = np.empty((N, NU))
@@ -352,6 +404,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     s = np.empty(n)
     y = np.empty(n)
     Bs = np.empty(n)
+    have_model = False
     for it in range(max_iter):
         scale = 1.0 + abs(J)
         pgn = 0.0
@@ -363,21 +416,46 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
             qlo[i] = -1.0 - w[i]
             qhi[i] = 1.0 - w[i]
             mg[i] = -g[i]
-            d[i] = 0.0
-        _, ok = box_qp(B, mg, qlo, qhi, d)
+        ok = False
+        if have_model:
+            for i in range(n):
+                d[i] = 0.0
+            _, ok = box_qp(B, mg, qlo, qhi, d)
+        if not ok:
+            gauss_newton_hessian(x0, W, P, h, mass, inertia, method, center, radius, B)
+            bmax = 0.0
+            for i in range(n):
+                bmax = max(bmax, abs(B[i, i]))
+            mu = 1e-9 * max(1.0, bmax)
+            for _ in range(8):
+                for i in range(n):
+                    B[i, i] += mu
+                    d[i] = 0.0
+                _, ok = box_qp(B, mg, qlo, qhi, d)
+                if ok:
+                    break
+                mu *= 1000.0
+            have_model = ok
         slope = 0.0
         for i in range(n):
             slope += g[i] * d[i]
         if not (ok and slope < 0.0):
-            # model unusable: restart from the identity and a projected-gradient step
-            B[:, :] = 0.0
+            # no usable model: projected-gradient step, model rebuilt next iteration
+            have_model = False
             slope = 0.0
             for i in range(n):
-                B[i, i] = 1.0
                 d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
                 slope += g[i] * d[i]
-            scaled = False
             if not slope < 0.0:
+                return it, True, J
+        else:
+            dBd = 0.0
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += B[i, j] * d[j]
+                dBd += d[i] * acc
+            if -(slope + 0.5 * dBd) <= tol * scale:
                 return it, True, J
         t = 1.0
         accepted = False
@@ -393,45 +471,34 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
         if not accepted:
             return it + 1, pgn <= math.sqrt(tol) * scale, J
         sy = 0.0
-        yy = 0.0
         for i in range(n):
             s[i] = wn[i] - w[i]
             y[i] = gn[i] - g[i]
             sy += s[i] * y[i]
-            yy += y[i] * y[i]
-        change = J - Jn
-        for i in range(n):
             w[i] = wn[i]
             g[i] = gn[i]
         J = Jn
-        if not scaled and sy > 0.0:
-            gam = yy / sy
+        if have_model:
+            sBs = 0.0
             for i in range(n):
+                acc = 0.0
                 for j in range(n):
-                    B[i, j] *= gam
-            scaled = True
-        sBs = 0.0
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += B[i, j] * s[j]
-            Bs[i] = acc
-            sBs += s[i] * acc
-        if sBs > 0.0:
-            # Powell's damping: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs
-            phi = 1.0
-            if sy < 0.2 * sBs:
-                phi = 0.8 * sBs / (sBs - sy)
-            sr = 0.0
-            for i in range(n):
-                y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
-                sr += s[i] * y[i]
-            if sr > 0.0:
+                    acc += B[i, j] * s[j]
+                Bs[i] = acc
+                sBs += s[i] * acc
+            if sBs > 0.0:
+                # Powell's damping: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs
+                phi = 1.0
+                if sy < 0.2 * sBs:
+                    phi = 0.8 * sBs / (sBs - sy)
+                sr = 0.0
                 for i in range(n):
-                    for j in range(n):
-                        B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
-        if change <= 1e-3 * tol * scale and pgn <= math.sqrt(tol) * scale:
-            return it + 1, True, J
+                    y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
+                    sr += s[i] * y[i]
+                if sr > 0.0:
+                    for i in range(n):
+                        for j in range(n):
+                            B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
     return max_iter, False, J
 
 
@@ -664,21 +731,26 @@ def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wma
     return critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out)
 
 
-# ----------------------------------------------------------------------------- episode
-
-
 @njit(cache=True)
-def shift_curvature(Hinv):
-    """Shift a Hessian approximation over the plan by one action (NU variables): the block
-    of actions 2..N moves to 1..N-1, the last action keeps its own block."""
-    n = Hinv.shape[0]
-    for i in range(n - NU):
-        for j in range(n - NU):
-            Hinv[i, j] = Hinv[i + NU, j + NU]
-    for i in range(n - NU, n):
-        for j in range(n - NU):
-            Hinv[i, j] = 0.0
-            Hinv[j, i] = 0.0
+def psd_project(theta, emax):
+    """Make the critic positive semi-definite, in place: the eigenvalues of the critic matrix P
+    (zᵀPz = ϑ·φ(z)) are clipped to [0, emax] and ϑ is read back from the rebuilt P
+    (ϑ_aa = P_aa, ϑ_ab = 2 P_ab). A cost-to-go of ρ ≥ 0 is ≥ 0; non-negative weights alone do
+    not make Q̂ ≥ 0 (21 of the 28 features are cross terms)."""
+    P = np.zeros((NZ, NZ))
+    critic_matrix(theta, P)
+    ev, V = np.linalg.eigh(P)
+    for i in range(NZ):
+        ev[i] = min(max(ev[i], 0.0), emax)
+    Q = (V * ev) @ V.T
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            theta[n] = Q[a, a] if a == b else 2.0 * Q[a, b]
+            n += 1
+
+
+# ----------------------------------------------------------------------------- episode
 
 
 @njit(cache=True)
@@ -702,14 +774,11 @@ def fill_flat_tail(x, plan, P, h, mass, inertia, method, center, radius):
 
 @njit(cache=True)
 def actor_step(x, plan, P, h, mass, inertia, method, center, radius, w_init, warm_start,
-               solver, max_iter, tol, Hinv, curvature_known):
+               solver, max_iter, tol):
     """One actor update, in place on plan (N × 2, scaled): start from the previous plan shifted
     by one step (warm start) or from w_init in every row; solve with the fast or the SLSQP
     solver. A solve whose result is not finite or worse than its starting point has failed:
-    the shifted previous plan is kept. With warm start, the fast solver's Hessian
-    approximation Hinv is carried over as well, shifted by one step like the plan
-    (curvature_known: Hinv holds the previous solve's). Returns (iterations, converged,
-    failed, J)."""
+    the shifted previous plan is kept. Returns (iterations, converged, failed, J)."""
     N = plan.shape[0]
     shifted = np.empty((N, NU))
     for i in range(N - 1):
@@ -724,11 +793,8 @@ def actor_step(x, plan, P, h, mass, inertia, method, center, radius, w_init, war
     J_start = objective_scaled(x, W, P, h, mass, inertia, method, center, radius,
                                np.empty((0, 0)))
     if solver == FAST:
-        known = warm_start and curvature_known
-        if known:
-            shift_curvature(Hinv)
         it, conv, J = solve_fast(x, W, P, h, mass, inertia, method, center, radius,
-                                 max_iter, tol, Hinv, known)
+                                 max_iter, tol)
     else:
         with objmode(it="int64", conv="boolean", J="float64"):
             it, conv, J = solve_slsqp(x, W, P, h, mass, inertia, method, center, radius,
@@ -767,12 +833,13 @@ def runaway(x, max_norm):
 @njit(cache=True)
 def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, lo, hi,
             mass, inertia, R, gamma, max_iter, tol, buf_size, critic_period, ridge, wmin,
-            wmax, theta0, N, log_every, park_radius, park_angle, max_norm):
+            wmax, theta0, psd, emax, N, log_every, park_radius, park_angle, max_norm):
     """One closed-loop run of n_steps control steps from x0.
 
     Step k: observe x_k; update the critic (RQL, SQL) from the TD terms of the transitions
-    seen so far; solve the actor (warm-started from the previous plan shifted by one step, or
-    from init_action); apply u_k = u_{1|k} on [kδ, (k+1)δ) through the exact plant.
+    seen so far (then, if psd, clip the critic matrix's spectrum to [0, emax]); solve the
+    actor (warm-started from the previous plan shifted by one step, or from init_action);
+    apply u_k = u_{1|k} on [kδ, (k+1)δ) through the exact plant.
     Returns (log, n_rows, status, steps, total_cost, k_park, parked_end, stats, theta)."""
     center = np.empty(NU)
     radius = np.empty(NU)
@@ -792,7 +859,6 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
     for i in range(N):
         plan[i, :] = w_init
     P = np.empty((N, NZ, NZ))
-    Hinv = np.eye(N * NU)
     PQ = np.zeros((NZ, NZ))
     use_critic = kind != MPC
     theta = np.full(NFEAT, theta0)
@@ -840,14 +906,15 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
             stats[5] += 1
             if ok:
                 theta[:] = theta_new
+                if psd:
+                    psd_project(theta, emax)
             else:
                 stats[6] += 1
             critic_matrix(theta, PQ)
             stage_weights(kind, R, PQ, gamma, P)
         # --- actor
         it, conv, failed, _ = actor_step(x, plan, P, h, mass, inertia, method, center, radius,
-                                         w_init, warm_start, solver, max_iter, tol, Hinv,
-                                         k > 0)
+                                         w_init, warm_start, solver, max_iter, tol)
         stats[0] += 1
         stats[1] += it
         stats[2] = max(stats[2], it)

@@ -22,7 +22,8 @@ def psd_weights(rng):
 
 @pytest.mark.parametrize("name", ["mpc", "rql", "sql"])
 def test_fast_solver_reaches_slsqp_objective(name):
-    common = [f"agent={name}", "horizon=5", "agent.warm_start=false", "agent.max_iter=300"]
+    common = [f"agent={name}", "horizon=5", "agent.warm_start=false", "agent.max_iter=300",
+              "agent.tol=1e-9"]  # both solvers run to a tight tolerance here
     fast = Agent(make_cfg(*common, "agent.solver=fast"))
     ref = Agent(make_cfg(*common, "agent.solver=slsqp"))
     rng = np.random.default_rng(42)
@@ -105,3 +106,36 @@ def test_box_qp_against_lsq_linear_on_random_problems():
         assert ok
         ref = lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
         np.testing.assert_allclose(x, ref, atol=1e-9)
+
+
+def test_psd_projection_clips_the_critic_spectrum():
+    rng = np.random.default_rng(5)
+    a, b = np.triu_indices(7)
+    for _ in range(10):
+        theta = rng.uniform(0.0, 50.0, 28)
+        P = np.zeros((7, 7))
+        P[a, b] = np.where(a == b, 1.0, 0.5) * theta
+        P = P + np.triu(P, 1).T
+        ev, V = np.linalg.eigh(P)
+        assert ev.min() < 0  # non-negative weights, yet an indefinite critic
+        ref = V @ np.diag(np.clip(ev, 0.0, 60.0)) @ V.T
+        out = theta.copy()
+        K.psd_project(out, 60.0)
+        np.testing.assert_allclose(out, np.where(a == b, 1.0, 2.0) * ref[a, b], atol=1e-9)
+
+
+@pytest.mark.parametrize("psd", [True, False])
+def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
+    from predrl.episode import simulate, start_state
+
+    box = [] if psd else ["agent.critic.weight_min=0", "agent.critic.weight_max=1e3"]
+    cfg = make_cfg("agent=rql", "experiment.t_final=1", f"agent.critic.psd_projection={psd}",
+                   *box)
+    _, s = simulate(cfg, start_state(5.0, 0.3))
+    P = np.zeros((7, 7))
+    K.critic_matrix(np.array(s["critic"]["final_weights"]), P)
+    ev = np.linalg.eigvalsh(P)
+    if psd:
+        assert ev.min() >= -1e-9 * max(1.0, ev.max()) and ev.max() <= 1e3 * (1 + 1e-12)
+    else:
+        assert ev.min() < 0  # the box [0, 1e3] alone leaves the critic indefinite

@@ -1,0 +1,58 @@
+"""`python -m predrl.paper`: the paper's three studies at full size into results/paper/ (and,
+with `--studies ... sensitivity`, the solver-sensitivity study), then the analysis: one
+REPORT.md per study and a combined results/paper/REPORT.md.
+
+Each study runs as its own `python -m predrl` process (resumable: a rerun reuses every stored
+run); the wall time of each is written to <root>/timings.json and shown in the combined report.
+
+    python -m predrl.paper [--root results/paper] [--studies sampling step horizon]
+                           [--quick] [overrides ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+STUDIES = ("sampling", "step", "horizon", "sensitivity")
+QUICK = ["experiment.runs=2", "experiment.t_final=2"]
+SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--root", default="results/paper")
+    p.add_argument("--studies", nargs="+", default=list(STUDIES[:3]), choices=STUDIES)
+    p.add_argument("--quick", action="store_true", help="2 runs x 2 s per experiment")
+    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every study")
+    args = p.parse_args(argv)
+    root = Path(args.root)
+    root.mkdir(parents=True, exist_ok=True)
+    tfile = root / "timings.json"
+    timings = json.loads(tfile.read_text()) if tfile.is_file() else {}
+    worst = 0
+    for study in args.studies:
+        cmd = [sys.executable, "-m", "predrl", "--config-dir", str(SWEEPS), "--config-name",
+               study, f"results_dir={root}", *(QUICK if args.quick else []), *args.overrides]
+        print("+", " ".join(cmd), flush=True)
+        t0 = time.perf_counter()
+        rc = subprocess.call(cmd)
+        timings[study] = {"wall_time_s": round(time.perf_counter() - t0, 1), "exit_code": rc,
+                          "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+        tfile.write_text(json.dumps(timings, indent=2) + "\n")
+        if rc == 2:
+            return rc
+        worst = max(worst, rc)
+    cmd = [sys.executable, "-m", "analysis", "--combine", str(root), "--reanalyze"]
+    print("+", " ".join(cmd), flush=True)
+    rc = subprocess.call(cmd, env={**os.environ})
+    return worst or rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
