@@ -49,7 +49,7 @@ class AgentConfig:
     predictor: str = "euler"  # euler | rk4
     gamma: float = 1.0  # discount factor
     max_iter: int = 100  # actor iterations per control step
-    tol: float = 1e-6  # actor tolerance: model decrease or projected gradient <= tol (1 + |J|)
+    tol: float = 1e-4  # actor tolerance on the scaled actions (SLSQP: ftol = tol^2)
     critic: CriticConfig = field(default_factory=CriticConfig)
 
 

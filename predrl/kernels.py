@@ -378,8 +378,9 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     positive-definite. Each iteration minimizes gᵀd + ½ dᵀBd over the box with the active-set
     method `box_qp`, then searches along d (Armijo backtracking).
 
-    Converged when the projected gradient satisfies max|w - clip(w - ∇J)| ≤ tol·(1 + |J|), or
-    when the decrease predicted by the model, -(gᵀd + ½ dᵀBd), is at most tol·(1 + |J|). A flat
+    Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
+    step moves no scaled action by more than tol (the actions are then known to tol of their
+    half-range, whatever the size of J). A flat
     objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
     iteration 0 and returns the starting point unchanged. Returns (iterations, converged, J)."""
     N = W.shape[0]
@@ -410,7 +411,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
         pgn = 0.0
         for i in range(n):
             pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
-        if pgn <= tol * scale:
+        if pgn == 0.0:
             return it, True, J
         for i in range(n):
             qlo[i] = -1.0 - w[i]
@@ -426,15 +427,25 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
             bmax = 0.0
             for i in range(n):
                 bmax = max(bmax, abs(B[i, i]))
-            mu = 1e-9 * max(1.0, bmax)
+            # relative (Levenberg–Marquardt) damping, with a floor for flat directions
+            rel = 1e-9
+            floor = 1e-15 * max(1.0, bmax)
+            for i in range(n):
+                d[i] = B[i, i]  # keep the undamped diagonal
             for _ in range(8):
                 for i in range(n):
-                    B[i, i] += mu
-                    d[i] = 0.0
-                _, ok = box_qp(B, mg, qlo, qhi, d)
+                    B[i, i] = d[i] * (1.0 + rel) + floor
+                for i in range(n):
+                    qlo[i] = -1.0 - w[i]
+                for i in range(n):
+                    Bs[i] = 0.0
+                _, ok = box_qp(B, mg, qlo, qhi, Bs)
                 if ok:
                     break
-                mu *= 1000.0
+                rel *= 1000.0
+                floor *= 1000.0
+            for i in range(n):
+                d[i] = Bs[i]
             have_model = ok
         slope = 0.0
         for i in range(n):
@@ -449,13 +460,10 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
             if not slope < 0.0:
                 return it, True, J
         else:
-            dBd = 0.0
+            dmax = 0.0
             for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += B[i, j] * d[j]
-                dBd += d[i] * acc
-            if -(slope + 0.5 * dBd) <= tol * scale:
+                dmax = max(dmax, abs(d[i]))
+            if dmax <= tol:
                 return it, True, J
         t = 1.0
         accepted = False
@@ -520,8 +528,10 @@ def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, to
         return J, G.reshape(-1).copy()
 
     w0 = np.clip(W.reshape(-1), -1.0, 1.0)
+    # SLSQP's ftol bounds the change of J between iterations: tol² keeps it as tight as the
+    # fast solver's step criterion (a step of size tol changes J by O(tol²) at a minimum)
     res = minimize(fun, w0, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * w0.size,
-                   options={"maxiter": int(max_iter), "ftol": float(tol)})
+                   options={"maxiter": int(max_iter), "ftol": float(tol) ** 2})
     W[:, :] = np.clip(res.x, -1.0, 1.0).reshape(shape)
     J = objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, np.empty((0, 0)))
     return int(res.nit), bool(res.status == 0), float(J)
@@ -732,6 +742,33 @@ def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wma
 
 
 @njit(cache=True)
+def _inside_spectrum_box(P, emax):
+    """True if P is positive-definite (its Cholesky factorization exists) and every Gershgorin
+    disc lies below emax: then all eigenvalues are in (0, emax] and clipping changes nothing."""
+    n = P.shape[0]
+    for i in range(n):
+        r = 0.0
+        for j in range(n):
+            r += abs(P[i, j])
+        if r > emax:
+            return False
+    L = np.zeros((n, n))
+    for j in range(n):
+        t = P[j, j]
+        for k in range(j):
+            t -= L[j, k] * L[j, k]
+        if not t > 0.0:
+            return False
+        L[j, j] = math.sqrt(t)
+        for i in range(j + 1, n):
+            t = P[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    return True
+
+
+@njit(cache=True)
 def psd_project(theta, emax):
     """Make the critic positive semi-definite, in place: the eigenvalues of the critic matrix P
     (zᵀPz = ϑ·φ(z)) are clipped to [0, emax] and ϑ is read back from the rebuilt P
@@ -739,6 +776,8 @@ def psd_project(theta, emax):
     not make Q̂ ≥ 0 (21 of the 28 features are cross terms)."""
     P = np.zeros((NZ, NZ))
     critic_matrix(theta, P)
+    if _inside_spectrum_box(P, emax):
+        return
     ev, V = np.linalg.eigh(P)
     for i in range(NZ):
         ev[i] = min(max(ev[i], 0.0), emax)
