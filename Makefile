@@ -48,7 +48,7 @@ paper: $(STAMP)
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-sensitivity: $(STAMP)
-	$(PY) -m predrl.paper --root results/paper --studies sensitivity $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
 
 # the analysis of every study under $(RESULTS) that has runs
 figures: $(STAMP)

@@ -409,14 +409,16 @@ def report_markdown(o: Outcome) -> str:
 
 # ---------------------------------------------------------------------------- combining
 
-def _timings_section(path: Path, mi: dict) -> list[str]:
-    """Elapsed time of each study as measured by the driver that ran it (timings.json)."""
+def _timings_section(path: Path, mi: dict, studies: list[str]) -> list[str]:
+    """Elapsed time of each of `studies` as measured by the driver that ran it (timings.json)."""
     if not path.is_file():
         return []
     try:
-        t = json.loads(path.read_text())
+        t = {k: v for k, v in json.loads(path.read_text()).items() if k in studies}
     except (OSError, json.JSONDecodeError) as exc:
         raise AnalysisError(f"cannot read {path}: {exc}") from None
+    if not t:
+        return []
     rows = [[k, f"{v['wall_time_s'] / 60:.1f} min", v.get("exit_code", ""),
              v.get("finished", "")] for k, v in t.items()]
     total = sum(v["wall_time_s"] for v in t.values())
@@ -472,7 +474,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                               "unreadable", "wall time (sum)"], "llrrrrrr"), "",
               f"Total wall time (sum over runs): {_hours(total)}. Machine running the analysis: "
               f"{mi['nproc']} cores, {mi['cpu_model']}.", ""]
-    lines += _timings_section(paper_dir / "timings.json", mi)
+    lines += _timings_section(paper_dir / "timings.json", mi, [p.name for p, _ in docs])
     cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
             for s, d in docs for v in d["variants"]]
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]

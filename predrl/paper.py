@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -48,9 +47,17 @@ def main(argv: list[str] | None = None) -> int:
         if rc == 2:
             return rc
         worst = max(worst, rc)
-    cmd = [sys.executable, "-m", "analysis", "--combine", str(root), "--reanalyze"]
+    # the combined report covers the paper's studies; the sensitivity study has its own report
+    main_studies = [st for st in STUDIES[:3] if (root / st / "runs").is_dir()]
+    for st in args.studies:
+        if st not in main_studies:
+            cmd = [sys.executable, "-m", "analysis", str(root / st)]
+            print("+", " ".join(cmd), flush=True)
+            subprocess.call(cmd)
+    cmd = [sys.executable, "-m", "analysis", "--combine", str(root), "--reanalyze",
+           "--only", ",".join(main_studies)]
     print("+", " ".join(cmd), flush=True)
-    rc = subprocess.call(cmd, env={**os.environ})
+    rc = subprocess.call(cmd) if main_studies else 0
     return worst or rc
 
 
