@@ -541,14 +541,14 @@ def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, to
 
 
 @njit(cache=True)
-def _cholesky_solve(A, b, n):
-    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky; False if A is not numerically PD."""
-    L = np.zeros((n, n))
+def _cholesky(A, n, L, rel):
+    """Cholesky factor of A[:n,:n] into L; False as soon as a pivot is not above
+    rel·max(1, |A_jj|) (rel = 0: A is positive-definite iff True)."""
     for j in range(n):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        if not s > 1e-14 * max(1.0, abs(A[j, j])):
+        if not s > rel * max(1.0, abs(A[j, j])):
             return False
         L[j, j] = math.sqrt(s)
         for i in range(j + 1, n):
@@ -556,6 +556,15 @@ def _cholesky_solve(A, b, n):
             for k in range(j):
                 t -= L[i, k] * L[j, k]
             L[i, j] = t / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(A, b, n):
+    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky; False if A is not numerically PD."""
+    L = np.zeros((n, n))
+    if not _cholesky(A, n, L, 1e-14):
+        return False
     for i in range(n):
         t = b[i]
         for k in range(i):
@@ -752,20 +761,7 @@ def _inside_spectrum_box(P, emax):
             r += abs(P[i, j])
         if r > emax:
             return False
-    L = np.zeros((n, n))
-    for j in range(n):
-        t = P[j, j]
-        for k in range(j):
-            t -= L[j, k] * L[j, k]
-        if not t > 0.0:
-            return False
-        L[j, j] = math.sqrt(t)
-        for i in range(j + 1, n):
-            t = P[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / L[j, j]
-    return True
+    return _cholesky(P, n, np.zeros((n, n)), 0.0)
 
 
 @njit(cache=True)
