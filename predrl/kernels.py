@@ -34,8 +34,6 @@ GL_WEIGHTS = 0.5 * _GL_W
 # quadrature error is then below (0.5)^16 / 16! ~ 1e-18, i.e. at rounding level.
 PLANT_MAX_PHASE = 0.5
 
-TRI_A = np.array([a for a in range(NZ) for b in range(a, NZ)], dtype=np.int64)
-TRI_B = np.array([b for a in range(NZ) for b in range(a, NZ)], dtype=np.int64)
 
 
 # ----------------------------------------------------------------------------- system
