@@ -39,7 +39,7 @@ PLANT_MAX_PHASE = 0.5
 # ----------------------------------------------------------------------------- system
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dynamics(x, u, mass, inertia, out):
     """ENDI right-hand side f(x, u) into out."""
     out[0] = x[3] * math.cos(x[2])
@@ -49,7 +49,7 @@ def dynamics(x, u, mass, inertia, out):
     out[4] = u[1] / inertia
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def plant_step(x, u, dt, mass, inertia, out):
     """Exact sample-and-hold step: the state after `dt` under the constant action u.
 
@@ -85,7 +85,7 @@ def plant_step(x, u, dt, mass, inertia, out):
     out[4] = w0 + b * dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _jac_x(x, mass, inertia, J):
     """∂f/∂x into the first NX columns of J (NX × NZ); the action columns are constant."""
     J[:, :] = 0.0
@@ -100,23 +100,35 @@ def _jac_x(x, mass, inertia, J):
     J[4, 6] = 1.0 / inertia
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict_step(x, u, h, mass, inertia, method, out, D, work):
     """Predictor Φ(h, x, u) into out; if D is not None-sized (D.shape[0] == NX), also the
     Jacobian D = ∂Φ/∂[x|u] (NX × NZ). `work` is scratch of shape (≥ 12, NZ)."""
-    want_jac = D.shape[0] == NX
     if method == EULER:
-        dynamics(x, u, mass, inertia, work[0])
+        _euler_step(x, u, h, mass, inertia, out, D, work)
+    else:
+        _rk4_step(x, u, h, mass, inertia, out, D, work)
+
+
+@njit(cache=True, inline="always")
+def _euler_step(x, u, h, mass, inertia, out, D, work):
+    """Explicit Euler: x + h f(x, u), with its Jacobian I + h ∂f/∂[x|u] into D if wanted."""
+    f = work[0]
+    dynamics(x, u, mass, inertia, f)
+    for i in range(NX):
+        out[i] = x[i] + h * f[i]
+    if D.shape[0] == NX:
+        _jac_x(x, mass, inertia, D)
         for i in range(NX):
-            out[i] = x[i] + h * work[0, i]
-        if want_jac:
-            _jac_x(x, mass, inertia, D)
-            for i in range(NX):
-                for j in range(NZ):
-                    D[i, j] *= h
-                D[i, i] += 1.0
-        return
-    # classical RK4 with forward-mode Jacobians through the stages
+            for j in range(NZ):
+                D[i, j] *= h
+            D[i, i] += 1.0
+
+
+@njit(cache=True)
+def _rk4_step(x, u, h, mass, inertia, out, D, work):
+    """Classical RK4 with forward-mode Jacobians through the stages."""
+    want_jac = D.shape[0] == NX
     k = work[0:4, :NX]  # stage derivatives
     xs = work[4, :NX]
     acc = work[5, :NX]
@@ -164,7 +176,7 @@ def predict_step(x, u, h, mass, inertia, method, out, D, work):
 # ----------------------------------------------------------------------------- costs, critic
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stage_cost(x, u, R):
     """ρ(x, u) = χᵀ diag(R) χ with χ = [x | u]."""
     s = 0.0
@@ -175,7 +187,7 @@ def stage_cost(x, u, R):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def features(x, u, out):
     """φ(x, u): the upper triangle (diagonal included) of [x|u] ⊗ [x|u], row by row."""
     n = 0
@@ -187,7 +199,7 @@ def features(x, u, out):
             n += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def critic_matrix(theta, out):
     """The symmetric P with zᵀ P z = θ·φ(z)."""
     n = 0
@@ -224,7 +236,7 @@ def stage_weights(kind, R, PQ, gamma, out):
 # ----------------------------------------------------------------------------- actor objective
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _quad(P, x, u, z, grad):
     """zᵀ P z (z = [x|u], written into the buffer z) and, if grad has NZ entries, 2 P z."""
     for i in range(NX):
@@ -243,31 +255,32 @@ def _quad(P, x, u, z, grad):
     return val
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def objective(x0, U, P, h, mass, inertia, method, G):
     """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
     x̂_{i+1} = Φ(h, x̂_i, u_i); actions U (N × 2). If G has shape (N, 2) it receives ∂J/∂U
     (adjoint of the prediction)."""
     N = U.shape[0]
     want = G.shape[0] == N and G.ndim == 2 and N > 0
+    # scratch: predictions X, the predictor's work rows and (rows 12..15) z, ∂ℓ/∂z, λ, λ';
+    # the Jacobians of the prediction if the gradient is wanted
     X = np.empty((N, NX))
+    work = np.empty((16, NZ))
+    z = work[12]
+    gz = work[13] if want else work[13, :0]
+    lam = work[14, :NX]
+    newlam = work[15, :NX]
+    for a in range(NX):
+        lam[a] = 0.0
+    Ds = np.empty((N, NX, NZ)) if want else np.empty((N, 0, 0))
+    nojac = work[:0]  # a Jacobian of no rows: none computed
     X[0, :] = x0
-    work = np.empty((12, NZ))
-    if want:
-        Ds = np.empty((N, NX, NZ))
-    else:
-        Ds = np.empty((N, 0, 0))
-    nojac = np.empty((0, 0))
     for i in range(N - 1):
         if want:
             predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], Ds[i], work)
         else:
             predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], nojac, work)
     J = 0.0
-    gz = np.empty(NZ) if want else np.empty(0)
-    z = np.empty(NZ)
-    lam = np.zeros(NX)
-    newlam = np.empty(NX)
     for i in range(N - 1, -1, -1):
         J += _quad(P[i], X[i], U[i], z, gz)
         if want:
@@ -288,7 +301,7 @@ def objective(x0, U, P, h, mass, inertia, method, G):
     return J
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G):
     """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
     gradient in W (if G has shape (N, 2))."""
@@ -309,28 +322,40 @@ def objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G):
 
 
 @njit(cache=True)
-def gauss_newton_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hout):
-    """Gauss–Newton Hessian of the scaled objective, Σ_i S_iᵀ (2 P_i) S_i with the forward
-    sensitivities S_i = ∂z_i/∂W (7 × 2N) of the prediction, into Hout (2N × 2N). It is the
-    exact Hessian without the curvature of Φ itself, and positive semi-definite when every
-    P_i is (stage costs; a critic after `psd_project`)."""
+def model_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hout, Cout):
+    """Hessian of the scaled objective for the solver's quadratic model, in two parts.
+
+    Hout (2N × 2N) receives the Gauss–Newton part Σ_i S_iᵀ (2 P_i) S_i, with the forward
+    sensitivities S_i = ∂z_i/∂W (7 × 2N) of the prediction; it is positive semi-definite
+    when every P_i is (stage costs; a critic after `psd_project`). If Cout is 2N × 2N and the
+    predictor is Euler, Cout receives the curvature of Φ itself,
+    Σ_i Σ_m λ_{i+1,m} ∂²Φ_m/∂z_i² contracted with S_i (λ the adjoint of the prediction, as in
+    `objective`): Hout + Cout is the exact Hessian, which may be indefinite. Euler's
+    Φ = x + h f is curved only through v cos α and v sin α. Returns whether Cout was set."""
     N = W.shape[0]
     n = N * NU
     U = np.empty((N, NU))
+    X = np.empty((N, NX))
+    Ds = np.empty((N, NX, NZ))
+    work = np.empty((16, NZ))
+    lam = work[12, :NX]
+    newlam = work[13, :NX]
+    gz = work[14]
+    z = work[15]
+    Sall = np.zeros((N, NX, n))  # S_i = ∂x̂_i/∂W
+    rowused = np.empty(NZ, dtype=np.bool_)
+    sb = np.zeros((2, NZ, n))
+    Sz = sb[0]
+    PS = sb[1]
     for i in range(N):
         for a in range(NU):
             U[i, a] = center[a] + radius[a] * W[i, a]
-    x = x0.copy()
-    xn = np.empty(NX)
-    D = np.empty((NX, NZ))
-    work = np.empty((12, NZ))
-    S = np.zeros((NX, n))  # ∂x̂_i/∂W
-    Sn = np.zeros((NX, n))
-    Sz = np.zeros((NZ, n))
-    PS = np.empty((NZ, n))
-    Hout[:, :] = 0.0
+    X[0, :] = x0
+    for i in range(N):
+        Hout[i * NU:(i + 1) * NU, :] = 0.0
     for i in range(N):
         m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+        S = Sall[i]
         for r in range(NX):
             for c in range(m):
                 Sz[r, c] = S[r, c]
@@ -338,37 +363,82 @@ def gauss_newton_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hou
             for c in range(m):
                 Sz[NX + r, c] = 0.0
             Sz[NX + r, NU * i + r] = radius[r]
+        # PS = (2 P_i) Sz, then H += Szᵀ PS (upper triangle); rows as contiguous updates,
+        # zero entries (diagonal stage costs, the sparse action rows of Sz) skipped
         for r in range(NZ):
             for c in range(m):
-                acc = 0.0
-                for k in range(NZ):
-                    acc += P[i, r, k] * Sz[k, c]
-                PS[r, c] = acc
-        for r in range(m):
-            for c in range(r, m):
-                acc = 0.0
-                for k in range(NZ):
-                    acc += Sz[k, r] * PS[k, c]
-                Hout[r, c] += 2.0 * acc
+                PS[r, c] = 0.0
+            nz = False
+            for k in range(NZ):
+                p = 2.0 * P[i, r, k]
+                if p != 0.0:
+                    nz = True
+                    for c in range(m):
+                        PS[r, c] += p * Sz[k, c]
+            rowused[r] = nz
+        for k in range(NZ):
+            if not rowused[k]:  # a zero row of P_i adds nothing
+                continue
+            for r in range(m):
+                sk = Sz[k, r]
+                if sk != 0.0:
+                    for c in range(r, m):
+                        Hout[r, c] += sk * PS[k, c]
         if i < N - 1:
-            predict_step(x, U[i], h, mass, inertia, method, xn, D, work)
+            predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], Ds[i], work)
+            D = Ds[i]
+            Sn = Sall[i + 1]
             for r in range(NX):
-                for c in range(m):
-                    acc = 0.0
-                    for k in range(NX):
-                        acc += D[r, k] * S[k, c]
-                    Sn[r, c] = acc
+                for k in range(NX):
+                    dk = D[r, k]
+                    if dk != 0.0:
+                        for c in range(m):
+                            Sn[r, c] += dk * S[k, c]
                 for a in range(NU):
                     Sn[r, NU * i + a] += D[r, NX + a] * radius[a]
-            S[:, :] = Sn
-            x[:] = xn
+    curvature = Cout.shape[0] == n and method == EULER
+    if curvature:
+        Cout[:, :] = 0.0
+        for a in range(NX):
+            lam[a] = 0.0
+        for i in range(N - 1, -1, -1):
+            if i < N - 1:
+                # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) in (α_i, v_i)
+                ca = math.cos(X[i, 2])
+                sa = math.sin(X[i, 2])
+                v = X[i, 3]
+                taa = -h * v * (lam[0] * ca + lam[1] * sa)
+                tav = h * (lam[1] * ca - lam[0] * sa)
+                S = Sall[i]
+                m = NU * (i + 1)
+                for r in range(m):
+                    sar = S[2, r]
+                    svr = S[3, r]
+                    pa = taa * sar + tav * svr
+                    pv = tav * sar
+                    if pa != 0.0 or pv != 0.0:
+                        for c in range(r, m):
+                            Cout[r, c] += pa * S[2, c] + pv * S[3, c]
+            # λ_i = ∂ℓ_i/∂x̂_i + A_iᵀ λ_{i+1}
+            _quad(P[i], X[i], U[i], z, gz)
+            for a in range(NX):
+                acc = gz[a]
+                if i < N - 1:
+                    for k in range(NX):
+                        acc += Ds[i, k, a] * lam[k]
+                newlam[a] = acc
+            for a in range(NX):
+                lam[a] = newlam[a]
     for r in range(n):
         for c in range(r):
             Hout[r, c] = Hout[c, r]
+            if curvature:
+                Cout[r, c] = Cout[c, r]
+    return curvature
 
 
 @njit(cache=True)
-def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol):
+def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol, G):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts as
     the Gauss–Newton Hessian at the starting point (plus a tiny damping, raised until B is
@@ -380,29 +450,36 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     step moves no scaled action by more than tol (the actions are then known to tol of their
     half-range, whatever the size of J). A flat
     objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
-    iteration 0 and returns the starting point unchanged. Returns (iterations, converged, J)."""
+    iteration 0 and returns the starting point unchanged.
+    G (N × 2) receives the gradient at the returned W. Returns (iterations, converged, J, J at
+    the starting point)."""
     N = W.shape[0]
     n = N * NU
     w = W.reshape(n)
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
-    G = np.empty((N, NU))
     g = G.reshape(n)
     J = objective_scaled(x0, W, P, h, mass, inertia, method, center, radius, G)
+    J0 = J
     if not math.isfinite(J):
-        return 0, False, J
-    B = np.empty((n, n))
-    wn = np.empty(n)
+        return 0, False, J, J0
+    # scratch: the model B, the curvature part of the exact Hessian, nine vectors of n
+    mats = np.empty((2, n, n))
+    B = mats[0]
+    Cv = mats[1]
+    buf = np.empty(9 * n)
+    o = 0
+    wn = buf[o:o + n]
     Wn = wn.reshape((N, NU))
-    Gn = np.empty((N, NU))
-    gn = Gn.reshape(n)
-    d = np.empty(n)
-    qlo = np.empty(n)
-    qhi = np.empty(n)
-    mg = np.empty(n)
-    s = np.empty(n)
-    y = np.empty(n)
-    Bs = np.empty(n)
+    gn = buf[o + n:o + 2 * n]
+    Gn = gn.reshape((N, NU))
+    d = buf[o + 2 * n:o + 3 * n]
+    qlo = buf[o + 3 * n:o + 4 * n]
+    qhi = buf[o + 4 * n:o + 5 * n]
+    mg = buf[o + 5 * n:o + 6 * n]
+    s = buf[o + 6 * n:o + 7 * n]
+    y = buf[o + 7 * n:o + 8 * n]
+    Bs = buf[o + 8 * n:o + 9 * n]
     have_model = False
     for it in range(max_iter):
         scale = 1.0 + abs(J)
@@ -410,7 +487,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
         for i in range(n):
             pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
         if pgn == 0.0:
-            return it, True, J
+            return it, True, J, J0
         for i in range(n):
             qlo[i] = -1.0 - w[i]
             qhi[i] = 1.0 - w[i]
@@ -421,27 +498,44 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                 d[i] = 0.0
             _, ok = box_qp(B, mg, qlo, qhi, d)
         if not ok:
-            gauss_newton_hessian(x0, W, P, h, mass, inertia, method, center, radius, B)
-            bmax = 0.0
-            for i in range(n):
-                bmax = max(bmax, abs(B[i, i]))
-            # relative (Levenberg–Marquardt) damping, with a floor for flat directions
-            rel = 1e-9
-            floor = 1e-15 * max(1.0, bmax)
-            for i in range(n):
-                d[i] = B[i, i]  # keep the undamped diagonal
-            for _ in range(8):
+            # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
+            # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
+            B = mats[0]
+            Cv = mats[1]
+            exact = model_hessian(x0, W, P, h, mass, inertia, method, center, radius, B, Cv)
+            if exact:
+                # Cv = the exact Hessian, tried first (undamped but for the floor)
+                bmax = 0.0
                 for i in range(n):
-                    B[i, i] = d[i] * (1.0 + rel) + floor
+                    for j in range(n):
+                        Cv[i, j] += B[i, j]
+                    bmax = max(bmax, abs(Cv[i, i]))
+                floor = 1e-12 * max(1.0, bmax)
                 for i in range(n):
-                    qlo[i] = -1.0 - w[i]
-                for i in range(n):
+                    Cv[i, i] += floor
                     Bs[i] = 0.0
-                _, ok = box_qp(B, mg, qlo, qhi, Bs)
+                _, ok = box_qp(Cv, mg, qlo, qhi, Bs)
                 if ok:
-                    break
-                rel *= 1000.0
-                floor *= 1000.0
+                    B = mats[1]
+            if not ok:
+                bmax = 0.0
+                for i in range(n):
+                    bmax = max(bmax, abs(B[i, i]))
+                # relative (Levenberg–Marquardt) damping, with a floor for flat directions
+                rel = 1e-9
+                floor = 1e-12 * max(1.0, bmax)
+                for i in range(n):
+                    d[i] = B[i, i]  # keep the undamped diagonal
+                for _ in range(8):
+                    for i in range(n):
+                        B[i, i] = d[i] * (1.0 + rel) + floor
+                    for i in range(n):
+                        Bs[i] = 0.0
+                    _, ok = box_qp(B, mg, qlo, qhi, Bs)
+                    if ok:
+                        break
+                    rel *= 1000.0
+                    floor *= 1000.0
             for i in range(n):
                 d[i] = Bs[i]
             have_model = ok
@@ -456,13 +550,13 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                 d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
                 slope += g[i] * d[i]
             if not slope < 0.0:
-                return it, True, J
+                return it, True, J, J0
         else:
             dmax = 0.0
             for i in range(n):
                 dmax = max(dmax, abs(d[i]))
             if dmax <= tol:
-                return it, True, J
+                return it, True, J, J0
         t = 1.0
         accepted = False
         Jn = J
@@ -475,7 +569,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                 break
             t *= 0.5
         if not accepted:
-            return it + 1, pgn <= math.sqrt(tol) * scale, J
+            return it + 1, pgn <= math.sqrt(tol) * scale, J, J0
         sy = 0.0
         for i in range(n):
             s[i] = wn[i] - w[i]
@@ -505,7 +599,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                     for i in range(n):
                         for j in range(n):
                             B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
-    return max_iter, False, J
+    return max_iter, False, J, J0
 
 
 # ----------------------------------------------------------------------------- reference solver
@@ -538,41 +632,50 @@ def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, to
 # ----------------------------------------------------------------------------- critic
 
 
-@njit(cache=True)
-def _cholesky(A, n, L, rel):
-    """Cholesky factor of A[:n,:n] into L; False as soon as a pivot is not above
-    rel·max(1, |A_jj|) (rel = 0: A is positive-definite iff True)."""
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > rel * max(1.0, abs(A[j, j])):
+@njit(cache=True, inline="always")
+def _cholesky(A, n, U, rel, dg):
+    """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] (upper triangle read) into
+    U[:n,:n] (upper triangle written; U may be A itself). False as soon as a pivot is not
+    above rel·max(1, |dg_j|), dg the diagonal of A (read only if rel > 0; rel = 0: A is
+    positive-definite iff True). Row-oriented outer-product form: every inner loop runs over
+    contiguous memory."""
+    for i in range(n):
+        for j in range(i, n):
+            U[i, j] = A[i, j]
+    for k in range(n):
+        s = U[k, k]
+        if not s > (rel * max(1.0, abs(dg[k])) if rel > 0.0 else 0.0):
             return False
-        L[j, j] = math.sqrt(s)
-        for i in range(j + 1, n):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / L[j, j]
+        p = math.sqrt(s)
+        U[k, k] = p
+        inv = 1.0 / p
+        for j in range(k + 1, n):
+            U[k, j] *= inv
+        for i in range(k + 1, n):
+            uki = U[k, i]
+            if uki != 0.0:
+                for j in range(i, n):
+                    U[i, j] -= uki * U[k, j]
     return True
 
 
-@njit(cache=True)
-def _cholesky_solve(A, b, n):
-    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky; False if A is not numerically PD."""
-    L = np.zeros((n, n))
-    if not _cholesky(A, n, L, 1e-14):
+@njit(cache=True, inline="always")
+def _cholesky_solve(A, b, n, dg):
+    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky, overwriting A's upper triangle with
+    the factor (dg: A's diagonal, for the pivot test); False if A is not numerically
+    positive-definite."""
+    if not _cholesky(A, n, A, 1e-14, dg):
         return False
-    for i in range(n):
+    for i in range(n):  # Uᵀ y = b
+        yi = b[i] / A[i, i]
+        b[i] = yi
+        for j in range(i + 1, n):
+            b[j] -= A[i, j] * yi
+    for i in range(n - 1, -1, -1):  # U x = y
         t = b[i]
-        for k in range(i):
-            t -= L[i, k] * b[k]
-        b[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = b[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * b[k]
-        b[i] = t / L[i, i]
+        for j in range(i + 1, n):
+            t -= A[i, j] * b[j]
+        b[i] = t / A[i, i]
     return True
 
 
@@ -582,7 +685,14 @@ def box_qp(H, q, lo, hi, x):
     primal active-set method started from x (clipped to the box). In place on x.
     Returns (iterations, converged)."""
     n = x.shape[0]
-    state = np.zeros(n, dtype=np.int64)  # 0 free, -1 at lower bound, +1 at upper bound
+    ibuf = np.empty(2 * n, dtype=np.int64)
+    state = ibuf[:n]  # 0 free, -1 at lower bound, +1 at upper bound
+    state[:] = 0
+    idx = ibuf[n:]
+    fbuf = np.empty(n * n + 2 * n)
+    Hf = fbuf[:n * n].reshape((n, n))
+    rhs = fbuf[n * n:n * n + n]
+    dg = fbuf[n * n + n:]
     for i in range(n):
         if x[i] <= lo[i]:
             x[i] = lo[i]
@@ -590,9 +700,6 @@ def box_qp(H, q, lo, hi, x):
         elif x[i] >= hi[i]:
             x[i] = hi[i]
             state[i] = 1
-    idx = np.empty(n, dtype=np.int64)
-    Hf = np.empty((n, n))
-    rhs = np.empty(n)
     for it in range(3 * n + 10):
         nf = 0
         for i in range(n):
@@ -602,13 +709,19 @@ def box_qp(H, q, lo, hi, x):
         for a in range(nf):
             i = idx[a]
             r = q[i]
-            for j in range(n):
-                if state[j] != 0:
-                    r -= H[i, j] * x[j]
+            if nf < n:
+                for j in range(n):
+                    if state[j] != 0:
+                        r -= H[i, j] * x[j]
             rhs[a] = r
-            for c in range(nf):
-                Hf[a, c] = H[i, idx[c]]
-        if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
+            dg[a] = H[i, i]
+            if nf == n:
+                for c in range(a, n):
+                    Hf[a, c] = H[i, c]
+            else:
+                for c in range(a, nf):
+                    Hf[a, c] = H[i, idx[c]]
+        if nf > 0 and not _cholesky_solve(Hf, rhs, nf, dg):
             return it + 1, False
         # step from x towards the free-set minimizer, stopping at the first bound
         alpha = 1.0
@@ -656,7 +769,7 @@ def box_qp(H, q, lo, hi, x):
     return 3 * n + 10, False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def critic_accumulate(H, C, d, phi_prev, phi_next, rho_prev, sign):
     """Add (sign = 1) or remove (sign = -1) one TD transition to the sufficient statistics of
     the critic least squares: H = Σ φ_{j-1} φ_{j-1}ᵀ (upper triangle), C = Σ φ_{j-1} φ_jᵀ,
@@ -690,41 +803,54 @@ def critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out):
     hmax = 0.0
     for i in range(nf):
         hmax = max(hmax, H[i, i])
-    idx = np.empty(nf, dtype=np.int64)
+    ibuf = np.empty(2 * nf, dtype=np.int64)
+    idx = ibuf[:nf]  # the weights that enter the cost
+    fixed = ibuf[nf:]  # those held at their previous value
     k = 0
+    nfix = 0
     for i in range(nf):
         out[i] = min(wmax, max(wmin, theta_prev[i]))
         if H[i, i] > 1e-14 * hmax:
             idx[k] = i
             k += 1
+        else:
+            fixed[nfix] = i
+            nfix += 1
     if k == 0:
         return True
-    D = np.empty(k)
+    # q = d + γ C ϑ⁻ (C's rows are contiguous)
+    vb = np.empty((6, nf))
+    q = vb[0]
+    for i in range(nf):
+        acc = d[i]
+        for j in range(nf):
+            acc += gamma * C[i, j] * theta_prev[j]
+        q[i] = acc
+    D = vb[1, :k]
+    qs = vb[2, :k]
+    los = vb[3, :k]
+    his = vb[4, :k]
+    xs = vb[5, :k]
+    Hs = np.empty((k, k))
     for a in range(k):
         D[a] = math.sqrt(H[idx[a], idx[a]])
-    Hs = np.empty((k, k))
-    qs = np.empty(k)
-    los = np.empty(k)
-    his = np.empty(k)
-    xs = np.empty(k)
     for a in range(k):
         i = idx[a]
-        # q_i = d_i + γ (C ϑ⁻)_i, minus the contribution of the weights held fixed
-        qi = d[i]
-        for j in range(nf):
-            qi += gamma * C[i, j] * theta_prev[j]
-        for b in range(nf):
-            if H[b, b] <= 1e-14 * hmax:
-                qi -= (H[i, b] if i <= b else H[b, i]) * out[b]
-        for b in range(k):
-            j = idx[b]
-            hij = H[i, j] if i <= j else H[j, i]
-            Hs[a, b] = hij / (D[a] * D[b])
+        qi = q[i]
+        for f in range(nfix):  # minus the contribution of the weights held fixed
+            b = fixed[f]
+            qi -= (H[i, b] if i <= b else H[b, i]) * out[b]
+        inv = 1.0 / D[a]
+        for c in range(a, k):
+            Hs[a, c] = H[i, idx[c]] * inv / D[c]
         Hs[a, a] += ridge
-        qs[a] = qi / D[a] + ridge * D[a] * theta_prev[i]
+        qs[a] = qi * inv + ridge * D[a] * theta_prev[i]
         los[a] = wmin * D[a]
         his[a] = wmax * D[a]
         xs[a] = out[i] * D[a]
+    for a in range(k):
+        for c in range(a):
+            Hs[a, c] = Hs[c, a]
     _, ok = box_qp(Hs, qs, los, his, xs)
     if not ok:
         for i in range(nf):
@@ -750,16 +876,17 @@ def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wma
 
 @njit(cache=True)
 def _inside_spectrum_box(P, emax):
-    """True if P is positive-definite (its Cholesky factorization exists) and every Gershgorin
-    disc lies below emax: then all eigenvalues are in (0, emax] and clipping changes nothing."""
+    """True if every eigenvalue of the symmetric P lies in (0, emax): P and emax·I − P are
+    both positive-definite (their Cholesky factorizations exist). Clipping then changes
+    nothing."""
     n = P.shape[0]
+    A = np.empty((2, n, n))
+    M = A[0]
     for i in range(n):
-        r = 0.0
-        for j in range(n):
-            r += abs(P[i, j])
-        if r > emax:
-            return False
-    return _cholesky(P, n, np.zeros((n, n)), 0.0)
+        for j in range(i, n):
+            M[i, j] = -P[i, j]
+        M[i, i] += emax
+    return _cholesky(P, n, A[1], 0.0, P[0]) and _cholesky(M, n, M, 0.0, P[0])
 
 
 @njit(cache=True)
@@ -787,14 +914,12 @@ def psd_project(theta, emax):
 
 
 @njit(cache=True)
-def fill_flat_tail(x, plan, P, h, mass, inertia, method, center, radius):
+def fill_flat_tail(plan, G):
     """Tie-break for actions the objective does not depend on: trailing actions whose gradient
-    is exactly zero (e.g. u_{N-1}, u_N of MPC when R puts no weight on v, omega, F, M) are
-    set equal to the last action that does matter. J is unchanged; the next warm start gets
-    a sensible tail. A plan with no such action (all flat) is left as it is."""
+    G (at plan) is exactly zero (e.g. u_{N-1}, u_N of MPC when R puts no weight on v, omega,
+    F, M) are set equal to the last action that does matter. J is unchanged; the next warm
+    start gets a sensible tail. A plan with no such action (all flat) is left as it is."""
     N = plan.shape[0]
-    G = np.empty((N, NU))
-    objective_scaled(x, plan, P, h, mass, inertia, method, center, radius, G)
     last = -1
     for i in range(N - 1, -1, -1):
         if G[i, 0] != 0.0 or G[i, 1] != 0.0:
@@ -813,49 +938,52 @@ def actor_step(x, plan, P, h, mass, inertia, method, center, radius, w_init, war
     solver. A solve whose result is not finite or worse than its starting point has failed:
     the shifted previous plan is kept. Returns (iterations, converged, failed, J)."""
     N = plan.shape[0]
-    shifted = np.empty((N, NU))
+    buf = np.empty(3 * N * NU)
+    shifted = buf[:N * NU].reshape((N, NU))
+    W = buf[N * NU:2 * N * NU].reshape((N, NU))
+    G = buf[2 * N * NU:].reshape((N, NU))
     for i in range(N - 1):
         shifted[i, :] = plan[i + 1]
     shifted[N - 1, :] = plan[N - 1]
-    W = np.empty((N, NU))
     if warm_start:
         W[:, :] = shifted
     else:
         for i in range(N):
             W[i, :] = w_init
-    J_start = objective_scaled(x, W, P, h, mass, inertia, method, center, radius,
-                               np.empty((0, 0)))
     if solver == FAST:
-        it, conv, J = solve_fast(x, W, P, h, mass, inertia, method, center, radius,
-                                 max_iter, tol)
+        it, conv, J, J_start = solve_fast(x, W, P, h, mass, inertia, method, center, radius,
+                                          max_iter, tol, G)
     else:
+        J_start = objective_scaled(x, W, P, h, mass, inertia, method, center, radius,
+                                   G[:0])
         with objmode(it="int64", conv="boolean", J="float64"):
             it, conv, J = solve_slsqp(x, W, P, h, mass, inertia, method, center, radius,
                                       max_iter, tol)
     failed = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     if failed:
         plan[:, :] = shifted
-        J = objective_scaled(x, plan, P, h, mass, inertia, method, center, radius,
-                             np.empty((0, 0)))
+        J = objective_scaled(x, plan, P, h, mass, inertia, method, center, radius, G[:0])
     else:
         plan[:, :] = W
-        fill_flat_tail(x, plan, P, h, mass, inertia, method, center, radius)
+        if solver != FAST:
+            objective_scaled(x, plan, P, h, mass, inertia, method, center, radius, G)
+        fill_flat_tail(plan, G)
     return it, conv, failed, J
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wrap_angle(a):
     """Wrap to (−π, π]."""
     return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def is_parked(x, park_radius, park_angle):
     return (x[0] * x[0] + x[1] * x[1] <= park_radius * park_radius
             and abs(wrap_angle(x[2])) <= park_angle)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def runaway(x, max_norm):
     for i in range(NX):
         if not math.isfinite(x[i]):

@@ -4,6 +4,7 @@ differences, for MPC, RQL and SQL."""
 import numpy as np
 import pytest
 
+from predrl import kernels as K
 from predrl.agents import Agent
 from tests.conftest import make_cfg, random_actions, random_state
 
@@ -93,6 +94,58 @@ def test_gradient_matches_finite_differences(name, method, N):
                 fd[i, a] = (ag.objective(x, Up) - ag.objective(x, Um)) / (2 * e)
         scale = np.abs(fd).max() + 1e-12
         np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-7 * scale)
+
+
+HESS_CASES = [(a, m, n) for a in ("mpc", "rql", "sql") for m in ("euler", "rk4")
+              for n in (1, 4)]
+
+
+@pytest.mark.parametrize("name,method,N", HESS_CASES)
+def test_model_hessian_against_finite_differences(name, method, N):
+    """The Gauss–Newton part Σ S_iᵀ 2P_i S_i against sensitivities S_i = ∂z_i/∂w taken by
+    finite differences of the hand-written rollout; for Euler, Gauss–Newton + curvature
+    against finite differences of the analytic gradient (the exact Hessian)."""
+    ag = Agent(make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
+                        "sampling_time=0.05", "step_multiplier=2",
+                        "cost.R=[1,10,1,0.1,0.2,0.001,0.01]"))
+    rng = np.random.default_rng(20 + N)
+    if name != "mpc":
+        B = rng.normal(size=(7, 7))
+        P = B @ B.T
+        ag.weights = np.where(IU[0] == IU[1], 1.0, 2.0) * P[IU]
+    n = 2 * N
+    eps = 1e-6
+    for _ in range(4):
+        x = random_state(rng)
+        W = rng.uniform(-1.0, 1.0, (N, 2))
+        H = np.empty((n, n))
+        C = np.empty((n, n))
+        exact = K.model_hessian(x, W, ag._P, ag.h, ag.mass, ag.inertia, ag.method, ag.center,
+                                ag.radius, H, C)
+        assert exact == (method == "euler")
+
+        def z_of(wf):
+            U = ag.center + ag.radius * wf.reshape(N, 2)
+            X = rollout(x, U, ag.h, method)
+            return np.array([np.concatenate([X[i], U[i]]) for i in range(N)])
+
+        def grad(wf):
+            G = np.empty((N, 2))
+            K.objective_scaled(x, wf.reshape(N, 2), ag._P, ag.h, ag.mass, ag.inertia,
+                               ag.method, ag.center, ag.radius, G)
+            return G.ravel()
+
+        S = np.empty((N, 7, n))
+        fd = np.empty((n, n))
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = eps
+            S[:, :, j] = (z_of(W.ravel() + e) - z_of(W.ravel() - e)) / (2 * eps)
+            fd[:, j] = (grad(W.ravel() + e) - grad(W.ravel() - e)) / (2 * eps)
+        gn = sum(S[i].T @ (2 * ag._P[i]) @ S[i] for i in range(N))
+        np.testing.assert_allclose(H, gn, rtol=1e-5, atol=1e-6 * np.abs(gn).max())
+        if exact:
+            np.testing.assert_allclose(H + C, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
 def test_mpc_short_horizons_are_flat_and_return_the_start():
