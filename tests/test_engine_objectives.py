@@ -124,12 +124,12 @@ def test_model_hessian_against_finite_differences(name, method, N):
                                 ag.radius, H, C)
         assert exact == (method == "euler")
 
-        def z_of(wf):
+        def z_of(wf, x=x):
             U = ag.center + ag.radius * wf.reshape(N, 2)
             X = rollout(x, U, ag.h, method)
             return np.array([np.concatenate([X[i], U[i]]) for i in range(N)])
 
-        def grad(wf):
+        def grad(wf, x=x):
             G = np.empty((N, 2))
             K.objective_scaled(x, wf.reshape(N, 2), ag._P, ag.h, ag.mass, ag.inertia,
                                ag.method, ag.center, ag.radius, G)
