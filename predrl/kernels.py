@@ -632,30 +632,23 @@ def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, to
 # ----------------------------------------------------------------------------- critic
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cholesky(A, n, U, rel, dg):
-    """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] (upper triangle read) into
-    U[:n,:n] (upper triangle written; U may be A itself). False as soon as a pivot is not
-    above rel·max(1, |dg_j|), dg the diagonal of A (read only if rel > 0; rel = 0: A is
-    positive-definite iff True). Row-oriented outer-product form: every inner loop runs over
-    contiguous memory."""
+    """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] into U[:n,:n] (upper
+    triangle written; U may be A itself), by LAPACK (numpy's cholesky). False if A is not
+    positive-definite, or if a pivot U_jj² is not above rel·max(1, |dg_j|), dg the diagonal
+    of A (read only if rel > 0)."""
+    try:
+        L = np.linalg.cholesky(A[:n, :n])
+    except Exception:  # not positive-definite (or not finite)
+        return False
+    if rel > 0.0:
+        for k in range(n):
+            if not L[k, k] * L[k, k] > rel * max(1.0, abs(dg[k])):
+                return False
     for i in range(n):
         for j in range(i, n):
-            U[i, j] = A[i, j]
-    for k in range(n):
-        s = U[k, k]
-        if not s > (rel * max(1.0, abs(dg[k])) if rel > 0.0 else 0.0):
-            return False
-        p = math.sqrt(s)
-        U[k, k] = p
-        inv = 1.0 / p
-        for j in range(k + 1, n):
-            U[k, j] *= inv
-        for i in range(k + 1, n):
-            uki = U[k, i]
-            if uki != 0.0:
-                for j in range(i, n):
-                    U[i, j] -= uki * U[k, j]
+            U[i, j] = L[j, i]
     return True
 
 
@@ -716,10 +709,10 @@ def box_qp(H, q, lo, hi, x):
             rhs[a] = r
             dg[a] = H[i, i]
             if nf == n:
-                for c in range(a, n):
+                for c in range(n):
                     Hf[a, c] = H[i, c]
             else:
-                for c in range(a, nf):
+                for c in range(nf):
                     Hf[a, c] = H[i, idx[c]]
         if nf > 0 and not _cholesky_solve(Hf, rhs, nf, dg):
             return it + 1, False
@@ -886,6 +879,9 @@ def _inside_spectrum_box(P, emax):
         for j in range(i, n):
             M[i, j] = -P[i, j]
         M[i, i] += emax
+    for i in range(n):
+        for j in range(i):
+            M[i, j] = M[j, i]
     return _cholesky(P, n, A[1], 0.0, P[0]) and _cholesky(M, n, M, 0.0, P[0])
 
 
@@ -894,19 +890,22 @@ def psd_project(theta, emax):
     """Make the critic positive semi-definite, in place: the eigenvalues of the critic matrix P
     (zᵀPz = ϑ·φ(z)) are clipped to [0, emax] and ϑ is read back from the rebuilt P
     (ϑ_aa = P_aa, ϑ_ab = 2 P_ab). A cost-to-go of ρ ≥ 0 is ≥ 0; non-negative weights alone do
-    not make Q̂ ≥ 0 (21 of the 28 features are cross terms)."""
-    P = np.zeros((NZ, NZ))
+    not make Q̂ ≥ 0 (21 of the 28 features are cross terms). A critic whose spectrum is
+    already inside (0, emax) is left exactly as it is."""
+    P = np.empty((NZ, NZ))
     critic_matrix(theta, P)
     if _inside_spectrum_box(P, emax):
         return
     ev, V = np.linalg.eigh(P)
     for i in range(NZ):
         ev[i] = min(max(ev[i], 0.0), emax)
-    Q = (V * ev) @ V.T
     n = 0
     for a in range(NZ):
         for b in range(a, NZ):
-            theta[n] = Q[a, a] if a == b else 2.0 * Q[a, b]
+            acc = 0.0
+            for k in range(NZ):
+                acc += V[a, k] * ev[k] * V[b, k]
+            theta[n] = acc if a == b else 2.0 * acc
             n += 1
 
 

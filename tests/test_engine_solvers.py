@@ -124,6 +124,20 @@ def test_psd_projection_clips_the_critic_spectrum():
         np.testing.assert_allclose(out, np.where(a == b, 1.0, 2.0) * ref[a, b], atol=1e-9)
 
 
+def test_psd_projection_leaves_a_critic_inside_the_box_unchanged():
+    rng = np.random.default_rng(6)
+    a, b = np.triu_indices(7)
+    B = rng.normal(size=(7, 7))
+    P = B @ B.T + 0.1 * np.eye(7)
+    theta = np.where(a == b, 1.0, 2.0) * P[a, b]
+    out = theta.copy()
+    K.psd_project(out, 1e3)
+    assert np.array_equal(out, theta)
+    out = theta.copy()
+    K.psd_project(out, 0.5 * np.linalg.eigvalsh(P).max())  # top eigenvalue clipped
+    assert not np.array_equal(out, theta)
+
+
 @pytest.mark.parametrize("psd", [True, False])
 def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
     from predrl.episode import simulate, start_state
