@@ -480,6 +480,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     s = buf[o + 6 * n:o + 7 * n]
     y = buf[o + 7 * n:o + 8 * n]
     Bs = buf[o + 8 * n:o + 9 * n]
+    flat = np.zeros(n, dtype=np.bool_)
     have_model = False
     for it in range(max_iter):
         scale = 1.0 + abs(J)
@@ -491,6 +492,9 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
         for i in range(n):
             qlo[i] = -1.0 - w[i]
             qhi[i] = 1.0 - w[i]
+            if flat[i]:
+                qlo[i] = 0.0
+                qhi[i] = 0.0
             mg[i] = -g[i]
         ok = False
         if have_model:
@@ -503,6 +507,13 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
             B = mats[0]
             Cv = mats[1]
             exact = model_hessian(x0, W, P, h, mass, inertia, method, center, radius, B, Cv)
+            # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
+            # actions under a position-only R) stay where they are, until the next rebuild
+            for i in range(n):
+                flat[i] = B[i, i] == 0.0 and g[i] == 0.0
+                if flat[i]:
+                    qlo[i] = 0.0
+                    qhi[i] = 0.0
             if exact:
                 # Cv = the exact Hessian, tried first (undamped but for the floor)
                 bmax = 0.0
@@ -510,7 +521,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                     for j in range(n):
                         Cv[i, j] += B[i, j]
                     bmax = max(bmax, abs(Cv[i, i]))
-                floor = 1e-12 * max(1.0, bmax)
+                floor = 1e-15 * max(1.0, bmax)
                 for i in range(n):
                     Cv[i, i] += floor
                     Bs[i] = 0.0
@@ -523,7 +534,7 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
                     bmax = max(bmax, abs(B[i, i]))
                 # relative (Levenberg–Marquardt) damping, with a floor for flat directions
                 rel = 1e-9
-                floor = 1e-12 * max(1.0, bmax)
+                floor = 1e-15 * max(1.0, bmax)
                 for i in range(n):
                     d[i] = B[i, i]  # keep the undamped diagonal
                 for _ in range(8):
