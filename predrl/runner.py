@@ -100,6 +100,7 @@ def build_meta(cfg: DictConfig, run: int, info: dict | None, *, status: str,
     return {
         "schema_version": storage.SCHEMA_VERSION,
         "predrl_version": predrl.__version__,
+        "engine": storage.engine_fingerprint(),
         "agent": cfg.agent.name,
         "sampling_time": float(cfg.sampling_time),
         "step_multiplier": float(cfg.step_multiplier),
@@ -237,7 +238,8 @@ def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict]]:
         if cfg.runner.overwrite:
             todo.append(j)
             continue
-        meta, reason = storage.reusable(path, config_hash=h, run=j, version=predrl.__version__)
+        meta, reason = storage.reusable(path, config_hash=h, run=j, version=predrl.__version__,
+                                        engine=storage.engine_fingerprint())
         if meta is None:
             if reason != "missing":
                 log.info("run %d: %s; recomputing", j, reason)

@@ -17,6 +17,8 @@ then renamed over the final name, so a reader never sees a partial file. Hidden 
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import math
 import os
@@ -42,6 +44,10 @@ META_KEYS = (
     "run", "seed", "config_hash", "theta0", "total_cost", "parked", "t_park", "parked_at_end",
     "status", "error", "steps", "t_end", "wall_time_s", "solver", "critic", "config",
 )
+# written by predrl since the engine fingerprint; files without them still read
+OPTIONAL_META_KEYS = ("engine",)
+# the modules whose code makes a run's numbers: a run stored by other code is not reused
+ENGINE_FILES = ("kernels.py", "agents.py", "episode.py")
 SOLVER_KEYS = ("iterations_mean", "iterations_max", "not_converged", "failed", "solves")
 CRITIC_KEYS = ("updates", "failed")
 
@@ -266,9 +272,20 @@ def read_run(path: str | os.PathLike) -> tuple[pd.DataFrame, dict]:
     return df, meta
 
 
-def reusable(path: Path, *, config_hash: str, run: int, version: str) -> tuple[dict | None, str]:
-    """Whether an existing file can stand for run `run` of the experiment with `config_hash`:
-    (metadata, "") if so, else (None, reason). Failed runs are not reused (they are retried)."""
+@functools.lru_cache(maxsize=1)
+def engine_fingerprint() -> str:
+    """Short hash of the engine's source (ENGINE_FILES), stored with every run as `engine`."""
+    h = hashlib.sha256()
+    for name in ENGINE_FILES:
+        h.update((Path(__file__).resolve().parent / name).read_bytes())
+    return h.hexdigest()[:12]
+
+
+def reusable(path: Path, *, config_hash: str, run: int, version: str,
+             engine: str | None = None) -> tuple[dict | None, str]:
+    """Whether an existing file can stand for run `run` of the experiment with `config_hash`
+    (and, if given, computed by the engine with fingerprint `engine`): (metadata, "") if so,
+    else (None, reason). Failed runs are not reused (they are retried)."""
     if not path.exists():
         return None, "missing"
     try:
@@ -276,6 +293,8 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str) -> tuple[d
     except StorageError as e:
         return None, f"corrupt: {e}"
     checks = [("config_hash", config_hash), ("run", run), ("predrl_version", version)]
+    if engine is not None:
+        checks.append(("engine", engine))
     for key, want in checks:
         if meta.get(key) != want:
             return None, f"stale: {key} {meta.get(key)!r} != {want!r}"

@@ -91,6 +91,14 @@ def test_resume_recomputes_only_missing_corrupt_stale_and_failed(tmp_path):
     assert stat([p for p in storage.list_runs(tmp_path / "t")
                  if p.name != "run=01.parquet"]) == unchanged
 
+    # a run written by other engine code is recomputed, not mixed in
+    df, meta = storage.read_run(now["run=05.parquet"])
+    meta["engine"] = "0" * 12
+    storage.write_run(now["run=05.parquet"], df, meta)
+    fourth = run_experiment(cfg, episode=fake_episode)
+    assert {r["run"] for r in fourth.runs if r["reused"]} == {0, 2, 3, 4}
+    assert storage.read_meta(now["run=05.parquet"])["engine"] == storage.engine_fingerprint()
+
     forced = run_experiment(tiny(tmp_path, "experiment.runs=6", "runner.n_jobs=1",
                                  "runner.overwrite=true"), episode=fake_episode)
     assert forced.reused == 0

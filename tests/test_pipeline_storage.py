@@ -62,8 +62,9 @@ def test_roundtrip_columns_and_metadata(cfg, tmp_path):
     assert schema.names == list(storage.COLUMNS)
     assert all(str(f.type) == "double" for f in schema)
     raw = json.loads(schema.metadata[b"predrl"])
-    assert set(raw) == set(storage.META_KEYS)
+    assert set(raw) == set(storage.META_KEYS) | set(storage.OPTIONAL_META_KEYS)
     assert raw["schema_version"] == 1 and raw["predrl_version"] == predrl.__version__
+    assert raw["engine"] == storage.engine_fingerprint()
     assert (raw["agent"], raw["sampling_time"], raw["step_multiplier"], raw["horizon"],
             raw["run"]) == ("rql", 0.005, 3.0, 4, 3)
     assert raw["config"]["agent"]["name"] == "rql" and raw["config"]["study"] == "unit"
@@ -149,6 +150,12 @@ def test_reusable_decisions(cfg, tmp_path):
                             version="0.0.0")[1].startswith("stale: predrl_version")
     assert storage.reusable(d / "run=01.parquet", config_hash=h, run=1,
                             version=v)[0] is None
+    # a run stored by other engine code is stale; the current engine's is reusable
+    e = storage.engine_fingerprint()
+    assert storage.reusable(d / "run=00.parquet", config_hash=h, run=0, version=v,
+                            engine=e)[1] == ""
+    assert storage.reusable(d / "run=00.parquet", config_hash=h, run=0, version=v,
+                            engine="0" * 12)[1].startswith("stale: engine")
     moved = storage.experiment_dir(tmp_path, load_config(
         [f"results_dir={tmp_path}", "study=unit", "agent=rql", "sampling_time=0.005",
          "step_multiplier=3", "horizon=5"])).parent / f"config={h}" / "run=00.parquet"
