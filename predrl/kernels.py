@@ -256,6 +256,30 @@ def _quad(P, x, u, z, grad):
 
 
 @njit(cache=True, inline="always")
+def _adjoint_step(Pi, xi, ui, Di, has_next, lam, z, gz, newlam, gu):
+    """One backward step of the adjoint of the prediction at stage i: returns
+    ℓ_i = z_iᵀ P_i z_i (gz receives ∂ℓ_i/∂z_i); gu (NU entries, or none) receives
+    ∂J/∂u_i = ∂ℓ_i/∂u_i + B_iᵀ λ_{i+1}; λ becomes λ_i = ∂ℓ_i/∂x̂_i + A_iᵀ λ_{i+1}, with
+    [A_i | B_i] = Di, the predictor's Jacobian, used if has_next (i < N)."""
+    val = _quad(Pi, xi, ui, z, gz)
+    for a in range(gu.shape[0]):
+        acc = gz[NX + a]
+        if has_next:
+            for m in range(NX):
+                acc += Di[m, NX + a] * lam[m]
+        gu[a] = acc
+    for a in range(NX):
+        acc = gz[a]
+        if has_next:
+            for m in range(NX):
+                acc += Di[m, a] * lam[m]
+        newlam[a] = acc
+    for a in range(NX):
+        lam[a] = newlam[a]
+    return val
+
+
+@njit(cache=True, inline="always")
 def objective(x0, U, P, h, mass, inertia, method, G):
     """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
     x̂_{i+1} = Φ(h, x̂_i, u_i); actions U (N × 2). If G has shape (N, 2) it receives ∂J/∂U
@@ -282,22 +306,10 @@ def objective(x0, U, P, h, mass, inertia, method, G):
             predict_step(X[i], U[i], h, mass, inertia, method, X[i + 1], nojac, work)
     J = 0.0
     for i in range(N - 1, -1, -1):
-        J += _quad(P[i], X[i], U[i], z, gz)
         if want:
-            # ∂J/∂u_i = ∂ℓ_i/∂u_i + B_iᵀ λ_{i+1};  λ_i = ∂ℓ_i/∂x_i + A_iᵀ λ_{i+1}
-            for a in range(NU):
-                s = gz[NX + a]
-                if i < N - 1:
-                    for m in range(NX):
-                        s += Ds[i, m, NX + a] * lam[m]
-                G[i, a] = s
-            for a in range(NX):
-                s = gz[a]
-                if i < N - 1:
-                    for m in range(NX):
-                        s += Ds[i, m, a] * lam[m]
-                newlam[a] = s
-            lam[:] = newlam
+            J += _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, G[i])
+        else:
+            J += _quad(P[i], X[i], U[i], z, gz)
     return J
 
 
@@ -419,16 +431,7 @@ def model_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hout, Cout
                     if pa != 0.0 or pv != 0.0:
                         for c in range(r, m):
                             Cout[r, c] += pa * S[2, c] + pv * S[3, c]
-            # λ_i = ∂ℓ_i/∂x̂_i + A_iᵀ λ_{i+1}
-            _quad(P[i], X[i], U[i], z, gz)
-            for a in range(NX):
-                acc = gz[a]
-                if i < N - 1:
-                    for k in range(NX):
-                        acc += Ds[i, k, a] * lam[k]
-                newlam[a] = acc
-            for a in range(NX):
-                lam[a] = newlam[a]
+            _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, gz[:0])
     for r in range(n):
         for c in range(r):
             Hout[r, c] = Hout[c, r]
@@ -468,18 +471,17 @@ def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol
     B = mats[0]
     Cv = mats[1]
     buf = np.empty(9 * n)
-    o = 0
-    wn = buf[o:o + n]
+    wn = buf[:n]
     Wn = wn.reshape((N, NU))
-    gn = buf[o + n:o + 2 * n]
+    gn = buf[n:2 * n]
     Gn = gn.reshape((N, NU))
-    d = buf[o + 2 * n:o + 3 * n]
-    qlo = buf[o + 3 * n:o + 4 * n]
-    qhi = buf[o + 4 * n:o + 5 * n]
-    mg = buf[o + 5 * n:o + 6 * n]
-    s = buf[o + 6 * n:o + 7 * n]
-    y = buf[o + 7 * n:o + 8 * n]
-    Bs = buf[o + 8 * n:o + 9 * n]
+    d = buf[2 * n:3 * n]
+    qlo = buf[3 * n:4 * n]
+    qhi = buf[4 * n:5 * n]
+    mg = buf[5 * n:6 * n]
+    s = buf[6 * n:7 * n]
+    y = buf[7 * n:8 * n]
+    Bs = buf[8 * n:9 * n]
     flat = np.zeros(n, dtype=np.bool_)
     have_model = False
     for it in range(max_iter):
@@ -644,18 +646,17 @@ def solve_slsqp(x0, W, P, h, mass, inertia, method, center, radius, max_iter, to
 
 
 @njit(cache=True)
-def _cholesky(A, n, U, rel, dg):
+def _cholesky(A, n, U, rel):
     """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] into U[:n,:n] (upper
     triangle written; U may be A itself), by LAPACK (numpy's cholesky). False if A is not
-    positive-definite, or if a pivot U_jj² is not above rel·max(1, |dg_j|), dg the diagonal
-    of A (read only if rel > 0)."""
+    positive-definite, or if a pivot U_jj² is not above rel·max(1, |A_jj|)."""
     try:
         L = np.linalg.cholesky(A[:n, :n])
     except Exception:  # not positive-definite (or not finite)
         return False
     if rel > 0.0:
         for k in range(n):
-            if not L[k, k] * L[k, k] > rel * max(1.0, abs(dg[k])):
+            if not L[k, k] * L[k, k] > rel * max(1.0, abs(A[k, k])):
                 return False
     for i in range(n):
         for j in range(i, n):
@@ -664,11 +665,10 @@ def _cholesky(A, n, U, rel, dg):
 
 
 @njit(cache=True, inline="always")
-def _cholesky_solve(A, b, n, dg):
+def _cholesky_solve(A, b, n):
     """Solve A[:n,:n] x = b[:n] in place on b by Cholesky, overwriting A's upper triangle with
-    the factor (dg: A's diagonal, for the pivot test); False if A is not numerically
-    positive-definite."""
-    if not _cholesky(A, n, A, 1e-14, dg):
+    the factor; False if A is not numerically positive-definite."""
+    if not _cholesky(A, n, A, 1e-14):
         return False
     for i in range(n):  # Uᵀ y = b
         yi = b[i] / A[i, i]
@@ -693,10 +693,9 @@ def box_qp(H, q, lo, hi, x):
     state = ibuf[:n]  # 0 free, -1 at lower bound, +1 at upper bound
     state[:] = 0
     idx = ibuf[n:]
-    fbuf = np.empty(n * n + 2 * n)
+    fbuf = np.empty(n * n + n)
     Hf = fbuf[:n * n].reshape((n, n))
-    rhs = fbuf[n * n:n * n + n]
-    dg = fbuf[n * n + n:]
+    rhs = fbuf[n * n:]
     for i in range(n):
         if x[i] <= lo[i]:
             x[i] = lo[i]
@@ -718,14 +717,13 @@ def box_qp(H, q, lo, hi, x):
                     if state[j] != 0:
                         r -= H[i, j] * x[j]
             rhs[a] = r
-            dg[a] = H[i, i]
             if nf == n:
                 for c in range(n):
                     Hf[a, c] = H[i, c]
             else:
                 for c in range(nf):
                     Hf[a, c] = H[i, idx[c]]
-        if nf > 0 and not _cholesky_solve(Hf, rhs, nf, dg):
+        if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
             return it + 1, False
         # step from x towards the free-set minimizer, stopping at the first bound
         alpha = 1.0
@@ -893,7 +891,7 @@ def _inside_spectrum_box(P, emax):
     for i in range(n):
         for j in range(i):
             M[i, j] = M[j, i]
-    return _cholesky(P, n, A[1], 0.0, P[0]) and _cholesky(M, n, M, 0.0, P[0])
+    return _cholesky(P, n, A[1], 0.0) and _cholesky(M, n, M, 0.0)
 
 
 @njit(cache=True)
