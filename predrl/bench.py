@@ -1,10 +1,15 @@
 """Benchmark: microseconds per control step for each agent × solver, fast vs slsqp.
 
 Both solvers run the same closed loop (run 0 of the default experiment, δ = 0.01, s = 2) over
-the same first `--window` seconds, in this process; `fast` is also timed over a whole 600 s
-run. Prints a Markdown table and writes it to results/bench/ (bench.md and bench.csv).
+the same first `--window` seconds, in this process; `fast` is also timed over a whole run
+(`--long`, 600 s). What is timed is the compiled closed loop (`kernels.episode`); the per-run
+setup around it (config to arrays, the trajectory table) is timed apart and reported once per
+row, as it does not grow with the run. For RQL and SQL the critic's share of a step (the same
+for both solvers) is timed by replaying the critic on the fast run's applied pairs
+(`kernels.critic_replay`). Prints a Markdown table and writes it to results/bench/ (bench.md
+and bench.csv).
 
-    python -m predrl.bench [--window 3] [--horizons 3 5 10] [--out results/bench]
+    python -m predrl.bench [--window 3] [--long 600] [--horizons 3 5 10] [--out results/bench]
 """
 
 from __future__ import annotations
@@ -15,23 +20,55 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
+from predrl import kernels as K
+from predrl.agents import Agent
 from predrl.config import load_config
 from predrl.episode import simulate, start_angle, start_state
 
 
-def _time_episode(overrides: list[str], repeats: int) -> tuple[float, dict]:
+def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
+    """µs per control step of the compiled closed loop of run 0 (best of `repeats`), ms of
+    the per-run setup around it in `simulate` (best of the same repeats), the run's summary."""
     cfg = load_config(overrides)
     x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
     simulate(cfg, x0)  # compile / load the cached kernels outside the timing
-    best = float("inf")
+    loop = run = float("inf")
     summary: dict = {}
     for _ in range(repeats):
+        args = Agent(cfg).episode_arguments(cfg, x0)
         t0 = time.perf_counter()
+        K.episode(*args)
+        t1 = time.perf_counter()
         _, summary = simulate(cfg, x0)
+        t2 = time.perf_counter()
+        loop = min(loop, t1 - t0)
+        run = min(run, t2 - t1)
+    return loop / summary["steps"] * 1e6, max(0.0, run - loop) * 1e3, summary
+
+
+def _time_critic(overrides: list[str], repeats: int) -> float:
+    """µs per control step of the critic alone, replayed on the applied pairs of the run of
+    `overrides` (logged at every step)."""
+    cfg = load_config([*overrides, "log.interval=0"])
+    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    df, _ = simulate(cfg, x0)
+    Xs = np.ascontiguousarray(df[["x", "y", "alpha", "v", "omega"]].to_numpy())
+    Us = np.ascontiguousarray(df[["F", "M"]].to_numpy())
+    c = cfg.agent.critic
+    args = (Xs, Us, np.array(cfg.cost.R, float), float(c.initial_weight),
+            float(cfg.agent.gamma), int(c.buffer_size), int(c.period), float(c.ridge),
+            float(c.weight_min), float(c.weight_max), bool(c.psd_projection),
+            float(c.eigenvalue_max))
+    K.critic_replay(*args)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        K.critic_replay(*args)
         best = min(best, time.perf_counter() - t0)
-    return best / summary["steps"] * 1e6, summary
+    return best / len(Xs) * 1e6
 
 
 def _cpu_model() -> str:
@@ -48,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--window", type=float, default=3.0,
                    help="seconds of closed loop timed for both solvers (default 3)")
+    p.add_argument("--long", type=float, default=600.0,
+                   help="seconds of the whole run timed for fast (default 600)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10])
     p.add_argument("--agents", nargs="+", default=["mpc", "rql", "sql"])
     p.add_argument("--out", default="results/bench")
@@ -58,25 +97,43 @@ def main(argv: list[str] | None = None) -> int:
         for N in args.horizons:
             common = base + [f"agent={agent}", f"horizon={N}"]
             window = common + [f"experiment.t_final={args.window}"]
-            fast_us, _ = _time_episode(window + ["agent.solver=fast"], repeats=5)
-            slsqp_us, _ = _time_episode(window + ["agent.solver=slsqp"], repeats=1)
-            full_us, s = _time_episode(common + ["agent.solver=fast"], repeats=1)
-            rows.append({
+            fast_us, setup_ms, _ = _time_loop(window + ["agent.solver=fast"], repeats=5)
+            slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=1)
+            full_us, _, s = _time_loop(common + ["agent.solver=fast",
+                                                 f"experiment.t_final={args.long}"], repeats=1)
+            row = {
                 "agent": agent, "N": N,
                 "fast_us": round(fast_us, 2), "slsqp_us": round(slsqp_us, 1),
                 "slsqp/fast": round(slsqp_us / fast_us, 1),
-                "fast_600s_us": round(full_us, 2),
-                "fast_600s_iters": round(s["solver"]["iterations_mean"], 2),
-                "status_600s": s["status"],
-            })
+                "critic_us": None, "actor slsqp/fast": None,
+                "fast_long_us": round(full_us, 2),
+                "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
+                "status_long": s["status"], "setup_ms": round(setup_ms, 2),
+            }
+            if agent != "mpc":
+                critic_us = _time_critic(window + ["agent.solver=fast"], repeats=5)
+                row["critic_us"] = round(critic_us, 2)
+                if fast_us > critic_us:
+                    row["actor slsqp/fast"] = round(
+                        (slsqp_us - critic_us) / (fast_us - critic_us), 1)
+            else:
+                row["actor slsqp/fast"] = row["slsqp/fast"]
+            rows.append(row)
             print(rows[-1], flush=True)
     df = pd.DataFrame(rows)
     head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; "
-            f"fast and slsqp over the first {args.window:g} s of run 0, fast also over 600 s "
-            f"(µs per control step, best of 5 for the short fast window)")
+            f"fast and slsqp over the first {args.window:g} s of run 0, fast also over "
+            f"{args.long:g} s (the long columns) "
+            f"(µs per control step of the compiled loop, best of 5 for the short fast window); "
+            f"critic_us: the critic's share of a step (both solvers), replayed on the fast "
+            f"window's applied pairs; actor slsqp/fast: the ratio without it; setup_ms: per-run "
+            f"setup outside the loop (config to arrays, trajectory table)")
+    def cell(v) -> str:
+        return "–" if v is None or v != v else str(v)  # no critic: MPC
+
     table = "\n".join(["| " + " | ".join(df.columns) + " |",
                        "|" + "---|" * len(df.columns)]
-                      + ["| " + " | ".join(str(v) for v in r) + " |"
+                      + ["| " + " | ".join(cell(v) for v in r) + " |"
                          for r in df.itertuples(index=False)])
     print()
     print(head)

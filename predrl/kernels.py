@@ -112,17 +112,26 @@ def predict_step(x, u, h, mass, inertia, method, out, D, work):
 
 @njit(cache=True, inline="always")
 def _euler_step(x, u, h, mass, inertia, out, D, work):
-    """Explicit Euler: x + h f(x, u), with its Jacobian I + h ∂f/∂[x|u] into D if wanted."""
-    f = work[0]
-    dynamics(x, u, mass, inertia, f)
-    for i in range(NX):
-        out[i] = x[i] + h * f[i]
+    """Explicit Euler: x + h f(x, u), with its Jacobian I + h ∂f/∂[x|u] into D if wanted
+    (cos α and sin α computed once for both)."""
+    ca = math.cos(x[2])
+    sa = math.sin(x[2])
+    out[0] = x[0] + h * (x[3] * ca)
+    out[1] = x[1] + h * (x[3] * sa)
+    out[2] = x[2] + h * x[4]
+    out[3] = x[3] + h * (u[0] / mass)
+    out[4] = x[4] + h * (u[1] / inertia)
     if D.shape[0] == NX:
-        _jac_x(x, mass, inertia, D)
+        D[:, :] = 0.0
         for i in range(NX):
-            for j in range(NZ):
-                D[i, j] *= h
-            D[i, i] += 1.0
+            D[i, i] = 1.0
+        D[0, 2] = h * (-x[3] * sa)
+        D[0, 3] = h * ca
+        D[1, 2] = h * (x[3] * ca)
+        D[1, 3] = h * sa
+        D[2, 4] = h
+        D[3, 5] = h * (1.0 / mass)
+        D[4, 6] = h * (1.0 / inertia)
 
 
 @njit(cache=True)
@@ -918,6 +927,64 @@ def psd_project(theta, emax):
             n += 1
 
 
+@njit(cache=True)
+def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma, ridge,
+                  wmin, wmax, psd, emax):
+    """The critic's part of control step k, in place on theta: bring the sufficient
+    statistics H, C, d up to the transitions j = max(1, k - buf_size) .. k - 1 (pairs
+    j-1 -> j, both applied; updated as transitions enter and leave, recomputed every
+    buf_size steps) of the ring buffer bphi, brho (features and stage costs of the applied
+    pairs, row j % len), then, every `period` steps, solve the TD least squares and, if psd,
+    clip the critic matrix's spectrum to [0, emax]. Returns (solved, solve succeeded)."""
+    if k < 2:
+        return False, True
+    nb = bphi.shape[0]
+    if (k - 1) % buf_size == 0:
+        H[:, :] = 0.0
+        C[:, :] = 0.0
+        d[:] = 0.0
+        for jn in range(max(1, k - buf_size), k):
+            critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                              brho[(jn - 1) % nb], 1.0)
+    else:
+        jn = k - 1
+        critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                          brho[(jn - 1) % nb], 1.0)
+        jo = k - 1 - buf_size
+        if jo >= 1:
+            critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
+                              brho[(jo - 1) % nb], -1.0)
+    if k % period != 0:
+        return False, True
+    ok = critic_solve(H, C, d, theta, gamma, ridge, wmin, wmax, theta_new)
+    if ok:
+        theta[:] = theta_new
+        if psd:
+            psd_project(theta, emax)
+    return True, ok
+
+
+@njit(cache=True)
+def critic_replay(Xs, Us, R, theta0, gamma, buf_size, period, ridge, wmin, wmax, psd, emax):
+    """The critic updates of a closed loop replayed on its applied pairs (x_k, u_k), rows of
+    Xs and Us, without the actor: what the critic costs per step (the benchmark times it).
+    Returns the final weights."""
+    nb = buf_size + 2
+    bphi = np.empty((nb, NFEAT))
+    brho = np.empty(nb)
+    H = np.zeros((NFEAT, NFEAT))
+    C = np.zeros((NFEAT, NFEAT))
+    d = np.zeros(NFEAT)
+    theta = np.full(NFEAT, theta0)
+    theta_new = np.empty(NFEAT)
+    for k in range(Xs.shape[0]):
+        critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma,
+                      ridge, wmin, wmax, psd, emax)
+        features(Xs[k], Us[k], bphi[k % nb])
+        brho[k % nb] = stage_cost(Xs[k], Us[k], R)
+    return theta
+
+
 # ----------------------------------------------------------------------------- episode
 
 
@@ -1053,34 +1120,15 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
     steps = 0
     for k in range(n_steps):
         # --- critic
-        if use_critic and k >= 2:
-            # transitions j = max(1, k - buf_size) .. k - 1 (pairs j-1 -> j, both applied)
-            if (k - 1) % buf_size == 0:
-                H[:, :] = 0.0
-                C[:, :] = 0.0
-                d[:] = 0.0
-                for jn in range(max(1, k - buf_size), k):
-                    critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
-                                      brho[(jn - 1) % nb], 1.0)
-            else:
-                jn = k - 1
-                critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
-                                  brho[(jn - 1) % nb], 1.0)
-                jo = k - 1 - buf_size
-                if jo >= 1:
-                    critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
-                                      brho[(jo - 1) % nb], -1.0)
-        if use_critic and k >= 2 and k % critic_period == 0:
-            ok = critic_solve(H, C, d, theta, gamma, ridge, wmin, wmax, theta_new)
-            stats[5] += 1
-            if ok:
-                theta[:] = theta_new
-                if psd:
-                    psd_project(theta, emax)
-            else:
-                stats[6] += 1
-            critic_matrix(theta, PQ)
-            stage_weights(kind, R, PQ, gamma, P)
+        if use_critic:
+            updated, ok = critic_update(k, bphi, brho, H, C, d, buf_size, critic_period, theta,
+                                        theta_new, gamma, ridge, wmin, wmax, psd, emax)
+            if updated:
+                stats[5] += 1
+                if not ok:
+                    stats[6] += 1
+                critic_matrix(theta, PQ)
+                stage_weights(kind, R, PQ, gamma, P)
         # --- actor
         it, conv, failed, _ = actor_step(x, plan, P, h, mass, inertia, method, center, radius,
                                          w_init, warm_start, solver, max_iter, tol)

@@ -153,3 +153,54 @@ def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
         assert ev.min() >= -1e-9 * max(1.0, ev.max()) and ev.max() <= 1e3 * (1 + 1e-12)
     else:
         assert ev.min() < 0  # the box [0, 1e3] alone leaves the critic indefinite
+
+
+def critic_replay_reference(Xs, Us, R, theta0, gamma, M, period, ridge):
+    """The critic's updates over a sequence of applied pairs, each least squares rebuilt from
+    scratch with numpy: at step k ≥ 2 (every `period` steps) the transitions
+    j = max(1, k - M) .. k - 1, ridge towards the previous weights, unbounded, unprojected."""
+    n = len(Xs)
+    Phi = np.empty((n, 28))
+    for k in range(n):
+        K.features(Xs[k], Us[k], Phi[k])
+    rho = np.einsum("ij,j,ij->i", np.c_[Xs, Us], R, np.c_[Xs, Us])
+    theta = np.full(28, theta0)
+    for k in range(2, n):
+        if k % period:
+            continue
+        js = np.arange(max(1, k - M), k)
+        A, b = Phi[js - 1], gamma * Phi[js] @ theta + rho[js - 1]
+        d = np.einsum("ij,ij->j", A, A)
+        w = np.sqrt(ridge * d)
+        theta = np.linalg.lstsq(np.r_[A, np.diag(w)], np.r_[b, w * theta], rcond=None)[0]
+    return theta
+
+
+@pytest.mark.parametrize("period", [1, 3])
+def test_critic_replay_matches_least_squares_rebuilt_every_step(period):
+    rng = np.random.default_rng(period)
+    n, M = 40, 8
+    Xs = rng.normal(size=(n, 5))
+    Us = rng.normal(size=(n, 2)) * [30, 10]
+    R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
+    ours = K.critic_replay(Xs, Us, R, 1.0, 0.9, M, period, 1e-3, -1e9, 1e9, False, 1e3)
+    ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, period, 1e-3)
+    np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("agent", ["rql", "sql"])
+def test_critic_replay_reproduces_the_closed_loop_weights(agent):
+    """The benchmark's critic replay, run on a closed loop's applied pairs, ends with the
+    very weights the closed loop ended with."""
+    from predrl.episode import simulate, start_state
+
+    cfg = make_cfg(f"agent={agent}", "experiment.t_final=1.5", "log.interval=0",
+                   "agent.critic.buffer_size=20")
+    df, s = simulate(cfg, start_state(5.0, 0.3))
+    c = cfg.agent.critic
+    theta = K.critic_replay(
+        np.ascontiguousarray(df[["x", "y", "alpha", "v", "omega"]].to_numpy()),
+        np.ascontiguousarray(df[["F", "M"]].to_numpy()), np.array(cfg.cost.R, float),
+        c.initial_weight, cfg.agent.gamma, c.buffer_size, c.period, c.ridge, c.weight_min,
+        c.weight_max, c.psd_projection, c.eigenvalue_max)
+    np.testing.assert_array_equal(theta, s["critic"]["final_weights"])
