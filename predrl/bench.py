@@ -121,13 +121,12 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(rows[-1], flush=True)
     df = pd.DataFrame(rows)
-    head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; "
-            f"fast and slsqp over the first {args.window:g} s of run 0, fast also over "
-            f"{args.long:g} s (the long columns) "
-            f"(µs per control step of the compiled loop, best of 5 for the short fast window); "
-            f"critic_us: the critic's share of a step (both solvers), replayed on the fast "
-            f"window's applied pairs; actor slsqp/fast: the ratio without it; setup_ms: per-run "
-            f"setup outside the loop (config to arrays, trajectory table)")
+    head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; µs per "
+            f"control step of the compiled loop, fast and slsqp over the first {args.window:g} s "
+            f"of run 0 (fast: best of 5), fast also over {args.long:g} s (fast_long_*); "
+            f"critic_us: the critic's share of a step (the same for both solvers), replayed on "
+            f"the fast window's applied pairs; actor slsqp/fast: the ratio without it; "
+            f"setup_ms: per-run setup outside the loop (config to arrays, trajectory table)")
     def cell(v) -> str:
         return "–" if v is None or v != v else str(v)  # no critic: MPC
 
