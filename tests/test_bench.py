@@ -13,8 +13,9 @@ def test_bench_writes_its_table(tmp_path):
     df = pd.read_csv(out / "bench.csv")
     assert list(df["agent"]) == ["mpc", "rql"]
     assert (df["fast_us"] > 0).all() and (df["slsqp_us"] > 0).all()
-    ratio = df["slsqp_us"] / df["fast_us"]
-    assert ((ratio - df["slsqp/fast"]).abs() <= 0.05 + 1e-3 * ratio).all()
+    ratio = df["slsqp_us"] / df["fast_us"]  # of the rounded times: allow their rounding
+    slack = 0.05 + ratio * (0.005 / df["fast_us"] + 0.05 / df["slsqp_us"])
+    assert ((ratio - df["slsqp/fast"]).abs() <= slack * 1.001).all()
     mpc, rql = df.iloc[0], df.iloc[1]
     assert pd.isna(mpc["critic_us"]) and mpc["actor slsqp/fast"] == mpc["slsqp/fast"]
     assert 0 < rql["critic_us"] < rql["fast_us"]
