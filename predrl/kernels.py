@@ -928,6 +928,17 @@ def psd_project(theta, emax):
 
 
 @njit(cache=True)
+def critic_state(buf_size, theta0):
+    """The critic's state at the start of a run: the ring buffer of the last buf_size + 2
+    applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the
+    TD least squares (see `critic_update`), the weights (all theta0) and a spare vector."""
+    nb = buf_size + 2
+    return (np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)),
+            np.zeros((NFEAT, NFEAT)), np.zeros(NFEAT), np.full(NFEAT, theta0),
+            np.empty(NFEAT))
+
+
+@njit(cache=True)
 def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma, ridge,
                   wmin, wmax, psd, emax):
     """The critic's part of control step k, in place on theta: bring the sufficient
@@ -969,14 +980,8 @@ def critic_replay(Xs, Us, R, theta0, gamma, buf_size, period, ridge, wmin, wmax,
     """The critic updates of a closed loop replayed on its applied pairs (x_k, u_k), rows of
     Xs and Us, without the actor: what the critic costs per step (the benchmark times it).
     Returns the final weights."""
-    nb = buf_size + 2
-    bphi = np.empty((nb, NFEAT))
-    brho = np.empty(nb)
-    H = np.zeros((NFEAT, NFEAT))
-    C = np.zeros((NFEAT, NFEAT))
-    d = np.zeros(NFEAT)
-    theta = np.full(NFEAT, theta0)
-    theta_new = np.empty(NFEAT)
+    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, theta0)
+    nb = bphi.shape[0]
     for k in range(Xs.shape[0]):
         critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma,
                       ridge, wmin, wmax, psd, emax)
@@ -1097,19 +1102,10 @@ def episode(x0, n_steps, dt, h, kind, solver, method, warm_start, init_action, l
     P = np.empty((N, NZ, NZ))
     PQ = np.zeros((NZ, NZ))
     use_critic = kind != MPC
-    theta = np.full(NFEAT, theta0)
-    theta_new = np.empty(NFEAT)
+    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, theta0)
+    nb = bphi.shape[0]
     critic_matrix(theta, PQ)
     stage_weights(kind, R, PQ, gamma, P)
-    # ring buffer of the last buf_size + 2 applied pairs (features, stage costs) and the
-    # sufficient statistics of the TD least squares over the last buf_size transitions,
-    # updated as transitions enter and leave and recomputed every buf_size steps
-    nb = buf_size + 2
-    bphi = np.empty((nb, NFEAT))
-    brho = np.empty(nb)
-    H = np.zeros((NFEAT, NFEAT))
-    C = np.zeros((NFEAT, NFEAT))
-    d = np.zeros(NFEAT)
     # statistics: solves, iterations sum, iterations max, not converged, failed,
     # critic updates, critic failures
     stats = np.zeros(7, dtype=np.int64)
