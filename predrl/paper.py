@@ -23,13 +23,27 @@ QUICK = ["experiment.runs=2", "experiment.t_final=2"]
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line; overrides (key=value) may also follow `--studies`, which would
+    otherwise take them for study names."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--root", default="results/paper")
-    p.add_argument("--studies", nargs="+", default=list(STUDIES[:3]), choices=STUDIES)
+    p.add_argument("--studies", nargs="+", default=list(STUDIES[:3]), metavar="STUDY",
+                   help=f"any of {', '.join(STUDIES)} (default: the first three)")
     p.add_argument("--quick", action="store_true", help="2 runs x 2 s per experiment")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every study")
     args = p.parse_args(argv)
+    args.overrides = [*args.overrides, *(a for a in args.studies if "=" in a)]
+    args.studies = [a for a in args.studies if "=" not in a]
+    unknown = [a for a in args.studies if a not in STUDIES]
+    if unknown or not args.studies:
+        p.error(f"unknown study {', '.join(unknown) or '(none given)'}: allowed are "
+                f"{', '.join(STUDIES)}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     root = Path(args.root)
     root.mkdir(parents=True, exist_ok=True)
     tfile = root / "timings.json"

@@ -286,3 +286,18 @@ def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_loggin
     assert all("RuntimeError: run 1 broke" in m["error"] for m in metas if m["error"])
     monkeypatch.setattr(runner, "_episode", runner.predrl.run_episode)
     assert cli.main(argv) == 0  # the rerun retries only the failed runs, which now pass
+
+
+def test_paper_command_line_takes_overrides_after_the_studies(capsys):
+    from predrl import paper
+
+    a = paper.parse_args(["--studies", "sensitivity", "runner.progress=false"])
+    assert a.studies == ["sensitivity"] and a.overrides == ["runner.progress=false"]
+    a = paper.parse_args(["runner.n_jobs=1", "--studies", "step", "horizon"])
+    assert a.studies == ["step", "horizon"] and a.overrides == ["runner.n_jobs=1"]
+    assert paper.parse_args([]).studies == ["sampling", "step", "horizon"]
+    with pytest.raises(SystemExit) as e:
+        paper.parse_args(["--studies", "step", "horizn"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "unknown study horizn" in err and "sampling, step, horizon, sensitivity" in err
