@@ -45,6 +45,10 @@ class Agent:
         self.tol = float(a.tol)
         c = a.critic
         self.critic = c
+        # the critic's settings as plain values, in the order the kernels take them
+        self._critic_args = (int(c.buffer_size), int(c.period), float(c.ridge),
+                             float(c.weight_min), float(c.weight_max), float(c.initial_weight),
+                             bool(c.psd_projection), float(c.eigenvalue_max))
         self.uses_critic = self.kind != K.MPC
         self.last_solve: dict = {}
         self.reset()
@@ -54,7 +58,7 @@ class Agent:
         """Forget the previous plan and restore the initial critic weights."""
         w0 = self._scale(self.initial_action)
         self._plan = np.tile(w0, (self.horizon, 1))
-        self._theta = np.full(K.NFEAT, float(self.critic.initial_weight))
+        self._theta = np.full(K.NFEAT, self._critic_args[5])
         self._refresh_weights()
 
     @property
@@ -122,16 +126,22 @@ class Agent:
         n_steps = int(round(e.t_final / self.dt))
         interval = float(cfg.log.interval)
         log_every = max(1, int(round(interval / self.dt))) if interval > 0 else 1
-        c = self.critic
         return (np.ascontiguousarray(x0, dtype=float), n_steps, self.dt, self.h, self.kind,
                 self.solver, self.method, self.warm_start, self.initial_action, self.lo,
                 self.hi, self.mass, self.inertia, self.R, self.gamma, self.max_iter, self.tol,
-                int(c.buffer_size), int(c.period), float(c.ridge), float(c.weight_min),
-                float(c.weight_max), float(c.initial_weight), bool(c.psd_projection),
-                float(c.eigenvalue_max),
-                self.horizon, log_every,
+                *self._critic_args, self.horizon, log_every,
                 float(e.park_radius), float(np.deg2rad(e.park_angle_deg)),
                 float(e.max_state_norm))
+
+    def critic_replay(self, states, actions) -> np.ndarray:
+        """The critic updates of a closed loop replayed on its applied pairs (rows of states,
+        N × 5, and actions, N × 2) without the actor; returns the final weights (RQL, SQL)."""
+        if not self.uses_critic:
+            raise AttributeError("MPC has no critic")
+        buf_size, period, ridge, wmin, wmax, theta0, psd, emax = self._critic_args
+        return K.critic_replay(
+            np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
+            self.R, theta0, self.gamma, buf_size, period, ridge, wmin, wmax, psd, emax)
 
 
 def make_agent(cfg: DictConfig) -> Agent:

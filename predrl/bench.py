@@ -55,20 +55,17 @@ def _time_critic(overrides: list[str], repeats: int) -> float:
     cfg = load_config([*overrides, "log.interval=0"])
     x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
     df, _ = simulate(cfg, x0)
-    Xs = np.ascontiguousarray(df[["x", "y", "alpha", "v", "omega"]].to_numpy())
-    Us = np.ascontiguousarray(df[["F", "M"]].to_numpy())
-    c = cfg.agent.critic
-    args = (Xs, Us, np.array(cfg.cost.R, float), float(c.initial_weight),
-            float(cfg.agent.gamma), int(c.buffer_size), int(c.period), float(c.ridge),
-            float(c.weight_min), float(c.weight_max), bool(c.psd_projection),
-            float(c.eigenvalue_max))
-    K.critic_replay(*args)
+    agent = Agent(cfg)
+    # C-ordered copies made here, outside the timing
+    states = np.ascontiguousarray(df[["x", "y", "alpha", "v", "omega"]].to_numpy())
+    actions = np.ascontiguousarray(df[["F", "M"]].to_numpy())
+    agent.critic_replay(states, actions)  # compiled outside the timing
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        K.critic_replay(*args)
+        agent.critic_replay(states, actions)
         best = min(best, time.perf_counter() - t0)
-    return best / len(Xs) * 1e6
+    return best / len(states) * 1e6
 
 
 def _cpu_model() -> str:

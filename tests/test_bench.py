@@ -8,7 +8,7 @@ from predrl import bench
 
 def test_bench_writes_its_table(tmp_path):
     out = tmp_path / "bench"
-    assert bench.main(["--window", "0.05", "--long", "0.2", "--horizons", "2",
+    assert bench.main(["--window", "0.2", "--long", "0.5", "--horizons", "2",
                        "--agents", "mpc", "rql", "--out", str(out)]) == 0
     df = pd.read_csv(out / "bench.csv")
     assert list(df["agent"]) == ["mpc", "rql"]

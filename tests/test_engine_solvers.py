@@ -197,10 +197,6 @@ def test_critic_replay_reproduces_the_closed_loop_weights(agent):
     cfg = make_cfg(f"agent={agent}", "experiment.t_final=1.5", "log.interval=0",
                    "agent.critic.buffer_size=20")
     df, s = simulate(cfg, start_state(5.0, 0.3))
-    c = cfg.agent.critic
-    theta = K.critic_replay(
-        np.ascontiguousarray(df[["x", "y", "alpha", "v", "omega"]].to_numpy()),
-        np.ascontiguousarray(df[["F", "M"]].to_numpy()), np.array(cfg.cost.R, float),
-        c.initial_weight, cfg.agent.gamma, c.buffer_size, c.period, c.ridge, c.weight_min,
-        c.weight_max, c.psd_projection, c.eigenvalue_max)
+    theta = Agent(cfg).critic_replay(df[["x", "y", "alpha", "v", "omega"]].to_numpy(),
+                                     df[["F", "M"]].to_numpy())
     np.testing.assert_array_equal(theta, s["critic"]["final_weights"])
