@@ -31,22 +31,23 @@ from predrl.episode import simulate, start_angle, start_state
 
 def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     """µs per control step of the compiled closed loop of run 0 (best of `repeats`), ms of
-    the per-run setup around it in `simulate` (best of the same repeats), the run's summary."""
+    the per-run setup around it (`simulate` of a 1–2 step run, best of the same repeats), the
+    run's summary."""
     cfg = load_config(overrides)
     x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
-    simulate(cfg, x0)  # compile / load the cached kernels outside the timing
-    loop = run = float("inf")
-    summary: dict = {}
+    _, summary = simulate(cfg, x0)  # compile / load the cached kernels outside the timing
+    one_step = load_config([*overrides, f"experiment.t_final={1.5 * cfg.sampling_time}"])
+    loop = setup = float("inf")
     for _ in range(repeats):
         args = Agent(cfg).episode_arguments(cfg, x0)
         t0 = time.perf_counter()
         K.episode(*args)
         t1 = time.perf_counter()
-        _, summary = simulate(cfg, x0)
+        simulate(one_step, x0)
         t2 = time.perf_counter()
         loop = min(loop, t1 - t0)
-        run = min(run, t2 - t1)
-    return loop / summary["steps"] * 1e6, max(0.0, run - loop) * 1e3, summary
+        setup = min(setup, t2 - t1)
+    return loop / summary["steps"] * 1e6, setup * 1e3, summary
 
 
 def _time_critic(overrides: list[str], repeats: int) -> float:
