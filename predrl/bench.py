@@ -95,8 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         for N in args.horizons:
             common = base + [f"agent={agent}", f"horizon={N}"]
             window = common + [f"experiment.t_final={args.window}"]
-            fast_us, setup_ms, _ = _time_loop(window + ["agent.solver=fast"], repeats=5)
-            slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=1)
+            fast_us, setup_ms, _ = _time_loop(window + ["agent.solver=fast"], repeats=10)
+            slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
             full_us, _, s = _time_loop(common + ["agent.solver=fast",
                                                  f"experiment.t_final={args.long}"], repeats=1)
             row = {
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 "status_long": s["status"], "setup_ms": round(setup_ms, 2),
             }
             if agent != "mpc":
-                critic_us = _time_critic(window + ["agent.solver=fast"], repeats=5)
+                critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
                 row["critic_us"] = round(critic_us, 2)
                 if fast_us > critic_us:
                     row["actor slsqp/fast"] = round(
@@ -121,10 +121,12 @@ def main(argv: list[str] | None = None) -> int:
     df = pd.DataFrame(rows)
     head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; µs per "
             f"control step of the compiled loop, fast and slsqp over the first {args.window:g} s "
-            f"of run 0 (fast: best of 5), fast also over {args.long:g} s (fast_long_*); "
-            f"critic_us: the critic's share of a step (the same for both solvers), replayed on "
-            f"the fast window's applied pairs; actor slsqp/fast: the ratio without it; "
-            f"setup_ms: per-run setup outside the loop (config to arrays, trajectory table)")
+            f"of run 0 (best of 10 for fast, of 3 for slsqp), fast also over {args.long:g} s "
+            f"(fast_long_*); critic_us: the critic's share of a step (the same for both "
+            f"solvers), replayed on the fast window's applied pairs (best of 20); actor "
+            f"slsqp/fast: the ratio without it; setup_ms: per-run setup outside the loop "
+            f"(config to arrays, trajectory table)")
+
     def cell(v) -> str:
         return "–" if v is None or v != v else str(v)  # no critic: MPC
 
