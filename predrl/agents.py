@@ -44,10 +44,10 @@ class Agent:
         self.max_iter = int(a.max_iter)
         self.tol = float(a.tol)
         c = a.critic
-        self.critic = c
+        self.initial_weight = float(c.initial_weight)
         # the critic's settings as plain values, in the order the kernels take them
         self._critic_args = (int(c.buffer_size), int(c.period), float(c.ridge),
-                             float(c.weight_min), float(c.weight_max), float(c.initial_weight),
+                             float(c.weight_min), float(c.weight_max), self.initial_weight,
                              bool(c.psd_projection), float(c.eigenvalue_max))
         self.uses_critic = self.kind != K.MPC
         self.last_solve: dict = {}
@@ -58,7 +58,7 @@ class Agent:
         """Forget the previous plan and restore the initial critic weights."""
         w0 = self._scale(self.initial_action)
         self._plan = np.tile(w0, (self.horizon, 1))
-        self._theta = np.full(K.NFEAT, self._critic_args[5])
+        self._theta = np.full(K.NFEAT, self.initial_weight)
         self._refresh_weights()
 
     @property

@@ -452,11 +452,13 @@ def model_hessian(x0, W, P, h, mass, inertia, method, center, radius, Hout, Cout
 @njit(cache=True)
 def solve_fast(x0, W, P, h, mass, inertia, method, center, radius, max_iter, tol, G):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
-    [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts as
-    the Gauss–Newton Hessian at the starting point (plus a tiny damping, raised until B is
-    positive-definite) and is refined by damped BFGS updates (Powell), which keep it
-    positive-definite. Each iteration minimizes gᵀd + ½ dᵀBd over the box with the active-set
-    method `box_qp`, then searches along d (Armijo backtracking).
+    [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
+    the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
+    else as the Gauss–Newton Hessian with Levenberg–Marquardt damping (raised until the QP
+    succeeds). It is rebuilt so whenever the QP on the current model fails, and otherwise
+    refined by damped BFGS updates (Powell), which keep it positive-definite. Each iteration
+    minimizes gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches
+    along d (Armijo backtracking).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
