@@ -1,8 +1,9 @@
 """Agents: MPC, roll-out Q-learning (RQL) and stacked Q-learning (SQL) built from a config.
 
-An agent turns the resolved config into the arrays the compiled kernels take, and exposes
-the actor objective, its gradient and one actor solve for a given state. The closed loop
-itself (critic updates included) runs compiled in `predrl.kernels.episode`.
+An agent turns the resolved config into the settings records the compiled engine takes
+(`Agent.settings`), and exposes the actor objective, its gradient and one actor solve for a
+given state. The closed loop itself (critic updates included) runs compiled in
+`predrl.engine.loop.episode`.
 """
 
 from __future__ import annotations
@@ -10,11 +11,15 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig
 
-from predrl import kernels as K
+from predrl.engine import actor as A
+from predrl.engine import critic as C
+from predrl.engine import objective as O
+from predrl.engine.loop import RunSettings
+from predrl.engine.model import NU, NZ, PlantSettings
 
-_KINDS = {"mpc": K.MPC, "rql": K.RQL, "sql": K.SQL}
-_SOLVERS = {"fast": K.FAST, "slsqp": K.SLSQP}
-_METHODS = {"euler": K.EULER, "rk4": K.RK4}
+_KINDS = {"mpc": A.MPC, "rql": A.RQL, "sql": A.SQL}
+_SOLVERS = {"fast": A.FAST, "slsqp": A.SLSQP}
+_METHODS = {"euler": A.EULER, "rk4": A.RK4}
 _NOGRAD = np.empty((0, 0))
 
 
@@ -31,7 +36,7 @@ class Agent:
         self.warm_start = bool(a.warm_start)
         self.horizon = int(cfg.horizon)
         self.dt = float(cfg.sampling_time)
-        self.h = float(cfg.step_multiplier) * self.dt  # predictor step s·δ
+        self.pred_step = float(cfg.step_multiplier) * self.dt  # predictor step s·δ
         self.mass = float(cfg.system.mass)
         self.inertia = float(cfg.system.inertia)
         self.lo = np.array([cfg.system.force_bounds[0], cfg.system.torque_bounds[0]], float)
@@ -45,11 +50,12 @@ class Agent:
         self.tol = float(a.tol)
         c = a.critic
         self.initial_weight = float(c.initial_weight)
-        # the critic's settings as plain values, in the order the kernels take them
-        self._critic_args = (int(c.buffer_size), int(c.period), float(c.ridge),
-                             float(c.weight_min), float(c.weight_max), self.initial_weight,
-                             bool(c.psd_projection), float(c.eigenvalue_max))
-        self.uses_critic = self.kind != K.MPC
+        self.critic_settings = C.CriticSettings(
+            buffer_size=int(c.buffer_size), period=int(c.period), ridge=float(c.ridge),
+            weight_min=float(c.weight_min), weight_max=float(c.weight_max),
+            initial_weight=self.initial_weight, psd_projection=bool(c.psd_projection),
+            eigenvalue_max=float(c.eigenvalue_max))
+        self.uses_critic = self.kind != A.MPC
         self.last_solve: dict = {}
         self.reset()
 
@@ -58,7 +64,7 @@ class Agent:
         """Forget the previous plan and restore the initial critic weights."""
         w0 = self._scale(self.initial_action)
         self._plan = np.tile(w0, (self.horizon, 1))
-        self._theta = np.full(K.NFEAT, self.initial_weight)
+        self._theta = np.full(C.NFEAT, self.initial_weight)
         self._refresh_weights()
 
     @property
@@ -72,16 +78,16 @@ class Agent:
         if not self.uses_critic:
             raise AttributeError("MPC has no critic weights")
         v = np.asarray(value, float)
-        if v.shape != (K.NFEAT,):
-            raise ValueError(f"critic weights must have shape ({K.NFEAT},), got {v.shape}")
+        if v.shape != (C.NFEAT,):
+            raise ValueError(f"critic weights must have shape ({C.NFEAT},), got {v.shape}")
         self._theta = v.copy()
         self._refresh_weights()
 
     def _refresh_weights(self) -> None:
-        PQ = np.zeros((K.NZ, K.NZ))
-        K.critic_matrix(self._theta, PQ)
-        self._P = np.empty((self.horizon, K.NZ, K.NZ))
-        K.stage_weights(self.kind, self.R, PQ, self.gamma, self._P)
+        PQ = np.zeros((NZ, NZ))
+        C.critic_matrix(self._theta, PQ)
+        self._P = np.empty((self.horizon, NZ, NZ))
+        O.stage_weights(self.kind, self.R, PQ, self.gamma, self._P)
 
     # ------------------------------------------------------------------ math
     def _scale(self, actions):
@@ -89,21 +95,21 @@ class Agent:
 
     def _actions(self, actions) -> np.ndarray:
         U = np.ascontiguousarray(actions, dtype=float)
-        if U.shape != (self.horizon, K.NU):
-            raise ValueError(f"actions must have shape ({self.horizon}, {K.NU}), got {U.shape}")
+        if U.shape != (self.horizon, NU):
+            raise ValueError(f"actions must have shape ({self.horizon}, {NU}), got {U.shape}")
         return U
 
     def objective(self, state, actions) -> float:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
         x = np.ascontiguousarray(state, dtype=float)
-        return float(K.objective(x, self._actions(actions), self._P, self.h, self.mass,
+        return float(O.objective(x, self._actions(actions), self._P, self.pred_step, self.mass,
                                  self.inertia, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
         """∂J/∂u (N × 2) by the adjoint of the prediction."""
         x = np.ascontiguousarray(state, dtype=float)
-        G = np.empty((self.horizon, K.NU))
-        K.objective(x, self._actions(actions), self._P, self.h, self.mass, self.inertia,
+        G = np.empty((self.horizon, NU))
+        O.objective(x, self._actions(actions), self._P, self.pred_step, self.mass, self.inertia,
                     self.method, G)
         return G
 
@@ -111,8 +117,8 @@ class Agent:
         """Solve the actor problem at `state`; returns the optimized actions (N × 2).
         Statistics of the solve are in `last_solve`."""
         x = np.ascontiguousarray(state, dtype=float)
-        it, conv, failed, J = K.actor_step(
-            x, self._plan, self._P, self.h, self.mass, self.inertia, self.method,
+        it, conv, failed, J = A.actor_step(
+            x, self._plan, self._P, self.pred_step, self.mass, self.inertia, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
             self.solver, self.max_iter, self.tol)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
@@ -120,28 +126,35 @@ class Agent:
         return self.center + self.radius * self._plan
 
     # ------------------------------------------------------------------ closed loop
-    def episode_arguments(self, cfg: DictConfig, x0: np.ndarray) -> tuple:
-        """Arguments of `kernels.episode` for one run of cfg from x0."""
+    def settings(self, cfg: DictConfig) -> tuple:
+        """The records `engine.loop.episode` takes after the start state, for one run of cfg:
+        (PlantSettings, ActorSettings, CriticSettings, RunSettings)."""
         e = cfg.experiment
         n_steps = int(round(e.t_final / self.dt))
         interval = float(cfg.log.interval)
         log_every = max(1, int(round(interval / self.dt))) if interval > 0 else 1
-        return (np.ascontiguousarray(x0, dtype=float), n_steps, self.dt, self.h, self.kind,
-                self.solver, self.method, self.warm_start, self.initial_action, self.lo,
-                self.hi, self.mass, self.inertia, self.R, self.gamma, self.max_iter, self.tol,
-                *self._critic_args, self.horizon, log_every,
-                float(e.park_radius), float(np.deg2rad(e.park_angle_deg)),
-                float(e.max_state_norm))
+        plant = PlantSettings(dt=self.dt, mass=self.mass, inertia=self.inertia)
+        actor = A.ActorSettings(
+            kind=self.kind, solver=self.solver, method=self.method, warm_start=self.warm_start,
+            init_action=self.initial_action, lo=self.lo, hi=self.hi, R=self.R,
+            gamma=self.gamma, max_iter=self.max_iter, tol=self.tol, horizon=self.horizon,
+            pred_step=self.pred_step)
+        run = RunSettings(n_steps=n_steps, log_every=log_every,
+                          park_radius=float(e.park_radius),
+                          park_angle=float(np.deg2rad(e.park_angle_deg)),
+                          max_state_norm=float(e.max_state_norm))
+        return plant, actor, self.critic_settings, run
 
     def critic_replay(self, states, actions) -> np.ndarray:
         """The critic updates of a closed loop replayed on its applied pairs (rows of states,
         N × 5, and actions, N × 2) without the actor; returns the final weights (RQL, SQL)."""
         if not self.uses_critic:
             raise AttributeError("MPC has no critic")
-        buf_size, period, ridge, wmin, wmax, theta0, psd, emax = self._critic_args
-        return K.critic_replay(
+        c = self.critic_settings
+        return C.critic_replay(
             np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
-            self.R, theta0, self.gamma, buf_size, period, ridge, wmin, wmax, psd, emax)
+            self.R, c.initial_weight, self.gamma, c.buffer_size, c.period, c.ridge,
+            c.weight_min, c.weight_max, c.psd_projection, c.eigenvalue_max)
 
 
 def make_agent(cfg: DictConfig) -> Agent:

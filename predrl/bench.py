@@ -2,11 +2,11 @@
 
 Both solvers run the same closed loop (run 0 of the default experiment, δ = 0.01, s = 2) over
 the same first `--window` seconds, in this process; `fast` is also timed over a whole run
-(`--long`, 600 s). What is timed is the compiled closed loop (`kernels.episode`); the per-run
+(`--long`, 600 s). What is timed is the compiled closed loop (`engine.loop.episode`); the per-run
 setup around it (config to arrays, the trajectory table) is timed apart and reported once per
 row, as it does not grow with the run. For RQL and SQL the critic's share of a step (the same
 for both solvers) is timed by replaying the critic on the fast run's applied pairs
-(`kernels.critic_replay`). Prints a Markdown table and writes it to results/bench/ (bench.md
+(`engine.critic.critic_replay`). Prints a Markdown table and writes it to results/bench/ (bench.md
 and bench.csv).
 
     python -m predrl.bench [--window 3] [--long 600] [--horizons 3 5 10] [--out results/bench]
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl import kernels as K
 from predrl.agents import Agent
 from predrl.config import load_config
+from predrl.engine.loop import episode
 from predrl.episode import simulate, start_angle, start_state
 
 
@@ -35,13 +35,13 @@ def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     run's summary."""
     cfg = load_config(overrides)
     x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
-    _, summary = simulate(cfg, x0)  # compile / load the cached kernels outside the timing
+    _, summary = simulate(cfg, x0)  # compile / load the cached engine outside the timing
     one_step = load_config([*overrides, f"experiment.t_final={1.5 * cfg.sampling_time}"])
     loop = setup = float("inf")
     for _ in range(repeats):
-        args = Agent(cfg).episode_arguments(cfg, x0)
+        settings = Agent(cfg).settings(cfg)
         t0 = time.perf_counter()
-        K.episode(*args)
+        episode(x0, *settings)
         t1 = time.perf_counter()
         simulate(one_step, x0)
         t2 = time.perf_counter()

@@ -8,8 +8,9 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig
 
-from predrl import kernels as K
 from predrl.agents import Agent
+from predrl.engine.loop import episode
+from predrl.engine.model import STATUS_OK
 
 COLUMNS = ["t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost"]
 
@@ -29,30 +30,31 @@ def start_state(radius: float, theta: float) -> np.ndarray:
 def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
     """Run the closed loop of cfg from state x0; returns (trajectory, summary)."""
     agent = Agent(cfg)
-    args = agent.episode_arguments(cfg, np.asarray(x0, float))
-    log, n_rows, status, steps, total, k_park, parked_end, stats, theta = K.episode(*args)
-    df = pd.DataFrame(np.array(log[:n_rows]), columns=COLUMNS)
+    res = episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
+    df = pd.DataFrame(np.array(res.log[:res.n_rows]), columns=COLUMNS)
     dt = agent.dt
-    solves = int(stats[0])
+    st = res.stats
+    solves = int(st.solves)
+    ok = res.status == STATUS_OK
     summary = {
-        "total_cost": float(total),
-        "parked": bool(k_park >= 0),
-        "t_park": float(k_park * dt) if k_park >= 0 else None,
-        "parked_at_end": bool(parked_end) and status == K.STATUS_OK,
-        "status": "ok" if status == K.STATUS_OK else "diverged",
-        "steps": int(steps),
-        "t_end": float(steps * dt),
+        "total_cost": float(res.total_cost),
+        "parked": bool(res.k_park >= 0),
+        "t_park": float(res.k_park * dt) if res.k_park >= 0 else None,
+        "parked_at_end": bool(res.parked_at_end) and ok,
+        "status": "ok" if ok else "diverged",
+        "steps": int(res.steps),
+        "t_end": float(res.steps * dt),
         "solver": {
             "solves": solves,
-            "iterations_mean": float(stats[1]) / solves if solves else 0.0,
-            "iterations_max": int(stats[2]),
-            "not_converged": int(stats[3]),
-            "failed": int(stats[4]),
+            "iterations_mean": float(st.iterations_sum) / solves if solves else 0.0,
+            "iterations_max": int(st.iterations_max),
+            "not_converged": int(st.not_converged),
+            "failed": int(st.failed),
         },
-        "critic": {"updates": int(stats[5]), "failed": int(stats[6])},
+        "critic": {"updates": int(st.critic_updates), "failed": int(st.critic_failed)},
     }
     if agent.uses_critic:
-        summary["critic"]["final_weights"] = [float(v) for v in theta]
+        summary["critic"]["final_weights"] = [float(v) for v in res.weights]
     return df, summary
 
 

@@ -17,8 +17,6 @@ then renamed over the final name, so a reader never sees a partial file. Hidden 
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
 import math
 import os
@@ -34,6 +32,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from predrl.config import config_hash, format_value
+from predrl.engine.fingerprint import engine_fingerprint  # noqa: F401  (stored as `engine`)
 
 SCHEMA_VERSION = 1
 META_KEY = b"predrl"
@@ -46,8 +45,6 @@ META_KEYS = (
 )
 # written by predrl since the engine fingerprint; files without them still read
 OPTIONAL_META_KEYS = ("engine",)
-# the modules whose code makes a run's numbers: a run stored by other code is not reused
-ENGINE_FILES = ("kernels.py", "agents.py", "episode.py")
 SOLVER_KEYS = ("iterations_mean", "iterations_max", "not_converged", "failed", "solves")
 CRITIC_KEYS = ("updates", "failed")
 
@@ -270,15 +267,6 @@ def read_run(path: str | os.PathLike) -> tuple[pd.DataFrame, dict]:
         raise StorageError(f"{path}: a failed run must have an empty trajectory")
     df = table.replace_schema_metadata(None).to_pandas()
     return df, meta
-
-
-@functools.lru_cache(maxsize=1)
-def engine_fingerprint() -> str:
-    """Short hash of the engine's source (ENGINE_FILES), stored with every run as `engine`."""
-    h = hashlib.sha256()
-    for name in ENGINE_FILES:
-        h.update((Path(__file__).resolve().parent / name).read_bytes())
-    return h.hexdigest()[:12]
 
 
 def reusable(path: Path, *, config_hash: str, run: int, version: str,

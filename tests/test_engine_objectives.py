@@ -4,8 +4,8 @@ differences, for MPC, RQL and SQL."""
 import numpy as np
 import pytest
 
-from predrl import kernels as K
 from predrl.agents import Agent
+from predrl.engine import actor, objective
 from tests.conftest import make_cfg, random_actions, random_state
 
 R = np.array([1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
@@ -43,7 +43,7 @@ def rollout(x, U, h, method):
 
 
 def j_hand(agent, theta, x, U, method, gamma):
-    X = rollout(x, U, agent.h, method)
+    X = rollout(x, U, agent.pred_step, method)
     N = len(U)
     if agent.name == "mpc":
         return sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N))
@@ -120,19 +120,19 @@ def test_model_hessian_against_finite_differences(name, method, N):
         W = rng.uniform(-1.0, 1.0, (N, 2))
         H = np.empty((n, n))
         C = np.empty((n, n))
-        exact = K.model_hessian(x, W, ag._P, ag.h, ag.mass, ag.inertia, ag.method, ag.center,
-                                ag.radius, H, C)
+        exact = actor.model_hessian(x, W, ag._P, ag.pred_step, ag.mass, ag.inertia, ag.method,
+                                    ag.center, ag.radius, H, C)
         assert exact == (method == "euler")
 
         def z_of(wf, x=x):
             U = ag.center + ag.radius * wf.reshape(N, 2)
-            X = rollout(x, U, ag.h, method)
+            X = rollout(x, U, ag.pred_step, method)
             return np.array([np.concatenate([X[i], U[i]]) for i in range(N)])
 
         def grad(wf, x=x):
             G = np.empty((N, 2))
-            K.objective_scaled(x, wf.reshape(N, 2), ag._P, ag.h, ag.mass, ag.inertia,
-                               ag.method, ag.center, ag.radius, G)
+            objective.objective_scaled(x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.mass,
+                                       ag.inertia, ag.method, ag.center, ag.radius, G)
             return G.ravel()
 
         S = np.empty((N, 7, n))
@@ -172,3 +172,33 @@ def test_weights_reach_the_objective_and_are_validated():
         ag.weights = np.ones(5)
     with pytest.raises(AttributeError):
         Agent(make_cfg("agent=mpc")).weights  # noqa: B018
+
+
+@pytest.mark.parametrize("N", [1, 2, 5])
+@pytest.mark.parametrize("seed", range(3))
+def test_named_agent_objectives_match_a_numpy_euler_rollout(N, seed):
+    """J_MPC, J_RQL, J_SQL as the engine's named functions, against the paper's sums over an
+    Euler prediction written out here."""
+    from predrl.engine import critic
+    from predrl.engine.model import EULER
+
+    rng = np.random.default_rng(100 + seed)
+    x = random_state(rng)
+    U = np.ascontiguousarray(random_actions(rng, N))
+    theta = rng.uniform(-1.0, 1.0, 28)
+    PQ = np.zeros((7, 7))
+    critic.critic_matrix(theta, PQ)
+    gamma, h = 0.9, 0.02
+    X = rollout(x, U, h, "euler")
+    want_mpc = sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N))
+    want_rql = (sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N - 1))
+                + q_hand(theta, X[N - 1], U[N - 1]))
+    want_sql = sum(q_hand(theta, X[i], U[i]) for i in range(N))
+    got_mpc = objective.mpc_objective(x, U, R, gamma, h, 10.0, 1.0, EULER)
+    got_rql = objective.rql_objective(x, U, R, PQ, gamma, h, 10.0, 1.0, EULER)
+    got_sql = objective.sql_objective(x, U, PQ, h, 10.0, 1.0, EULER)
+    np.testing.assert_allclose(got_mpc, want_mpc, rtol=1e-12)
+    np.testing.assert_allclose(got_rql, want_rql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
+    np.testing.assert_allclose(got_sql, want_sql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
+    if N > 1:
+        assert got_rql != got_mpc  # the last stage is the critic's, not ρ

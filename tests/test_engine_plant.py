@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from predrl import kernels as K
+from predrl.engine import model
 from predrl.episode import simulate, start_state
 from tests.conftest import make_cfg
 
@@ -47,7 +47,7 @@ def test_plant_fast_rotation_bang_bang_matches_dop853():
     ours = [x]
     out = np.empty(5)
     for u in actions:
-        K.plant_step(ours[-1], u, dt, M_, I_, out)
+        model.plant_step(ours[-1], u, dt, M_, I_, out)
         ours.append(out.copy())
     ref = reference_propagation(x, actions, dt)
     assert np.max(np.abs(np.array(ours) - ref)) < 1e-8
@@ -58,7 +58,7 @@ def test_plant_is_exact_for_velocity_heading_polynomials():
     u = np.array([120.0, -35.0])
     out = np.empty(5)
     t = 0.37
-    K.plant_step(x, u, t, M_, I_, out)
+    model.plant_step(x, u, t, M_, I_, out)
     assert out[3] == pytest.approx(1.5 + 12.0 * t, abs=1e-15)
     assert out[4] == pytest.approx(-0.7 - 35.0 * t, abs=1e-15)
     assert out[2] == pytest.approx(0.2 - 0.7 * t - 17.5 * t * t, abs=1e-15)
@@ -78,7 +78,7 @@ def rk4_hand(x, u, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-@pytest.mark.parametrize("method,hand", [(K.EULER, euler_hand), (K.RK4, rk4_hand)])
+@pytest.mark.parametrize("method,hand", [(model.EULER, euler_hand), (model.RK4, rk4_hand)])
 def test_predictor_step_and_jacobian(method, hand):
     rng = np.random.default_rng(1)
     work = np.empty((12, 7))
@@ -88,7 +88,7 @@ def test_predictor_step_and_jacobian(method, hand):
         h = rng.uniform(0.001, 0.1)
         out = np.empty(5)
         D = np.empty((5, 7))
-        K.predict_step(x, u, h, M_, I_, method, out, D, work)
+        model.predict_step(x, u, h, M_, I_, method, out, D, work)
         np.testing.assert_allclose(out, hand(x, u, h), rtol=1e-13, atol=1e-13)
         # Jacobian vs central differences of the hand-written step
         z = np.concatenate([x, u])
@@ -107,7 +107,7 @@ def test_euler_predictor_matches_the_paper_formula_over_a_horizon():
     from predrl.agents import Agent
 
     ag = Agent(cfg)
-    assert ag.h == pytest.approx(0.06)
+    assert ag.pred_step == pytest.approx(0.06)
     rng = np.random.default_rng(2)
     x = rng.normal(size=5)
     U = rng.uniform(-1, 1, (4, 2)) * [300, 100]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from predrl import kernels as K
 from predrl.agents import Agent
+from predrl.engine import critic, linalg
 from tests.conftest import make_cfg, random_state
 
 
@@ -75,13 +75,13 @@ def test_critic_least_squares_matches_lsq_linear(bounds, seed):
         Z[:, 4] = 0.0  # omega never moves: its features are zero on every row
     Phi = np.empty((m + 1, 28))
     for i in range(m + 1):
-        K.features(Z[i, :5], Z[i, 5:], Phi[i])
+        critic.features(Z[i, :5], Z[i, 5:], Phi[i])
     rho = rng.uniform(0.0, 50.0, m)
     theta_prev = rng.uniform(0.0, 1.0, 28)
     lo, hi = bounds
     ridge = 1e-3
     out = np.empty(28)
-    assert K.critic_fit(Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge, lo, hi, out)
+    assert critic.critic_fit(Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge, lo, hi, out)
     ref = critic_reference(Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge, lo, hi)
     args = (Phi[:-1], Phi[1:], rho, theta_prev, 0.98, ridge)
     j_ours, j_ref = critic_cost(out, *args), critic_cost(ref, *args)
@@ -94,6 +94,53 @@ def test_critic_least_squares_matches_lsq_linear(bounds, seed):
         np.testing.assert_array_equal(out[zero], np.clip(theta_prev[zero], lo, hi))
 
 
+@pytest.mark.parametrize("bounds", [(-np.inf, np.inf), (-5.0, 5.0)])
+def test_critic_solve_minimiser_zeroes_the_projected_gradient_of_critic_cost(bounds):
+    """The engine's td_error and critic_cost equal the formulas written with numpy here, and
+    critic_fit's weights are a minimiser of critic_cost over the box: the central-difference
+    gradient vanishes on the free weights and points out of the box on the bound ones."""
+    rng = np.random.default_rng(11)
+    m = 60
+    Z = rng.normal(size=(m + 1, 7)) * [2, 2, 1, 1, 1, 30, 10]
+    Phi = np.empty((m + 1, 28))
+    for i in range(m + 1):
+        critic.features(Z[i, :5], Z[i, 5:], Phi[i])
+    rho = rng.uniform(0.0, 50.0, m)
+    theta_prev = rng.uniform(0.0, 1.0, 28)
+    gamma, ridge = 0.98, 1e-3
+    args = (Phi[:-1], Phi[1:], rho, gamma)
+    th = rng.normal(size=28)
+    e = Phi[:-1] @ th - gamma * Phi[1:] @ theta_prev - rho
+    np.testing.assert_allclose(critic.td_error(th, theta_prev, *args), e, rtol=1e-12,
+                               atol=1e-12 * np.abs(e).max())
+    ref = critic_cost(th, Phi[:-1], Phi[1:], rho, theta_prev, gamma, ridge)
+    np.testing.assert_allclose(critic.critic_cost(th, theta_prev, *args, ridge), ref, rtol=1e-12)
+    lo, hi = bounds
+    out = np.empty(28)
+    assert critic.critic_fit(Phi[:-1], Phi[1:], rho, theta_prev, gamma, ridge, lo, hi, out)
+
+    def grad(t):
+        g = np.empty(28)
+        for i in range(28):
+            eps = 1e-4 * max(1.0, abs(t[i]))
+            tp, tm = t.copy(), t.copy()
+            tp[i] += eps
+            tm[i] -= eps
+            g[i] = (critic.critic_cost(tp, theta_prev, *args, ridge)
+                    - critic.critic_cost(tm, theta_prev, *args, ridge)) / (2 * eps)
+        return g
+
+    g, scale = grad(out), np.abs(grad(theta_prev)).max()
+    # at a bound up to the rounding of the scaled solve (ϑ = (D ϑ) / D)
+    at_lo, at_hi = out <= lo + 1e-12 * abs(lo), out >= hi - 1e-12 * abs(hi)
+    free = ~(at_lo | at_hi)
+    assert free.sum() >= 3 and (np.isinf(lo) or (~free).sum() >= 3)
+    assert np.abs(g[free]).max() <= 1e-6 * scale
+    assert np.all(g[at_lo] >= -1e-6 * scale) and np.all(g[at_hi] <= 1e-6 * scale)
+    if np.isinf(lo):
+        assert free.all()
+
+
 def test_box_qp_against_lsq_linear_on_random_problems():
     rng = np.random.default_rng(7)
     for _ in range(30):
@@ -102,7 +149,7 @@ def test_box_qp_against_lsq_linear_on_random_problems():
         b = rng.normal(size=n + 5) * 3
         lo, hi = -rng.uniform(0, 1, n), rng.uniform(0, 1, n)
         x = np.zeros(n)
-        _, ok = K.box_qp(A.T @ A, A.T @ b, lo, hi, x)
+        _, ok = linalg.box_qp(A.T @ A, A.T @ b, lo, hi, x)
         assert ok
         ref = lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
         np.testing.assert_allclose(x, ref, atol=1e-9)
@@ -120,7 +167,7 @@ def test_psd_projection_clips_the_critic_spectrum():
         assert ev.min() < 0  # non-negative weights, yet an indefinite critic
         ref = V @ np.diag(np.clip(ev, 0.0, 60.0)) @ V.T
         out = theta.copy()
-        K.psd_project(out, 60.0)
+        critic.psd_project(out, 60.0)
         np.testing.assert_allclose(out, np.where(a == b, 1.0, 2.0) * ref[a, b], atol=1e-9)
 
 
@@ -131,10 +178,10 @@ def test_psd_projection_leaves_a_critic_inside_the_box_unchanged():
     P = B @ B.T + 0.1 * np.eye(7)
     theta = np.where(a == b, 1.0, 2.0) * P[a, b]
     out = theta.copy()
-    K.psd_project(out, 1e3)
+    critic.psd_project(out, 1e3)
     assert np.array_equal(out, theta)
     out = theta.copy()
-    K.psd_project(out, 0.5 * np.linalg.eigvalsh(P).max())  # top eigenvalue clipped
+    critic.psd_project(out, 0.5 * np.linalg.eigvalsh(P).max())  # top eigenvalue clipped
     assert not np.array_equal(out, theta)
 
 
@@ -147,7 +194,7 @@ def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
                    *box)
     _, s = simulate(cfg, start_state(5.0, 0.3))
     P = np.zeros((7, 7))
-    K.critic_matrix(np.array(s["critic"]["final_weights"]), P)
+    critic.critic_matrix(np.array(s["critic"]["final_weights"]), P)
     ev = np.linalg.eigvalsh(P)
     if psd:
         assert ev.min() >= -1e-9 * max(1.0, ev.max()) and ev.max() <= 1e3 * (1 + 1e-12)
@@ -155,16 +202,16 @@ def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
         assert ev.min() < 0  # the box [0, 1e3] alone leaves the critic indefinite
 
 
-def critic_replay_reference(Xs, Us, R, theta0, gamma, M, period, ridge):
+def critic_replay_reference(Xs, Us, R, initial_weight, gamma, M, period, ridge):
     """The critic's updates over a sequence of applied pairs, each least squares rebuilt from
     scratch with numpy: at step k ≥ 2 (every `period` steps) the transitions
     j = max(1, k - M) .. k - 1, ridge towards the previous weights, unbounded, unprojected."""
     n = len(Xs)
     Phi = np.empty((n, 28))
     for k in range(n):
-        K.features(Xs[k], Us[k], Phi[k])
+        critic.features(Xs[k], Us[k], Phi[k])
     rho = np.einsum("ij,j,ij->i", np.c_[Xs, Us], R, np.c_[Xs, Us])
-    theta = np.full(28, theta0)
+    theta = np.full(28, initial_weight)
     for k in range(2, n):
         if k % period:
             continue
@@ -183,7 +230,7 @@ def test_critic_replay_matches_least_squares_rebuilt_every_step(period):
     Xs = rng.normal(size=(n, 5))
     Us = rng.normal(size=(n, 2)) * [30, 10]
     R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
-    ours = K.critic_replay(Xs, Us, R, 1.0, 0.9, M, period, 1e-3, -1e9, 1e9, False, 1e3)
+    ours = critic.critic_replay(Xs, Us, R, 1.0, 0.9, M, period, 1e-3, -1e9, 1e9, False, 1e3)
     ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, period, 1e-3)
     np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
 

@@ -1,0 +1,24 @@
+"""The compiled engine of predrl, one module per concern of the paper's framework:
+
+- `model`: ENDI dynamics, the exact sample-and-hold plant, the predictor Φ (Euler, RK4) with
+  its Jacobian, goal test, status codes, `PlantSettings`;
+- `objective`: the stage cost ρ, the stage matrices P_i, the actor objective with its adjoint
+  gradient, and J_MPC, J_RQL, J_SQL as `mpc_objective`, `rql_objective`, `sql_objective`;
+- `linalg`: Cholesky, the box-constrained QP;
+- `critic`: features φ, critic matrix, `td_error`, `critic_cost`, the TD least squares,
+  spectrum projection, per-step update, `CriticSettings`;
+- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the agent /
+  solver / predictor codes, `ActorSettings`;
+- `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
+- `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
+
+numba's on-disk cache does not notice changes in other modules whose functions a cached one
+inlined, so the cache folder is one per engine fingerprint, set here before any compiled module
+is imported (`fingerprint.cache_dir`; base folder from $PREDRL_NUMBA_CACHE).
+"""
+
+import numba
+
+from predrl.engine.fingerprint import cache_dir
+
+numba.config.CACHE_DIR = str(cache_dir())

@@ -1,0 +1,300 @@
+"""The critic Q̂ = ϑ·φ: quadratic features, the critic matrix, the TD error and the critic cost
+as named functions, the TD least squares (sufficient statistics, box-constrained solve), the
+spectrum projection, and the critic's per-step update over a ring buffer."""
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from predrl.engine.linalg import _cholesky, box_qp
+from predrl.engine.model import NX, NZ
+from predrl.engine.objective import stage_cost
+
+NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
+
+# The critic's settings as they enter the compiled loop: ring-buffer size M (int), update
+# period (int), ridge (float), weight box [weight_min, weight_max] (floats), initial weight of
+# every feature (float), psd_projection (bool), eigenvalue_max (float).
+CriticSettings = namedtuple("CriticSettings", [
+    "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
+    "psd_projection", "eigenvalue_max"])
+
+
+@njit(cache=True, inline="always")
+def features(x, u, out):
+    """φ(x, u): the upper triangle (diagonal included) of [x|u] ⊗ [x|u], row by row."""
+    n = 0
+    for a in range(NZ):
+        za = x[a] if a < NX else u[a - NX]
+        for b in range(a, NZ):
+            zb = x[b] if b < NX else u[b - NX]
+            out[n] = za * zb
+            n += 1
+
+
+@njit(cache=True, inline="always")
+def critic_matrix(theta, out):
+    """The symmetric P with zᵀ P z = θ·φ(z)."""
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if a == b:
+                out[a, a] = theta[n]
+            else:
+                out[a, b] = 0.5 * theta[n]
+                out[b, a] = 0.5 * theta[n]
+            n += 1
+
+
+@njit(cache=True, inline="always")
+def critic_accumulate(H, C, d, phi_prev, phi_next, rho_prev, sign):
+    """Add (sign = 1) or remove (sign = -1) one TD transition to the sufficient statistics of
+    the critic least squares: H = Σ φ_{j-1} φ_{j-1}ᵀ (upper triangle), C = Σ φ_{j-1} φ_jᵀ,
+    d = Σ φ_{j-1} ρ_{j-1}."""
+    nf = phi_prev.shape[0]
+    for i in range(nf):
+        pi = sign * phi_prev[i]
+        if pi == 0.0:
+            continue
+        d[i] += pi * rho_prev
+        for j in range(i, nf):
+            H[i, j] += pi * phi_prev[j]
+        for j in range(nf):
+            C[i, j] += pi * phi_next[j]
+
+
+@njit(cache=True)
+def td_error(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma):
+    """The critic's temporal-difference errors over transitions given as rows,
+
+        e_j = ϑ·φ_{j−1} − γ ϑ⁻·φ_j − ρ_{j−1},
+
+    ϑ = theta, ϑ⁻ = theta_prev (the weights before the update), φ_{j−1} = φ(x_{j−1}, u_{j−1})
+    (rows of phi_prev), φ_j = φ(x_j, u_j) (rows of phi_next), ρ_{j−1} = ρ(x_{j−1}, u_{j−1})
+    (rho_prev). Returns e (one entry per row)."""
+    M = phi_prev.shape[0]
+    nf = phi_prev.shape[1]
+    e = np.empty(M)
+    for j in range(M):
+        a = 0.0
+        b = 0.0
+        for i in range(nf):
+            a += theta[i] * phi_prev[j, i]
+            b += theta_prev[i] * phi_next[j, i]
+        e[j] = a - gamma * b - rho_prev[j]
+    return e
+
+
+@njit(cache=True)
+def critic_cost(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma, ridge):
+    """The cost the critic update minimizes over the weight box (`critic_solve`),
+
+        ½ Σ_j e_j² + ½ ridge Σ_i (AᵀA)_ii (ϑ_i − ϑ⁻_i)²,
+
+    e_j the TD errors (`td_error`), A the matrix of the rows φ_{j−1} (phi_prev)."""
+    e = td_error(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma)
+    J = 0.0
+    for j in range(e.shape[0]):
+        J += 0.5 * e[j] * e[j]
+    for i in range(phi_prev.shape[1]):
+        aa = 0.0
+        for j in range(phi_prev.shape[0]):
+            aa += phi_prev[j, i] * phi_prev[j, i]
+        J += 0.5 * ridge * aa * (theta[i] - theta_prev[i]) ** 2
+    return J
+
+
+@njit(cache=True)
+def critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out):
+    """Critic weights from the TD least squares given its sufficient statistics
+    (`critic_accumulate` over the transitions of the buffer):
+
+        min_{wmin ≤ ϑ ≤ wmax}  ½ Σ_j (ϑ·φ_{j-1} − γ ϑ⁻·φ_j − ρ_{j-1})²
+                               + ½ ridge Σ_i (AᵀA)_ii (ϑ_i − ϑ⁻_i)²,
+
+    (`critic_cost`; e_j the TD error `td_error`), A the matrix of the rows φ_{j-1},
+    ϑ⁻ = theta_prev. Weights whose feature is zero on every row (diagonal of AᵀA below 1e-14
+    of its largest entry) do not enter the cost and keep their previous value (clipped to the
+    box). Solved in the Jacobi-scaled variables D ϑ (D = sqrt diag AᵀA) by the active-set
+    method `box_qp`.
+    Returns True on success; on failure out holds theta_prev."""
+    nf = d.shape[0]
+    hmax = 0.0
+    for i in range(nf):
+        hmax = max(hmax, H[i, i])
+    ibuf = np.empty(2 * nf, dtype=np.int64)
+    idx = ibuf[:nf]  # the weights that enter the cost
+    fixed = ibuf[nf:]  # those held at their previous value
+    k = 0
+    nfix = 0
+    for i in range(nf):
+        out[i] = min(wmax, max(wmin, theta_prev[i]))
+        if H[i, i] > 1e-14 * hmax:
+            idx[k] = i
+            k += 1
+        else:
+            fixed[nfix] = i
+            nfix += 1
+    if k == 0:
+        return True
+    # q = d + γ C ϑ⁻ (C's rows are contiguous)
+    vb = np.empty((6, nf))
+    q = vb[0]
+    for i in range(nf):
+        acc = d[i]
+        for j in range(nf):
+            acc += gamma * C[i, j] * theta_prev[j]
+        q[i] = acc
+    D = vb[1, :k]
+    qs = vb[2, :k]
+    los = vb[3, :k]
+    his = vb[4, :k]
+    xs = vb[5, :k]
+    Hs = np.empty((k, k))
+    for a in range(k):
+        D[a] = math.sqrt(H[idx[a], idx[a]])
+    for a in range(k):
+        i = idx[a]
+        qi = q[i]
+        for f in range(nfix):  # minus the contribution of the weights held fixed
+            b = fixed[f]
+            qi -= (H[i, b] if i <= b else H[b, i]) * out[b]
+        inv = 1.0 / D[a]
+        for c in range(a, k):
+            Hs[a, c] = H[i, idx[c]] * inv / D[c]
+        Hs[a, a] += ridge
+        qs[a] = qi * inv + ridge * D[a] * theta_prev[i]
+        los[a] = wmin * D[a]
+        his[a] = wmax * D[a]
+        xs[a] = out[i] * D[a]
+    for a in range(k):
+        for c in range(a):
+            Hs[a, c] = Hs[c, a]
+    _, ok = box_qp(Hs, qs, los, his, xs)
+    if not ok:
+        for i in range(nf):
+            out[i] = theta_prev[i]
+        return False
+    for a in range(k):
+        out[idx[a]] = min(wmax, max(wmin, xs[a] / D[a]))
+    return True
+
+
+@njit(cache=True)
+def critic_fit(Phi_prev, Phi_next, rho_prev, theta_prev, gamma, ridge, wmin, wmax, out):
+    """`critic_solve` over the transitions given as rows: Phi_prev (φ(x_{j-1}, u_{j-1})),
+    Phi_next (φ(x_j, u_j)), rho_prev (ρ(x_{j-1}, u_{j-1}))."""
+    nf = Phi_prev.shape[1]
+    H = np.zeros((nf, nf))
+    C = np.zeros((nf, nf))
+    d = np.zeros(nf)
+    for r in range(Phi_prev.shape[0]):
+        critic_accumulate(H, C, d, Phi_prev[r], Phi_next[r], rho_prev[r], 1.0)
+    return critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out)
+
+
+@njit(cache=True)
+def _inside_spectrum_box(P, emax):
+    """True if every eigenvalue of the symmetric P lies in (0, emax): P and emax·I − P are
+    both positive-definite (their Cholesky factorizations exist). Clipping then changes
+    nothing."""
+    n = P.shape[0]
+    A = np.empty((2, n, n))
+    M = A[0]
+    for i in range(n):
+        for j in range(i, n):
+            M[i, j] = -P[i, j]
+        M[i, i] += emax
+    for i in range(n):
+        for j in range(i):
+            M[i, j] = M[j, i]
+    return _cholesky(P, n, A[1], 0.0) and _cholesky(M, n, M, 0.0)
+
+
+@njit(cache=True)
+def psd_project(theta, emax):
+    """Make the critic positive semi-definite, in place: the eigenvalues of the critic matrix P
+    (zᵀPz = ϑ·φ(z)) are clipped to [0, emax] and ϑ is read back from the rebuilt P
+    (ϑ_aa = P_aa, ϑ_ab = 2 P_ab). A cost-to-go of ρ ≥ 0 is ≥ 0; non-negative weights alone do
+    not make Q̂ ≥ 0 (21 of the 28 features are cross terms). A critic whose spectrum is
+    already inside (0, emax) is left exactly as it is."""
+    P = np.empty((NZ, NZ))
+    critic_matrix(theta, P)
+    if _inside_spectrum_box(P, emax):
+        return
+    ev, V = np.linalg.eigh(P)
+    for i in range(NZ):
+        ev[i] = min(max(ev[i], 0.0), emax)
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            acc = 0.0
+            for k in range(NZ):
+                acc += V[a, k] * ev[k] * V[b, k]
+            theta[n] = acc if a == b else 2.0 * acc
+            n += 1
+
+
+@njit(cache=True)
+def critic_state(buf_size, initial_weight):
+    """The critic's state at the start of a run: the ring buffer of the last buf_size + 2
+    applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the
+    TD least squares (see `critic_update`), the weights (all initial_weight) and a spare vector."""
+    nb = buf_size + 2
+    return (np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)),
+            np.zeros((NFEAT, NFEAT)), np.zeros(NFEAT), np.full(NFEAT, initial_weight),
+            np.empty(NFEAT))
+
+
+@njit(cache=True)
+def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma, ridge,
+                  wmin, wmax, psd, emax):
+    """The critic's part of control step k, in place on theta: bring the sufficient
+    statistics H, C, d up to the transitions j = max(1, k - buf_size) .. k - 1 (pairs
+    j-1 -> j, both applied; updated as transitions enter and leave, recomputed every
+    buf_size steps) of the ring buffer bphi, brho (features and stage costs of the applied
+    pairs, row j % len), then, every `period` steps, solve the TD least squares and, if psd,
+    clip the critic matrix's spectrum to [0, emax]. Returns (solved, solve succeeded)."""
+    if k < 2:
+        return False, True
+    nb = bphi.shape[0]
+    if (k - 1) % buf_size == 0:
+        H[:, :] = 0.0
+        C[:, :] = 0.0
+        d[:] = 0.0
+        for jn in range(max(1, k - buf_size), k):
+            critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                              brho[(jn - 1) % nb], 1.0)
+    else:
+        jn = k - 1
+        critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
+                          brho[(jn - 1) % nb], 1.0)
+        jo = k - 1 - buf_size
+        if jo >= 1:
+            critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
+                              brho[(jo - 1) % nb], -1.0)
+    if k % period != 0:
+        return False, True
+    ok = critic_solve(H, C, d, theta, gamma, ridge, wmin, wmax, theta_new)
+    if ok:
+        theta[:] = theta_new
+        if psd:
+            psd_project(theta, emax)
+    return True, ok
+
+
+@njit(cache=True)
+def critic_replay(Xs, Us, R, initial_weight, gamma, buf_size, period, ridge, wmin, wmax, psd, emax):
+    """The critic updates of a closed loop replayed on its applied pairs (x_k, u_k), rows of
+    Xs and Us, without the actor: what the critic costs per step (the benchmark times it).
+    Returns the final weights."""
+    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight)
+    nb = bphi.shape[0]
+    for k in range(Xs.shape[0]):
+        critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma,
+                      ridge, wmin, wmax, psd, emax)
+        features(Xs[k], Us[k], bphi[k % nb])
+        brho[k % nb] = stage_cost(Xs[k], Us[k], R)
+    return theta

@@ -1,0 +1,179 @@
+"""The actor objectives: the stage cost ρ, the quadratic-form matrices P_i of MPC, RQL and SQL,
+the objective over the prediction with its adjoint gradient, and the three agents' objectives
+as named functions.
+
+Every stage term of every actor objective is a quadratic form zᵀ P_i z with a symmetric 7×7
+matrix P_i: γ^{i-1}·diag(R) for a stage cost, the critic matrix for a Q-term (see
+`stage_weights`). The actor optimizes scaled actions w ∈ [-1, 1]^{N×2}, u = c + r·w.
+"""
+
+import numpy as np
+from numba import njit
+
+from predrl.engine.model import NU, NX, NZ, predict_step
+
+MPC, RQL, SQL = 0, 1, 2  # the agents' kinds (actor objectives)
+
+
+@njit(cache=True, inline="always")
+def stage_cost(x, u, R):
+    """ρ(x, u) = χᵀ diag(R) χ with χ = [x | u]."""
+    s = 0.0
+    for i in range(NX):
+        s += R[i] * x[i] * x[i]
+    for i in range(NU):
+        s += R[NX + i] * u[i] * u[i]
+    return s
+
+
+@njit(cache=True)
+def stage_weights(kind, R, PQ, gamma, out):
+    """Quadratic-form matrices P_i (N × 7 × 7) of the actor objective of `kind`:
+    MPC: γ^{i-1} diag(R) for i = 1..N; RQL: those for i < N and the critic matrix at i = N;
+    SQL: the critic matrix at every i."""
+    N = out.shape[0]
+    g = 1.0
+    for i in range(N):
+        use_q = kind == SQL or (kind == RQL and i == N - 1)
+        for a in range(NZ):
+            for b in range(NZ):
+                if use_q:
+                    out[i, a, b] = PQ[a, b]
+                elif a == b:
+                    out[i, a, b] = g * R[a]
+                else:
+                    out[i, a, b] = 0.0
+        g *= gamma
+
+
+@njit(cache=True, inline="always")
+def _quad(P, x, u, z, grad):
+    """zᵀ P z (z = [x|u], written into the buffer z) and, if grad has NZ entries, 2 P z."""
+    for i in range(NX):
+        z[i] = x[i]
+    for i in range(NU):
+        z[NX + i] = u[i]
+    val = 0.0
+    want = grad.shape[0] == NZ
+    for a in range(NZ):
+        s = 0.0
+        for b in range(NZ):
+            s += P[a, b] * z[b]
+        val += z[a] * s
+        if want:
+            grad[a] = 2.0 * s
+    return val
+
+
+@njit(cache=True, inline="always")
+def _adjoint_step(Pi, xi, ui, Di, has_next, lam, z, gz, newlam, gu):
+    """One backward step of the adjoint of the prediction at stage i: returns
+    ℓ_i = z_iᵀ P_i z_i (gz receives ∂ℓ_i/∂z_i); gu (NU entries, or none) receives
+    ∂J/∂u_i = ∂ℓ_i/∂u_i + B_iᵀ λ_{i+1}; λ becomes λ_i = ∂ℓ_i/∂x̂_i + A_iᵀ λ_{i+1}, with
+    [A_i | B_i] = Di, the predictor's Jacobian, used if has_next (i < N)."""
+    val = _quad(Pi, xi, ui, z, gz)
+    for a in range(gu.shape[0]):
+        acc = gz[NX + a]
+        if has_next:
+            for m in range(NX):
+                acc += Di[m, NX + a] * lam[m]
+        gu[a] = acc
+    for a in range(NX):
+        acc = gz[a]
+        if has_next:
+            for m in range(NX):
+                acc += Di[m, a] * lam[m]
+        newlam[a] = acc
+    for a in range(NX):
+        lam[a] = newlam[a]
+    return val
+
+
+@njit(cache=True, inline="always")
+def objective(x0, U, P, pred_step, mass, inertia, method, G):
+    """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
+    x̂_{i+1} = Φ(pred_step, x̂_i, u_i); actions U (N × 2). If G has shape (N, 2) it receives ∂J/∂U
+    (adjoint of the prediction)."""
+    N = U.shape[0]
+    want = G.shape[0] == N and G.ndim == 2 and N > 0
+    # scratch: predictions X, the predictor's work rows and (rows 12..15) z, ∂ℓ/∂z, λ, λ';
+    # the Jacobians of the prediction if the gradient is wanted
+    X = np.empty((N, NX))
+    work = np.empty((16, NZ))
+    z = work[12]
+    gz = work[13] if want else work[13, :0]
+    lam = work[14, :NX]
+    newlam = work[15, :NX]
+    for a in range(NX):
+        lam[a] = 0.0
+    Ds = np.empty((N, NX, NZ)) if want else np.empty((N, 0, 0))
+    nojac = work[:0]  # a Jacobian of no rows: none computed
+    X[0, :] = x0
+    for i in range(N - 1):
+        if want:
+            predict_step(X[i], U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
+        else:
+            predict_step(X[i], U[i], pred_step, mass, inertia, method, X[i + 1], nojac, work)
+    J = 0.0
+    for i in range(N - 1, -1, -1):
+        if want:
+            J += _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, G[i])
+        else:
+            J += _quad(P[i], X[i], U[i], z, gz)
+    return J
+
+
+@njit(cache=True, inline="always")
+def objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius, G):
+    """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
+    gradient in W (if G has shape (N, 2))."""
+    N = W.shape[0]
+    U = np.empty((N, NU))
+    for i in range(N):
+        for a in range(NU):
+            U[i, a] = center[a] + radius[a] * W[i, a]
+    J = objective(x0, U, P, pred_step, mass, inertia, method, G)
+    if G.shape[0] == N and G.ndim == 2:
+        for i in range(N):
+            for a in range(NU):
+                G[i, a] *= radius[a]
+    return J
+
+
+@njit(cache=True)
+def _agent_objective(kind, x0, U, R, PQ, gamma, pred_step, mass, inertia, method):
+    P = np.empty((U.shape[0], NZ, NZ))
+    stage_weights(kind, R, PQ, gamma, P)
+    return objective(x0, U, P, pred_step, mass, inertia, method, U[:0])
+
+
+@njit(cache=True)
+def mpc_objective(x0, U, R, gamma, pred_step, mass, inertia, method):
+    """MPC's actor objective over the actions U = (u_1 .. u_N) (N × 2):
+
+        J_MPC = Σ_{i=1..N} γ^{i-1} ρ(x̂_i, u_i),
+
+    x̂_1 = x0, x̂_{i+1} = Φ(pred_step, x̂_i, u_i), ρ the stage cost of weights R."""
+    PQ = np.zeros((NZ, NZ))
+    return _agent_objective(MPC, x0, U, R, PQ, gamma, pred_step, mass, inertia, method)
+
+
+@njit(cache=True)
+def rql_objective(x0, U, R, PQ, gamma, pred_step, mass, inertia, method):
+    """Roll-out Q-learning's actor objective:
+
+        J_RQL = Σ_{i=1..N-1} γ^{i-1} ρ(x̂_i, u_i) + Q̂(x̂_N, u_N),
+
+    Q̂(z) = ϑ·φ(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
+    return _agent_objective(RQL, x0, U, R, PQ, gamma, pred_step, mass, inertia, method)
+
+
+@njit(cache=True)
+def sql_objective(x0, U, PQ, pred_step, mass, inertia, method):
+    """Stacked Q-learning's actor objective:
+
+        J_SQL = Σ_{i=1..N} Q̂(x̂_i, u_i),
+
+    Q̂(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
+    R = np.zeros(NZ)
+    return _agent_objective(SQL, x0, U, R, PQ, 1.0, pred_step, mass, inertia, method)
