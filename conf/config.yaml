@@ -3,6 +3,7 @@
 defaults:
   - predrl_schema
   - agent: mpc
+  - profile: paper     # paper | rcognita: the reproduction switches (conf/profile/)
   - _self_
 
 sampling_time: 0.01     # delta [s]: the action is held on [k delta, (k+1) delta)

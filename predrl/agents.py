@@ -13,6 +13,8 @@ from omegaconf import DictConfig
 
 from predrl.engine import actor as A
 from predrl.engine import critic as C
+from predrl.engine import critic_variants as V
+from predrl.engine import model as M
 from predrl.engine import objective as O
 from predrl.engine.loop import RunSettings
 from predrl.engine.model import NU, NZ, PlantSettings
@@ -20,6 +22,16 @@ from predrl.engine.model import NU, NZ, PlantSettings
 _KINDS = {"mpc": A.MPC, "rql": A.RQL, "sql": A.SQL}
 _SOLVERS = {"fast": A.FAST, "slsqp": A.SLSQP}
 _METHODS = {"euler": A.EULER, "rk4": A.RK4}
+# the reproduction switches' values as the engine's codes
+_CODES = {
+    "predictor_start": {"current": A.PREDICT_FROM_CURRENT, "stale": A.PREDICT_FROM_STALE},
+    "optimizer": {"lsq": V.OPT_LSQ, "slsqp": V.OPT_SLSQP},
+    "data": {"latest": V.DATA_LATEST, "oldest": V.DATA_OLDEST},
+    "pair": {"applied": V.PAIR_APPLIED, "previous_action": V.PAIR_PREVIOUS_ACTION},
+    "integrator": {"exact": M.PLANT_EXACT, "rk45": M.PLANT_RK45},
+    "clock": {"exact": M.CLOCK_EXACT, "rcognita": M.CLOCK_RCOGNITA},
+    "cost": {"control": M.COST_CONTROL, "integrator": M.COST_INTEGRATOR},
+}
 _NOGRAD = np.empty((0, 0))
 
 
@@ -54,7 +66,17 @@ class Agent:
             buffer_size=int(c.buffer_size), period=int(c.period), ridge=float(c.ridge),
             weight_min=float(c.weight_min), weight_max=float(c.weight_max),
             initial_weight=self.initial_weight, psd_projection=bool(c.psd_projection),
-            eigenvalue_max=float(c.eigenvalue_max))
+            eigenvalue_max=float(c.eigenvalue_max), learning=bool(c.learning),
+            optimizer=_CODES["optimizer"][c.optimizer], data=_CODES["data"][c.data],
+            buffer_rows=int(c.buffer_rows), pair=_CODES["pair"][c.pair],
+            slsqp_restart_initial=c.slsqp.restart == "initial", slsqp_tol=float(c.slsqp.tol),
+            slsqp_max_iter=int(c.slsqp.max_iter),
+            slsqp_numerical=c.slsqp.gradient == "numerical")
+        self.predictor_start = _CODES["predictor_start"][a.predictor_start]
+        self.fallback = bool(a.fallback)
+        self.slsqp_ftol = float(a.tol) ** 2 if a.slsqp.ftol is None else float(a.slsqp.ftol)
+        self.slsqp_numerical = a.slsqp.gradient == "numerical"
+        self.slsqp_physical = a.slsqp.variables == "physical"
         self.uses_critic = self.kind != A.MPC
         self.last_solve: dict = {}
         self.reset()
@@ -102,14 +124,14 @@ class Agent:
     def objective(self, state, actions) -> float:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
         x = np.ascontiguousarray(state, dtype=float)
-        return float(O.objective(x, self._actions(actions), self._P, self.pred_step, self.mass,
+        return float(O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass,
                                  self.inertia, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
         """∂J/∂u (N × 2) by the adjoint of the prediction."""
         x = np.ascontiguousarray(state, dtype=float)
         G = np.empty((self.horizon, NU))
-        O.objective(x, self._actions(actions), self._P, self.pred_step, self.mass, self.inertia,
+        O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass, self.inertia,
                     self.method, G)
         return G
 
@@ -118,9 +140,10 @@ class Agent:
         Statistics of the solve are in `last_solve`."""
         x = np.ascontiguousarray(state, dtype=float)
         it, conv, failed, J = A.actor_step(
-            x, self._plan, self._P, self.pred_step, self.mass, self.inertia, self.method,
+            x, x, self._plan, self._P, self.pred_step, self.mass, self.inertia, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
-            self.solver, self.max_iter, self.tol)
+            self.solver, self.max_iter, self.tol, self.fallback, self.slsqp_ftol,
+            self.slsqp_numerical, self.slsqp_physical)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
                            "failed": bool(failed), "objective": float(J)}
         return self.center + self.radius * self._plan
@@ -133,13 +156,21 @@ class Agent:
         n_steps = int(round(e.t_final / self.dt))
         interval = float(cfg.log.interval)
         log_every = max(1, int(round(interval / self.dt))) if interval > 0 else 1
-        plant = PlantSettings(dt=self.dt, mass=self.mass, inertia=self.inertia)
+        p = cfg.plant
+        plant = PlantSettings(
+            dt=self.dt, mass=self.mass, inertia=self.inertia,
+            integrator=_CODES["integrator"][p.integrator], rtol=float(p.rtol),
+            atol=float(p.atol), max_step=float(p.max_step) * self.dt,
+            first_step=float(p.first_step), clock=_CODES["clock"][p.clock],
+            cost=_CODES["cost"][p.cost])
         actor = A.ActorSettings(
             kind=self.kind, solver=self.solver, method=self.method, warm_start=self.warm_start,
             init_action=self.initial_action, lo=self.lo, hi=self.hi, R=self.R,
             gamma=self.gamma, max_iter=self.max_iter, tol=self.tol, horizon=self.horizon,
-            pred_step=self.pred_step)
-        run = RunSettings(n_steps=n_steps, log_every=log_every,
+            pred_step=self.pred_step, predictor_start=self.predictor_start,
+            fallback=self.fallback, slsqp_ftol=self.slsqp_ftol,
+            slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical)
+        run = RunSettings(n_steps=n_steps, t_final=float(e.t_final), log_every=log_every,
                           park_radius=float(e.park_radius),
                           park_angle=float(np.deg2rad(e.park_angle_deg)),
                           max_state_norm=float(e.max_state_norm))

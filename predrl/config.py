@@ -22,10 +22,42 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 AGENTS = ("mpc", "rql", "sql")
 SOLVERS = ("fast", "slsqp")
 PREDICTORS = ("euler", "rk4")
+PROFILES = ("paper", "rcognita")
+# the reproduction switches (README, "Reproduction choices"): allowed values, ours first
+CHOICES = {
+    "agent.predictor_start": ("current", "stale"),
+    "agent.slsqp.gradient": ("analytic", "numerical"),
+    "agent.slsqp.variables": ("scaled", "physical"),
+    "agent.critic.optimizer": ("lsq", "slsqp"),
+    "agent.critic.slsqp.restart": ("previous", "initial"),
+    "agent.critic.slsqp.gradient": ("analytic", "numerical"),
+    "agent.critic.data": ("latest", "oldest"),
+    "agent.critic.pair": ("applied", "previous_action"),
+    "plant.integrator": ("exact", "rk45"),
+    "plant.clock": ("exact", "rcognita"),
+    "plant.cost": ("control", "integrator"),
+}
 
 
 class ConfigError(ValueError):
     """A configuration value is out of range; the message is one line naming key, value, rule."""
+
+
+@dataclass
+class CriticSlsqpConfig:
+    """The critic's SLSQP (agent.critic.optimizer=slsqp), rcognita's settings by default."""
+    restart: str = "initial"  # start every update from the initial weights | the previous ones
+    tol: float = 1e-7  # scipy minimize's tol
+    max_iter: int = 200
+    gradient: str = "numerical"  # numerical (scipy's finite differences) | analytic
+
+
+@dataclass
+class ActorSlsqpConfig:
+    """The actor's SLSQP (agent.solver=slsqp)."""
+    gradient: str = "analytic"  # analytic (adjoint) | numerical (scipy's differences, rcognita)
+    variables: str = "scaled"  # scaled to [-1, 1] (ours) | physical F, M (rcognita)
+    ftol: float | None = None  # SLSQP's ftol; null: agent.tol squared (rcognita: 1e-7)
 
 
 @dataclass
@@ -38,6 +70,13 @@ class CriticConfig:
     initial_weight: float = 1.0  # all weights start at this value (rcognita: ones)
     psd_projection: bool = True  # after each fit, clip the critic matrix's eigenvalues to
     eigenvalue_max: float = 1e3  # [0, eigenvalue_max]: 0 <= Q̂ (ours; rcognita: the box only)
+    learning: bool = True  # false: the critic stays at its initial weights (frozen control)
+    optimizer: str = "lsq"  # lsq: exact box least squares (ours) | slsqp: scipy SLSQP (rcognita)
+    slsqp: CriticSlsqpConfig = field(default_factory=CriticSlsqpConfig)
+    data: str = "latest"  # latest: the last buffer_size transitions (ours) | oldest: rows
+    #                       0..buffer_size-1 of a zero-initialised buffer of buffer_rows (rcognita)
+    buffer_rows: int = 200  # B of data=oldest
+    pair: str = "applied"  # applied: (x_k, u_k) (ours) | previous_action: (x_k, u_{k-1}) (rcognita)
 
 
 @dataclass
@@ -50,6 +89,10 @@ class AgentConfig:
     gamma: float = 1.0  # discount factor
     max_iter: int = 100  # actor iterations per control step
     tol: float = 1e-4  # actor tolerance on the scaled actions (SLSQP: ftol = tol^2)
+    fallback: bool = True  # a failed solve applies the shifted previous plan (rcognita: no)
+    predictor_start: str = "current"  # the prediction steps from the current state | stale:
+    #                                   the plant state one integrator step older (rcognita)
+    slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     critic: CriticConfig = field(default_factory=CriticConfig)
 
 
@@ -65,6 +108,20 @@ class SystemConfig:
 class CostConfig:
     # diagonal of R over chi = [x, y, alpha, v, omega, F, M]
     R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+
+
+@dataclass
+class PlantConfig:
+    """How the plant is integrated between samples, when samples are taken, how cost is kept."""
+    integrator: str = "exact"  # exact sample-and-hold (ours) | rk45: scipy's RK45 rule (rcognita)
+    rtol: float = 1e-3  # rk45 (rcognita's values)
+    atol: float = 1e-5
+    max_step: float = 0.5  # rk45 and clock=rcognita: largest integrator step, in units of delta
+    first_step: float = 1e-6  # [s] first integrator step (rk45, clock=rcognita)
+    clock: str = "exact"  # exact: samples at k delta | rcognita: a sample when t - clock >= delta
+    #                       on the integrator's grid (gaps of 1 or 1.5 delta)
+    cost: str = "control"  # control: sum of rho(x_k, u_k) delta per sample (ours) |
+    #                        integrator: rho delta after every integrator step (rcognita)
 
 
 @dataclass
@@ -96,7 +153,11 @@ class Config:
     sampling_time: float = 0.01  # delta [s]
     step_multiplier: float = 2.0  # s: the predictor step is s * delta
     horizon: int = 5  # N
+    profile: str = "paper"  # the reproduction profile the switches were set from (conf/profile/)
+    variant: str = ""  # a name for this configuration (the ablation's variants); the analysis
+    #                    names config variants by it
     system: SystemConfig = field(default_factory=SystemConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
     cost: CostConfig = field(default_factory=CostConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     log: LogConfig = field(default_factory=LogConfig)
@@ -133,6 +194,12 @@ def validate(cfg: DictConfig) -> None:
         _fail("agent.solver", a.solver, f"allowed: {', '.join(SOLVERS)}")
     if a.predictor not in PREDICTORS:
         _fail("agent.predictor", a.predictor, f"allowed: {', '.join(PREDICTORS)}")
+    if cfg.profile not in PROFILES:
+        _fail("profile", cfg.profile, f"allowed: {', '.join(PROFILES)}")
+    for key, allowed in CHOICES.items():
+        v = OmegaConf.select(cfg, key)
+        if v not in allowed:
+            _fail(key, v, f"allowed: {', '.join(allowed)}")
     e = cfg.experiment
     for key, v in [("sampling_time", cfg.sampling_time), ("step_multiplier", cfg.step_multiplier),
                    ("experiment.t_final", e.t_final), ("agent.gamma", a.gamma)]:
@@ -167,6 +234,29 @@ def validate(cfg: DictConfig) -> None:
     if not c.weight_min <= c.initial_weight <= c.weight_max:
         _fail("agent.critic.initial_weight", c.initial_weight,
               f"must lie in [{c.weight_min}, {c.weight_max}]")
+    if c.buffer_rows < 2:
+        _fail("agent.critic.buffer_rows", c.buffer_rows, "must be an integer >= 2")
+    if c.data == "oldest" and not 2 <= c.buffer_size <= c.buffer_rows:
+        _fail("agent.critic.buffer_size", c.buffer_size,
+              f"must lie in [2, agent.critic.buffer_rows ({c.buffer_rows})] with data=oldest")
+    cs = c.slsqp
+    if not (math.isfinite(cs.tol) and cs.tol > 0):
+        _fail("agent.critic.slsqp.tol", cs.tol, "must be a finite number > 0")
+    if cs.max_iter < 1:
+        _fail("agent.critic.slsqp.max_iter", cs.max_iter, "must be an integer >= 1")
+    ftol = a.slsqp.ftol
+    if ftol is not None and not (math.isfinite(ftol) and ftol > 0):
+        _fail("agent.slsqp.ftol", ftol, "must be null (agent.tol squared) or a finite number > 0")
+    p = cfg.plant
+    for key, v in [("plant.rtol", p.rtol), ("plant.atol", p.atol),
+                   ("plant.max_step", p.max_step), ("plant.first_step", p.first_step)]:
+        if not (math.isfinite(v) and v > 0):
+            _fail(key, v, "must be a finite number > 0")
+    if p.max_step > 1:
+        _fail("plant.max_step", p.max_step, "must be <= 1 (a fraction of sampling_time)")
+    if p.first_step > p.max_step * cfg.sampling_time:
+        _fail("plant.first_step", p.first_step,
+              f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
     s = cfg.system
     for key, v in [("system.mass", s.mass), ("system.inertia", s.inertia)]:
         if not (math.isfinite(v) and v > 0):

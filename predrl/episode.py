@@ -38,18 +38,22 @@ def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
     ok = res.status == STATUS_OK
     summary = {
         "total_cost": float(res.total_cost),
+        "cost_integral": float(res.cost_integral),
+        "cost_control": float(res.cost_control),
+        "cost_integrator": float(res.cost_integrator),
         "parked": bool(res.k_park >= 0),
-        "t_park": float(res.k_park * dt) if res.k_park >= 0 else None,
+        "t_park": float(res.t_park) if res.k_park >= 0 else None,
         "parked_at_end": bool(res.parked_at_end) and ok,
         "status": "ok" if ok else "diverged",
         "steps": int(res.steps),
-        "t_end": float(res.steps * dt),
+        "t_end": float(res.t_end),
         "solver": {
             "solves": solves,
             "iterations_mean": float(st.iterations_sum) / solves if solves else 0.0,
             "iterations_max": int(st.iterations_max),
             "not_converged": int(st.not_converged),
             "failed": int(st.failed),
+            "integrator_steps": int(st.integrator_steps),
         },
         "critic": {"updates": int(st.critic_updates), "failed": int(st.critic_failed)},
     }

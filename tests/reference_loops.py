@@ -16,6 +16,9 @@ import numpy as np
 
 DATA = Path(__file__).resolve().parent / "data" / "reference_loops.json"
 
+# the solver statistics compared (later additions to the summary are not part of the digest)
+SOLVER_KEYS = ("solves", "iterations_mean", "iterations_max", "not_converged", "failed")
+
 # name -> (overrides, run); every step is logged so the hash covers the whole trajectory
 CASES = {
     "mpc_N5_run0": (["agent=mpc", "experiment.t_final=5"], 0),
@@ -45,7 +48,7 @@ def _digest(obj) -> dict:
         "total_cost": float(summary["total_cost"]).hex(),
         "status": summary["status"],
         "steps": summary["steps"],
-        "solver": summary["solver"],
+        "solver": {k: summary["solver"][k] for k in SOLVER_KEYS},
     }
     if "final_weights" in summary.get("critic", {}):
         out["final_weights"] = [float(v).hex() for v in summary["critic"]["final_weights"]]
@@ -76,7 +79,8 @@ def differences(stored: dict, now: dict) -> list[str]:
             continue
         a = np.array([float.fromhex(v) for v in ref["final_row"]])
         b = np.array([float.fromhex(v) for v in cur["final_row"]])
-        rel = np.max(np.abs(a - b) / np.maximum(1e-300, np.abs(a))) if a.shape == b.shape else np.inf
+        rel = (np.max(np.abs(a - b) / np.maximum(1e-300, np.abs(a)))
+               if a.shape == b.shape else np.inf)
         ca, cb = float.fromhex(ref["total_cost"]), float.fromhex(cur["total_cost"])
         lines.append(f"{name}: final row max rel diff {rel:.3g}, total cost {ca:.6g} -> {cb:.6g}"
                      f" ({(cb - ca) / ca:+.3g}), rows {ref['rows']} -> {cur['rows']}")

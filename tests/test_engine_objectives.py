@@ -120,7 +120,7 @@ def test_model_hessian_against_finite_differences(name, method, N):
         W = rng.uniform(-1.0, 1.0, (N, 2))
         H = np.empty((n, n))
         C = np.empty((n, n))
-        exact = actor.model_hessian(x, W, ag._P, ag.pred_step, ag.mass, ag.inertia, ag.method,
+        exact = actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.mass, ag.inertia, ag.method,
                                     ag.center, ag.radius, H, C)
         assert exact == (method == "euler")
 
@@ -131,7 +131,7 @@ def test_model_hessian_against_finite_differences(name, method, N):
 
         def grad(wf, x=x):
             G = np.empty((N, 2))
-            objective.objective_scaled(x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.mass,
+            objective.objective_scaled(x, x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.mass,
                                        ag.inertia, ag.method, ag.center, ag.radius, G)
             return G.ravel()
 

@@ -24,7 +24,9 @@ def test_configuration_reference_matches_the_schema():
     for key, default in schema_defaults(Config):
         assert key in rows, f"README configuration reference lacks {key}"
         shown = rows[key]
-        if isinstance(default, bool):
+        if default is None:
+            assert shown == "null", key
+        elif isinstance(default, bool):
             assert shown == str(default).lower(), key
         elif isinstance(default, (int, float)):
             assert float(shown) == float(default), f"{key}: README {shown}, schema {default}"

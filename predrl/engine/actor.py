@@ -7,6 +7,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
+from predrl.engine.critic_variants import SLSQP_EPS, fd_step
 from predrl.engine.linalg import box_qp
 from predrl.engine.model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
 from predrl.engine.objective import MPC, RQL, SQL, _adjoint_step, objective_scaled  # noqa: F401
@@ -17,13 +18,17 @@ FAST, SLSQP = 0, 1  # the actor's solvers
 # SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
 # initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
 # gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
+# predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
+# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools).
 ActorSettings = namedtuple("ActorSettings", [
     "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
-    "max_iter", "tol", "horizon", "pred_step"])
+    "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
+    "slsqp_numerical", "slsqp_physical"])
+PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
 
 
 @njit(cache=True)
-def model_hessian(x0, W, P, pred_step, mass, inertia, method, center, radius, Hout, Cout):
+def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, Hout, Cout):
     """Hessian of the scaled objective for the solver's quadratic model, in two parts.
 
     Hout (2N × 2N) receives the Gauss–Newton part Σ_i S_iᵀ (2 P_i) S_i, with the forward
@@ -86,7 +91,8 @@ def model_hessian(x0, W, P, pred_step, mass, inertia, method, center, radius, Ho
                     for c in range(r, m):
                         Hout[r, c] += sk * PS[k, c]
         if i < N - 1:
-            predict_step(X[i], U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
+            xi = xp0 if i == 0 else X[i]
+            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
             D = Ds[i]
             Sn = Sall[i + 1]
             for r in range(NX):
@@ -105,9 +111,10 @@ def model_hessian(x0, W, P, pred_step, mass, inertia, method, center, radius, Ho
         for i in range(N - 1, -1, -1):
             if i < N - 1:
                 # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) in (α_i, v_i)
-                ca = math.cos(X[i, 2])
-                sa = math.sin(X[i, 2])
-                v = X[i, 3]
+                xi = xp0 if i == 0 else X[i]
+                ca = math.cos(xi[2])
+                sa = math.sin(xi[2])
+                v = xi[3]
                 taa = -pred_step * v * (lam[0] * ca + lam[1] * sa)
                 tav = pred_step * (lam[1] * ca - lam[0] * sa)
                 S = Sall[i]
@@ -130,7 +137,7 @@ def model_hessian(x0, W, P, pred_step, mass, inertia, method, center, radius, Ho
 
 
 @njit(cache=True)
-def solve_fast(x0, W, P, pred_step, mass, inertia, method, center, radius, max_iter, tol, G):
+def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, max_iter, tol, G):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
     the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
@@ -153,7 +160,7 @@ def solve_fast(x0, W, P, pred_step, mass, inertia, method, center, radius, max_i
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
-    J = objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius, G)
+    J = objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, G)
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
@@ -199,7 +206,7 @@ def solve_fast(x0, W, P, pred_step, mass, inertia, method, center, radius, max_i
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
             B = mats[0]
             Cv = mats[1]
-            exact = model_hessian(x0, W, P, pred_step, mass, inertia, method, center, radius, B, Cv)
+            exact = model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, B, Cv)
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
             for i in range(n):
@@ -267,7 +274,7 @@ def solve_fast(x0, W, P, pred_step, mass, inertia, method, center, radius, max_i
         for _ in range(40):
             for i in range(n):
                 wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-            Jn = objective_scaled(x0, Wn, P, pred_step, mass, inertia, method, center, radius, Gn)
+            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, mass, inertia, method, center, radius, Gn)
             if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
                 accepted = True
                 break
@@ -306,28 +313,99 @@ def solve_fast(x0, W, P, pred_step, mass, inertia, method, center, radius, max_i
     return max_iter, False, J, J0
 
 
-def solve_slsqp(x0, W, P, pred_step, mass, inertia, method, center, radius, max_iter, tol):
-    """scipy SLSQP on the same scaled objective and analytic gradient, in place on W.
-    Returns (iterations, converged, J)."""
-    from scipy.optimize import minimize
+@njit(cache=True)
+def objective_fd(v, x0, xp0, P, pred_step, mass, inertia, method, center, radius, physical,
+                 eps, G):
+    """∂J/∂v by the forward differences scipy's SLSQP computes when it is given no gradient
+    (absolute step eps, one-sided within the bounds), over the flat variables v: the physical
+    actions (physical) or the scaled ones; in one compiled call, the same numbers as scipy's."""
+    n = v.shape[0]
+    N = n // NU
+    W = np.empty((N, NU))
+    nog = np.empty((0, 0))
+
+    def J(vv):
+        for i in range(N):
+            for a in range(NU):
+                W[i, a] = (vv[i * NU + a] - center[a]) / radius[a] if physical else vv[i * NU + a]
+        return objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center,
+                                radius, nog)
+
+    f0 = J(v)
+    v1 = v.copy()
+    for i in range(n):
+        a = i % NU
+        lo = center[a] - radius[a] if physical else -1.0
+        hi = center[a] + radius[a] if physical else 1.0
+        h = fd_step(v[i], eps, lo, hi)
+        v1[i] = v[i] + h
+        dx = v1[i] - v[i]
+        G[i] = (J(v1) - f0) / dx
+        v1[i] = v[i]
+
+
+def solve_slsqp(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, max_iter,
+                ftol, numerical, physical):
+    """scipy SLSQP on the same objective, in place on W (scaled actions). By default on the
+    scaled objective with the analytic adjoint gradient; `numerical`: scipy's finite
+    differences instead (rcognita); `physical`: over the actions in N and N m within their
+    bounds instead of the scaled ones (rcognita). ftol is SLSQP's (the caller passes tol² or
+    rcognita's 1e-7). Returns (iterations, converged, J)."""
+    from scipy.optimize import Bounds, minimize
 
     N = W.shape[0]
     shape = (N, NU)
     G = np.empty(shape)
+    nog = np.empty((0, 0))
+    if physical:
+        c_t = np.tile(center, N)
+        r_t = np.tile(radius, N)
+        lo = c_t - r_t
+        hi = c_t + r_t
+        rg = np.tile(radius, (N, 1))
 
-    def fun(wflat):
-        J = objective_scaled(x0, wflat.reshape(shape), P, pred_step, mass, inertia, method,
-                             center, radius, G)
-        return J, G.reshape(-1).copy()
+        def to_w(uflat):
+            return ((np.clip(uflat, lo, hi) - c_t) / r_t).reshape(shape)
 
-    w0 = np.clip(W.reshape(-1), -1.0, 1.0)
-    # SLSQP's ftol bounds the change of J between iterations: tol² keeps it as tight as the
-    # fast solver's step criterion (a step of size tol changes J by O(tol²) at a minimum)
-    res = minimize(fun, w0, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * w0.size,
-                   options={"maxiter": int(max_iter), "ftol": float(tol) ** 2})
-    W[:, :] = np.clip(res.x, -1.0, 1.0).reshape(shape)
-    J = objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius,
-                         np.empty((0, 0)))
+        def fun(uflat):
+            Wv = ((uflat - c_t) / r_t).reshape(shape)
+            if numerical:
+                return objective_scaled(x0, xp0, Wv, P, pred_step, mass, inertia, method,
+                                        center, radius, nog)
+            J = objective_scaled(x0, xp0, Wv, P, pred_step, mass, inertia, method, center,
+                                 radius, G)
+            return J, (G / rg).reshape(-1)
+
+        v0 = c_t + r_t * np.clip(W.reshape(-1), -1.0, 1.0)
+        bounds = Bounds(lo, hi, keep_feasible=True)
+    else:
+        def to_w(wflat):
+            return np.clip(wflat, -1.0, 1.0).reshape(shape)
+
+        def fun(wflat):
+            if numerical:
+                return objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, mass,
+                                        inertia, method, center, radius, nog)
+            J = objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, mass, inertia,
+                                 method, center, radius, G)
+            return J, G.reshape(-1).copy()
+
+        v0 = np.clip(W.reshape(-1), -1.0, 1.0)
+        bounds = [(-1.0, 1.0)] * v0.size
+    if numerical:
+        # scipy's own finite differences (SLSQP's default eps), computed compiled
+        Gv = np.empty(N * NU)
+
+        def jac(v):
+            objective_fd(np.ascontiguousarray(v, dtype=np.float64), x0, xp0, P, pred_step,
+                         mass, inertia, method, center, radius, physical, SLSQP_EPS, Gv)
+            return Gv.copy()
+    else:
+        jac = True
+    res = minimize(fun, v0, jac=jac, method="SLSQP", bounds=bounds,
+                   options={"maxiter": int(max_iter), "ftol": float(ftol)})
+    W[:, :] = to_w(res.x)
+    J = objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, nog)
     return int(res.nit), bool(res.status == 0), float(J)
 
 
@@ -349,12 +427,15 @@ def fill_flat_tail(plan, G):
 
 
 @njit(cache=True)
-def actor_step(x, plan, P, pred_step, mass, inertia, method, center, radius, w_init, warm_start,
-               solver, max_iter, tol):
-    """One actor update, in place on plan (N × 2, scaled): start from the previous plan shifted
-    by one step (warm start) or from w_init in every row; solve with the fast or the SLSQP
-    solver. A solve whose result is not finite or worse than its starting point has failed:
-    the shifted previous plan is kept. Returns (iterations, converged, failed, J)."""
+def actor_step(x, xp, plan, P, pred_step, mass, inertia, method, center, radius, w_init,
+               warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
+               slsqp_physical):
+    """One actor update at the state x (prediction from xp, see `objective`), in place on plan
+    (N × 2, scaled): start from the previous plan shifted by one step (warm start) or from
+    w_init in every row; solve with the fast or the SLSQP solver. A solve whose result is not
+    finite, or (with `fallback`) worse than its starting point, has failed: the shifted
+    previous plan is kept; without `fallback` (rcognita) a finite result is applied whatever
+    it is, and counted as failed if worse. Returns (iterations, converged, failed, J)."""
     N = plan.shape[0]
     buf = np.empty(3 * N * NU)
     shifted = buf[:N * NU].reshape((N, NU))
@@ -369,21 +450,25 @@ def actor_step(x, plan, P, pred_step, mass, inertia, method, center, radius, w_i
         for i in range(N):
             W[i, :] = w_init
     if solver == FAST:
-        it, conv, J, J_start = solve_fast(x, W, P, pred_step, mass, inertia, method, center, radius,
-                                          max_iter, tol, G)
+        it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, mass, inertia, method, center,
+                                          radius, max_iter, tol, G)
     else:
-        J_start = objective_scaled(x, W, P, pred_step, mass, inertia, method, center, radius,
-                                   G[:0])
+        J_start = objective_scaled(x, xp, W, P, pred_step, mass, inertia, method, center,
+                                   radius, G[:0])
         with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, W, P, pred_step, mass, inertia, method, center, radius,
-                                      max_iter, tol)
-    failed = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
-    if failed:
+            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, mass, inertia, method, center,
+                                      radius, max_iter, slsqp_ftol, slsqp_numerical,
+                                      slsqp_physical)
+    worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
+    failed = worse
+    if worse and (fallback or not math.isfinite(J)):
         plan[:, :] = shifted
-        J = objective_scaled(x, plan, P, pred_step, mass, inertia, method, center, radius, G[:0])
+        J = objective_scaled(x, xp, plan, P, pred_step, mass, inertia, method, center, radius,
+                             G[:0])
     else:
         plan[:, :] = W
-        if solver != FAST:
-            objective_scaled(x, plan, P, pred_step, mass, inertia, method, center, radius, G)
+        if solver != FAST or worse:
+            objective_scaled(x, xp, plan, P, pred_step, mass, inertia, method, center, radius,
+                             G)
         fill_flat_tail(plan, G)
     return it, conv, failed, J

@@ -16,10 +16,15 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 
 # The critic's settings as they enter the compiled loop: ring-buffer size M (int), update
 # period (int), ridge (float), weight box [weight_min, weight_max] (floats), initial weight of
-# every feature (float), psd_projection (bool), eigenvalue_max (float).
+# every feature (float), psd_projection (bool), eigenvalue_max (float); the reproduction
+# switches (`critic_variants`): learning (bool: false keeps the initial weights), optimizer
+# (OPT_LSQ, OPT_SLSQP), data (DATA_LATEST, DATA_OLDEST), buffer_rows B (int), pair
+# (PAIR_APPLIED, PAIR_PREVIOUS_ACTION), and SLSQP's slsqp_restart_initial (bool), slsqp_tol
+# (float), slsqp_max_iter (int), slsqp_numerical (bool).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
-    "psd_projection", "eigenvalue_max"])
+    "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
+    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical"])
 
 
 @njit(cache=True, inline="always")

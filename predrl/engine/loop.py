@@ -1,68 +1,121 @@
 """The closed loop: one compiled run of the agent on the plant, its settings and its results as
-named records (namedtuples, which numba passes in and builds in nopython mode)."""
+named records (namedtuples, which numba passes in and builds in nopython mode).
+
+Two clocks drive it (`plant.clock`). The exact clock (the paper's sample-and-hold setting)
+samples at t_k = kδ and holds u_k on [kδ, (k+1)δ), over which the plant is integrated exactly
+(`model.plant_step`) or by RK45 steps ending at (k+1)δ. rcognita's clock advances the plant one
+integrator step at a time and samples whenever t − (time of the last sample) ≥ δ: its first
+sample comes at the first grid time ≥ δ (the initial action is held until then) and rounding
+makes the gaps δ or 1.5δ on a δ/2 grid. The control step itself, `_control_step` (critic,
+actor, stage cost), is the same under both.
+"""
 
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
 
-from predrl.engine.actor import MPC, actor_step
-from predrl.engine.critic import critic_matrix, critic_state, critic_update, features
-from predrl.engine.model import (
-    NU,
-    NX,
-    NZ,
-    STATUS_DIVERGED,
-    STATUS_OK,
-    is_parked,
-    plant_step,
-    runaway,
-)
+from predrl.engine.actor import MPC, PREDICT_FROM_STALE, actor_step
+from predrl.engine.critic import (NFEAT, critic_fit, critic_matrix, critic_state, critic_update,
+                                  features, psd_project)
+from predrl.engine.critic_variants import (DATA_LATEST, OPT_LSQ, OPT_SLSQP, PAIR_APPLIED,
+                                           PAIR_PREVIOUS_ACTION, critic_slsqp, history_rows)
+from predrl.engine.model import (CLOCK_EXACT, COST_INTEGRATOR, NU, NX, NZ, PLANT_EXACT,
+                                 STATUS_DIVERGED, STATUS_OK, dynamics, is_parked, plant_step,
+                                 runaway)
 from predrl.engine.objective import stage_cost, stage_weights
+from predrl.engine.rk45 import rk45_step
 
-# The run's settings: control steps (int), log every log_every-th step (int), the goal test
-# (park_radius [m], park_angle [rad]) and the runaway bound max_state_norm (floats).
+# The run's settings: control steps of the exact clock (int) and the run's length t_final [s]
+# (float, rcognita's clock), log every log_every-th sample (int), the goal test (park_radius
+# [m], park_angle [rad]) and the runaway bound max_state_norm (floats).
 RunSettings = namedtuple("RunSettings", [
-    "n_steps", "log_every", "park_radius", "park_angle", "max_state_norm"])
+    "n_steps", "t_final", "log_every", "park_radius", "park_angle", "max_state_norm"])
 
 # The solver and critic statistics of a run (ints).
 EpisodeStats = namedtuple("EpisodeStats", [
     "solves", "iterations_sum", "iterations_max", "not_converged", "failed",
-    "critic_updates", "critic_failed"])
+    "critic_updates", "critic_failed", "integrator_steps"])
 # their positions in the loop's counter array
 (STAT_SOLVES, STAT_ITERATIONS_SUM, STAT_ITERATIONS_MAX, STAT_NOT_CONVERGED, STAT_FAILED,
- STAT_CRITIC_UPDATES, STAT_CRITIC_FAILED) = range(7)
+ STAT_CRITIC_UPDATES, STAT_CRITIC_FAILED, STAT_INTEGRATOR_STEPS) = range(8)
 
 # What `episode` returns: the logged rows (n_rows × 10: t, x, y, α, v, ω, F, M, ρ, cost so
-# far), n_rows, status (STATUS_OK, STATUS_DIVERGED), control steps done, total cost Σ ρ δ, the
-# first parked step (-1 if none), parked at the last step, the stats (EpisodeStats), the final
-# critic weights.
+# far), n_rows, status (STATUS_OK, STATUS_DIVERGED), control steps done (samples), the total
+# cost (the sum `plant.cost` selects), the cost integral ∫ρ dt (left rule on the plant's grid:
+# ρ(x, u) at the start of each integrator step, or sample-and-hold interval, times its
+# length), both sums (cost_control: Σ_k ρ(x_k, u_k) δ per sample; cost_integrator: ρ δ after
+# every integrator step, rcognita's), the first parked sample (-1 if none)
+# and its time [s] (-1 if none), parked at the last sample, the time at the end [s], the
+# stats (EpisodeStats), the final critic weights.
 EpisodeResult = namedtuple("EpisodeResult", [
-    "log", "n_rows", "status", "steps", "total_cost", "k_park", "parked_at_end", "stats",
-    "weights"])
+    "log", "n_rows", "status", "steps", "total_cost", "cost_integral", "cost_control",
+    "cost_integrator", "k_park", "t_park", "parked_at_end", "t_end", "stats", "weights"])
 LOG_WIDTH = 10
 
 
 @njit(cache=True)
-def episode(x0, plant, actor, critic, run):
-    """One closed-loop run of run.n_steps control steps from x0 (records: `PlantSettings`,
-    `ActorSettings`, `CriticSettings`, `RunSettings`).
+def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows_next,
+                    rows_rho, gamma, critic):
+    """One critic update from the history of n pushed pairs under the reproduction switches
+    (`critic_variants`): the TD rows of `agent.critic.data`, then the exact least squares or
+    rcognita's SLSQP, then (psd_projection) the spectrum clip. Returns (fitted, succeeded):
+    fitted is False when no row has data (the weights stay, or restart from the initial ones
+    under SLSQP's restart rule, which is what SLSQP returns on a constant cost)."""
+    m = history_rows(hphi, hrho, n, critic.data, critic.buffer_size, critic.buffer_rows,
+                     rows_prev, rows_next, rows_rho)
+    if m == 0:
+        if critic.optimizer == OPT_SLSQP and critic.slsqp_restart_initial:
+            theta[:] = theta_init
+        return False, True
+    ok = True
+    if critic.optimizer == OPT_LSQ:
+        ok = critic_fit(rows_prev[:m], rows_next[:m], rows_rho[:m], theta, gamma, critic.ridge,
+                        critic.weight_min, critic.weight_max, theta_new)
+    else:
+        start = theta_init if critic.slsqp_restart_initial else theta
+        P0 = rows_prev[:m]
+        P1 = rows_next[:m]
+        r0 = rows_rho[:m]
+        wmin, wmax = critic.weight_min, critic.weight_max
+        tol, maxit, numer = critic.slsqp_tol, critic.slsqp_max_iter, critic.slsqp_numerical
+        with objmode(status="int64"):
+            status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
+                                  numer, theta_new)
+        ok = status == 0  # rcognita uses the result whatever the status
+    if ok or critic.optimizer == OPT_SLSQP:
+        theta[:] = theta_new
+        if critic.psd_projection:
+            psd_project(theta, critic.eigenvalue_max)
+    return True, ok
 
-    Step k: observe x_k; update the critic (RQL, SQL) from the TD terms of the transitions
+
+@njit(cache=True)
+def episode(x0, plant, actor, critic, run):
+    """One closed-loop run from x0 (records: `PlantSettings`, `ActorSettings`,
+    `CriticSettings`, `RunSettings`).
+
+    Sample k: observe x_k; update the critic (RQL, SQL) from the TD terms of the transitions
     seen so far (then, if psd_projection, clip the critic matrix's spectrum to
     [0, eigenvalue_max]); solve the actor (warm-started from the previous plan shifted by one
-    step, or from init_action); apply u_k = u_{1|k} on [kδ, (k+1)δ) through the exact plant.
+    step, or from init_action); apply u_k = u_{1|k} until the next sample through the plant.
     Returns an `EpisodeResult`."""
     dt, mass, inertia = plant.dt, plant.mass, plant.inertia
     kind, solver, method = actor.kind, actor.solver, actor.method
     warm_start, init_action, lo, hi = actor.warm_start, actor.init_action, actor.lo, actor.hi
     R, gamma, max_iter, tol = actor.R, actor.gamma, actor.max_iter, actor.tol
     N, pred_step = actor.horizon, actor.pred_step
+    fallback, ftol = actor.fallback, actor.slsqp_ftol
+    numer, phys = actor.slsqp_numerical, actor.slsqp_physical
+    stale = actor.predictor_start == PREDICT_FROM_STALE
     buf_size, critic_period, ridge = critic.buffer_size, critic.period, critic.ridge
     wmin, wmax, initial_weight = critic.weight_min, critic.weight_max, critic.initial_weight
     psd, emax = critic.psd_projection, critic.eigenvalue_max
     n_steps, log_every, max_norm = run.n_steps, run.log_every, run.max_state_norm
     park_radius, park_angle = run.park_radius, run.park_angle
+    exact_clock = plant.clock == CLOCK_EXACT
+    exact_plant = plant.integrator == PLANT_EXACT
+    cost_per_substep = plant.cost == COST_INTEGRATOR
     center = np.empty(NU)
     radius = np.empty(NU)
     for a in range(NU):
@@ -71,42 +124,119 @@ def episode(x0, plant, actor, critic, run):
     w_init = np.empty(NU)
     for a in range(NU):
         w_init[a] = (init_action[a] - center[a]) / radius[a]
-    max_rows = n_steps // log_every + 2
+    max_samples = n_steps if exact_clock else int(run.t_final / dt) + 2
+    max_rows = max_samples // log_every + 3
     log = np.empty((max_rows, LOG_WIDTH))
     n_rows = 0
     x = x0.copy()
     xn = np.empty(NX)
-    u = np.empty(NU)
+    x_stale = x0.copy()  # the plant state one integrator step before the current one
+    u = init_action.copy()  # the held action (the initial one until the first sample)
     plan = np.empty((N, NU))  # previous plan (scaled)
     for i in range(N):
         plan[i, :] = w_init
     P = np.empty((N, NZ, NZ))
     PQ = np.zeros((NZ, NZ))
-    use_critic = kind != MPC
+    use_critic = kind != MPC and critic.learning
+    # the default critic slides its sums over the latest applied transitions; every other
+    # combination of the switches refits from the history of pushed pairs
+    fast_critic = (critic.optimizer == OPT_LSQ and critic.data == DATA_LATEST
+                   and critic.pair == PAIR_APPLIED)
     bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight)
     nb = bphi.shape[0]
+    nh = max(buf_size, critic.buffer_rows) + 2
+    hphi = np.zeros((nh if not fast_critic else 1, NFEAT))
+    hrho = np.zeros(nh if not fast_critic else 1)
+    rows_prev = np.empty((buf_size, NFEAT))
+    rows_next = np.empty((buf_size, NFEAT))
+    rows_rho = np.empty(buf_size)
+    theta_init = theta.copy()
+    n_pushed = 0
     critic_matrix(theta, PQ)
     stage_weights(kind, R, PQ, gamma, P)
-    stats = np.zeros(7, dtype=np.int64)  # indexed by STAT_*
-    total = 0.0
+    stats = np.zeros(8, dtype=np.int64)  # indexed by STAT_*
+    cost_ctl = 0.0  # Σ_k ρ(x_k, u_k) δ
+    cost_int = 0.0  # ρ δ after every integrator step
+    integral = 0.0
     k_park = -1
+    t_park = -1.0
     parked_now = False
     status = STATUS_OK
     steps = 0
-    for k in range(n_steps):
+    # the integrator's state (RK45, and the grid of rcognita's clock)
+    t = 0.0
+    clock = 0.0
+    h_int = plant.first_step
+    max_step = plant.max_step
+    f = np.empty(NX)
+    fn = np.empty(NX)
+    Kst = np.empty((7, NX))
+    dynamics(x, u, mass, inertia, f)
+    last_row = np.zeros(LOG_WIDTH)  # the last sample's row (rcognita's clock)
+    logged_last = False
+    k = 0
+    while True:
+        if exact_clock:
+            if k >= n_steps:
+                break
+        else:
+            # rcognita's clock: advance the plant one integrator step under the held u, then
+            # sample if t - clock >= δ (no sample at t = 0)
+            if t >= run.t_final:
+                break
+            if exact_plant:
+                hs = min(h_int, max_step, run.t_final - t)
+                plant_step(x, u, hs, mass, inertia, xn)
+                t_new = t + hs
+                h_int = min(10.0 * h_int, max_step)
+                okstep = True
+            else:
+                t_new, h_int, okstep = rk45_step(t, x, f, h_int, u, mass, inertia, max_step,
+                                                 plant.rtol, plant.atol, run.t_final, Kst, xn,
+                                                 fn)
+                f[:] = fn
+            stats[STAT_INTEGRATOR_STEPS] += 1
+            integral += stage_cost(x, u, R) * (t_new - t)
+            x_stale[:] = x
+            x[:] = xn
+            t = t_new
+            if not okstep or runaway(x, max_norm):
+                status = STATUS_DIVERGED
+                break
+            if not t - clock >= dt:
+                cost_int += stage_cost(x, u, R) * dt
+                continue
+            clock = t
+        # ------------------------------------------------------------ sample k at state x
         # --- critic
-        if use_critic:
-            updated, ok = critic_update(k, bphi, brho, H, C, d, buf_size, critic_period, theta,
-                                        theta_new, gamma, ridge, wmin, wmax, psd, emax)
+        if kind != MPC and critic.learning:
+            if fast_critic:
+                updated, ok = critic_update(k, bphi, brho, H, C, d, buf_size, critic_period,
+                                            theta, theta_new, gamma, ridge, wmin, wmax, psd,
+                                            emax)
+            else:
+                if critic.pair == PAIR_PREVIOUS_ACTION:
+                    features(x, u, hphi[n_pushed % nh])
+                    hrho[n_pushed % nh] = stage_cost(x, u, R)
+                    n_pushed += 1
+                updated = False
+                ok = True
+                if k % critic_period == 0:
+                    updated, ok = _critic_generic(n_pushed, hphi, hrho, theta, theta_new,
+                                                  theta_init, rows_prev, rows_next, rows_rho,
+                                                  gamma, critic)
             if updated:
                 stats[STAT_CRITIC_UPDATES] += 1
                 if not ok:
                     stats[STAT_CRITIC_FAILED] += 1
+            if updated or not fast_critic:
                 critic_matrix(theta, PQ)
                 stage_weights(kind, R, PQ, gamma, P)
         # --- actor
-        it, conv, failed, _ = actor_step(x, plan, P, pred_step, mass, inertia, method, center,
-                                         radius, w_init, warm_start, solver, max_iter, tol)
+        xp = x_stale if stale else x
+        it, conv, failed, _ = actor_step(x, xp, plan, P, pred_step, mass, inertia, method,
+                                         center, radius, w_init, warm_start, solver, max_iter,
+                                         tol, fallback, ftol, numer, phys)
         stats[STAT_SOLVES] += 1
         stats[STAT_ITERATIONS_SUM] += it
         stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
@@ -116,32 +246,83 @@ def episode(x0, plant, actor, critic, run):
             stats[STAT_FAILED] += 1
         for a in range(NU):
             u[a] = center[a] + radius[a] * plan[0, a]
-        # --- bookkeeping for row k
+        # --- bookkeeping for sample k
         rho = stage_cost(x, u, R)
-        total += rho * dt
+        cost_ctl += rho * dt
         parked_now = is_parked(x, park_radius, park_angle)
         if parked_now and k_park < 0:
             k_park = k
+            t_park = k * dt if exact_clock else t
         if use_critic:
-            features(x, u, bphi[k % nb])
-            brho[k % nb] = rho
-        # --- plant
-        plant_step(x, u, dt, mass, inertia, xn)
+            if fast_critic:
+                features(x, u, bphi[k % nb])
+                brho[k % nb] = rho
+            elif critic.pair == PAIR_APPLIED:
+                features(x, u, hphi[n_pushed % nh])
+                hrho[n_pushed % nh] = rho
+                n_pushed += 1
         steps = k + 1
+        t_sample = k * dt if exact_clock else t
+        if not exact_clock:
+            cost_int += rho * dt
+            last_row[0] = t_sample
+            last_row[1:6] = x
+            last_row[6:8] = u
+            last_row[8] = rho
+            last_row[9] = cost_int if cost_per_substep else cost_ctl
+            logged_last = k % log_every == 0
+            if logged_last:
+                log[n_rows, :] = last_row
+                n_rows += 1
+            k += 1
+            continue
+        # --- plant over [kδ, (k+1)δ) under the exact clock
+        if exact_plant:
+            x_stale[:] = x
+            plant_step(x, u, dt, mass, inertia, xn)
+            integral += rho * dt
+            stats[STAT_INTEGRATOR_STEPS] += 1
+            cost_int += stage_cost(xn, u, R) * dt
+        else:
+            t_bound = (k + 1) * dt
+            xn[:] = x
+            ts = k * dt
+            okstep = True
+            while ts < t_bound:
+                x_stale[:] = xn
+                t_new, h_int, okstep = rk45_step(ts, x_stale, f, h_int, u, mass, inertia,
+                                                 max_step, plant.rtol, plant.atol, t_bound,
+                                                 Kst, xn, fn)
+                f[:] = fn
+                stats[STAT_INTEGRATOR_STEPS] += 1
+                integral += stage_cost(x_stale, u, R) * (t_new - ts)
+                ts = t_new
+                cost_int += stage_cost(xn, u, R) * dt
+                if not okstep:
+                    break
+            if not okstep:
+                status = STATUS_DIVERGED
         last = k == n_steps - 1
-        bad = runaway(xn, max_norm)
+        bad = runaway(xn, max_norm) or status == STATUS_DIVERGED
         if k % log_every == 0 or last or bad:
             row = log[n_rows]
-            row[0] = k * dt
+            row[0] = t_sample
             row[1:6] = x
             row[6:8] = u
             row[8] = rho
-            row[9] = total
+            row[9] = cost_int if cost_per_substep else cost_ctl
             n_rows += 1
         if bad:
             status = STATUS_DIVERGED
             break
         x[:] = xn
-    named = EpisodeStats(stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6])
-    return EpisodeResult(log[:n_rows], n_rows, status, steps, total, k_park, parked_now, named,
-                         theta)
+        k += 1
+    if not exact_clock and steps > 0 and not logged_last:
+        log[n_rows, :] = last_row
+        n_rows += 1
+    t_end = steps * dt if exact_clock else t
+    named = EpisodeStats(stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6],
+                         stats[7])
+    total = cost_int if cost_per_substep else cost_ctl
+    return EpisodeResult(log[:n_rows], n_rows, status, steps, total, integral, cost_ctl,
+                         cost_int, k_park, t_park, parked_now, t_end, named, theta)

@@ -192,5 +192,13 @@ def runaway(x, max_norm):
 
 
 # The plant's parameters as they enter the compiled loop: sampling time δ [s], mass m [kg],
-# inertia I [kg m²] (floats).
-PlantSettings = namedtuple("PlantSettings", ["dt", "mass", "inertia"])
+# inertia I [kg m²] (floats); how it is integrated and sampled (README, "Reproduction
+# choices"): integrator (PLANT_EXACT, PLANT_RK45), rtol, atol (RK45), max_step and first_step
+# [s] (the integrator's grid: RK45, and the exact plant under clock=rcognita), clock
+# (CLOCK_EXACT, CLOCK_RCOGNITA), cost (COST_CONTROL, COST_INTEGRATOR).
+PlantSettings = namedtuple("PlantSettings", [
+    "dt", "mass", "inertia", "integrator", "rtol", "atol", "max_step", "first_step", "clock",
+    "cost"])
+PLANT_EXACT, PLANT_RK45 = 0, 1
+CLOCK_EXACT, CLOCK_RCOGNITA = 0, 1
+COST_CONTROL, COST_INTEGRATOR = 0, 1

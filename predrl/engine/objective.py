@@ -90,10 +90,12 @@ def _adjoint_step(Pi, xi, ui, Di, has_next, lam, z, gz, newlam, gu):
 
 
 @njit(cache=True, inline="always")
-def objective(x0, U, P, pred_step, mass, inertia, method, G):
+def objective(x0, xp0, U, P, pred_step, mass, inertia, method, G):
     """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
-    x̂_{i+1} = Φ(pred_step, x̂_i, u_i); actions U (N × 2). If G has shape (N, 2) it receives ∂J/∂U
-    (adjoint of the prediction)."""
+    x̂_2 = Φ(pred_step, xp0, u_1), x̂_{i+1} = Φ(pred_step, x̂_i, u_i); actions U (N × 2). The
+    prediction starts from xp0: the current state x0 itself (`agent.predictor_start=current`)
+    or the plant state one integrator step older (`stale`, rcognita). If G has shape (N, 2) it
+    receives ∂J/∂U (adjoint of the prediction)."""
     N = U.shape[0]
     want = G.shape[0] == N and G.ndim == 2 and N > 0
     # scratch: predictions X, the predictor's work rows and (rows 12..15) z, ∂ℓ/∂z, λ, λ';
@@ -110,10 +112,11 @@ def objective(x0, U, P, pred_step, mass, inertia, method, G):
     nojac = work[:0]  # a Jacobian of no rows: none computed
     X[0, :] = x0
     for i in range(N - 1):
+        xi = xp0 if i == 0 else X[i]
         if want:
-            predict_step(X[i], U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
+            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
         else:
-            predict_step(X[i], U[i], pred_step, mass, inertia, method, X[i + 1], nojac, work)
+            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], nojac, work)
     J = 0.0
     for i in range(N - 1, -1, -1):
         if want:
@@ -124,7 +127,7 @@ def objective(x0, U, P, pred_step, mass, inertia, method, G):
 
 
 @njit(cache=True, inline="always")
-def objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius, G):
+def objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, G):
     """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
     gradient in W (if G has shape (N, 2))."""
     N = W.shape[0]
@@ -132,7 +135,7 @@ def objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius,
     for i in range(N):
         for a in range(NU):
             U[i, a] = center[a] + radius[a] * W[i, a]
-    J = objective(x0, U, P, pred_step, mass, inertia, method, G)
+    J = objective(x0, xp0, U, P, pred_step, mass, inertia, method, G)
     if G.shape[0] == N and G.ndim == 2:
         for i in range(N):
             for a in range(NU):
@@ -144,7 +147,7 @@ def objective_scaled(x0, W, P, pred_step, mass, inertia, method, center, radius,
 def _agent_objective(kind, x0, U, R, PQ, gamma, pred_step, mass, inertia, method):
     P = np.empty((U.shape[0], NZ, NZ))
     stage_weights(kind, R, PQ, gamma, P)
-    return objective(x0, U, P, pred_step, mass, inertia, method, U[:0])
+    return objective(x0, x0, U, P, pred_step, mass, inertia, method, U[:0])
 
 
 @njit(cache=True)

@@ -1,0 +1,156 @@
+"""The critic's reproduction switches (README, "Reproduction choices"): which transitions the
+TD cost sees (`agent.critic.data`, `agent.critic.pair`) and the SLSQP optimizer of rcognita
+(`agent.critic.optimizer=slsqp`). The default critic (latest transitions of applied pairs,
+exact least squares) runs on sliding sums in `critic.critic_update`; every other combination
+rebuilds its rows from the history of pushed pairs here, at every update.
+
+History: the pairs pushed so far, q_0 … q_{n-1} (features φ and stage costs ρ), in a ring of
+`len(hphi)` rows (q_i in row i % len). A transition is (q_{j-1} → q_j).
+- data=latest: the transitions j = max(1, n - M) … n - 1 (at most M = buffer_size).
+- data=oldest (rcognita): a buffer of B = buffer_rows rows that starts as zeros and to which
+  each push appends at the end (dropping the first row); the TD cost reads its first M rows,
+  rows r - 1 → r for r = 1 … M - 1, i.e. the pairs pushed B … B - M + 1 samples ago. Rows not
+  yet written are zeros: a transition between zero rows has φ = 0 and ρ = 0 and adds a
+  constant to the cost; so until B - M + 2 pairs are pushed the cost does not depend on ϑ.
+"""
+
+import numpy as np
+from numba import njit
+
+from predrl.engine.critic import NFEAT
+
+DATA_LATEST, DATA_OLDEST = 0, 1
+PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
+OPT_LSQ, OPT_SLSQP = 0, 1
+SLSQP_EPS = float(np.sqrt(np.finfo(np.float64).eps))  # scipy SLSQP's default finite-difference step
+
+
+@njit(cache=True)
+def history_rows(hphi, hrho, n, data, buffer_size, buffer_rows, Phi_prev, Phi_next, rho_prev):
+    """The TD rows of the current update into Phi_prev, Phi_next (rows φ(q_{j-1}), φ(q_j))
+    and rho_prev (ρ(q_{j-1})), from the history of n pushed pairs; returns the number of rows
+    with data (transitions between zero rows are left out: they do not depend on ϑ). The
+    output arrays need buffer_size rows."""
+    nh = hphi.shape[0]
+    m = 0
+    if data == DATA_LATEST:
+        for j in range(max(1, n - buffer_size), n):
+            Phi_prev[m, :] = hphi[(j - 1) % nh]
+            Phi_next[m, :] = hphi[j % nh]
+            rho_prev[m] = hrho[(j - 1) % nh]
+            m += 1
+        return m
+    base = n - buffer_rows  # buffer row r holds q_{base + r}, or zeros if base + r < 0
+    for r in range(1, buffer_size):
+        ip = base + r - 1
+        inx = base + r
+        if inx < 0:
+            continue  # both rows zero
+        if ip < 0:
+            Phi_prev[m, :] = 0.0
+            rho_prev[m] = 0.0
+        else:
+            Phi_prev[m, :] = hphi[ip % nh]
+            rho_prev[m] = hrho[ip % nh]
+        Phi_next[m, :] = hphi[inx % nh]
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def td_cost(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, G):
+    """rcognita's critic cost, J_c(ϑ) = ½ Σ_j e_j², e_j = ϑ·φ_{j-1} − γ ϑ⁻·φ_j − ρ_{j-1}, over
+    the given rows (no ridge); if G has NFEAT entries it receives ∇J_c = Σ_j e_j φ_{j-1}."""
+    want = G.shape[0] == NFEAT
+    if want:
+        G[:] = 0.0
+    J = 0.0
+    for r in range(Phi_prev.shape[0]):
+        a = 0.0
+        b = 0.0
+        for i in range(NFEAT):
+            a += theta[i] * Phi_prev[r, i]
+            b += theta_prev[i] * Phi_next[r, i]
+        e = a - gamma * b - rho_prev[r]
+        J += 0.5 * e * e
+        if want:
+            for i in range(NFEAT):
+                G[i] += e * Phi_prev[r, i]
+    return J
+
+
+@njit(cache=True, inline="always")
+def fd_step(x, h, lo, hi):
+    """The forward-difference step scipy's SLSQP takes for variable x (its `approx_derivative`,
+    2-point, absolute step h, within the bounds [lo, hi]): h, or -h when x + h leaves the box
+    and -h fits, else the distance to the farther bound; h relative to max(1, |x|) if x + h
+    rounds to x. Returns the step actually taken, (x + h) - x."""
+    if (x + h) - x == 0.0:
+        h = 1.4901161193847656e-08 * (1.0 if x >= 0.0 else -1.0) * max(1.0, abs(x))
+    xt = x + h
+    if xt < lo or xt > hi:
+        lower = x - lo
+        upper = hi - x
+        if abs(h) <= max(lower, upper):
+            h = -h
+        elif upper >= lower:
+            h = upper
+        else:
+            h = -lower
+    return h
+
+
+@njit(cache=True)
+def td_cost_fd(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, lo, hi, eps, G):
+    """∇J_c by the forward differences scipy's SLSQP computes when it is given no gradient
+    (absolute step eps, one-sided within the box [lo, hi]), in one compiled call: the same
+    numbers as scipy's, without its per-evaluation overhead."""
+    nog = G[:0]
+    f0 = td_cost(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, nog)
+    x1 = theta.copy()
+    for i in range(theta.shape[0]):
+        h = fd_step(theta[i], eps, lo, hi)
+        x1[i] = theta[i] + h
+        dx = x1[i] - theta[i]
+        G[i] = (td_cost(x1, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, nog) - f0) / dx
+        x1[i] = theta[i]
+
+
+def critic_slsqp(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, wmin, wmax,
+                 tol, max_iter, numerical, out):
+    """scipy SLSQP on `td_cost` from theta_start within the box [wmin, wmax] (kept feasible),
+    minimize's tol and maxiter, scipy's finite differences if `numerical` else the analytic
+    gradient: rcognita's critic optimizer. Its result is written to out whatever its status
+    (as rcognita uses it); returns scipy's status (0: converged)."""
+    from scipy.optimize import Bounds, minimize
+
+    P0 = np.ascontiguousarray(Phi_prev)
+    P1 = np.ascontiguousarray(Phi_next)
+    r0 = np.ascontiguousarray(rho_prev)
+    tp = np.ascontiguousarray(theta_prev)
+    nog = np.empty(0)
+    lo = np.full(NFEAT, wmin)
+    hi = np.full(NFEAT, wmax)
+    if numerical:
+        # scipy's own finite differences (SLSQP's default eps), computed compiled
+        Gn = np.empty(NFEAT)
+
+        def fun(w):
+            return td_cost(w, P0, P1, r0, tp, gamma, nog)
+
+        def jac(w):
+            td_cost_fd(np.ascontiguousarray(w, dtype=np.float64), P0, P1, r0, tp, gamma,
+                       float(wmin), float(wmax), SLSQP_EPS, Gn)
+            return Gn.copy()
+    else:
+        G = np.empty(NFEAT)
+
+        def fun(w):
+            J = td_cost(w, P0, P1, r0, tp, gamma, G)
+            return J, G.copy()
+        jac = True
+    res = minimize(fun, np.array(theta_start, dtype=np.float64), jac=jac, method="SLSQP",
+                   bounds=Bounds(lo, hi, keep_feasible=True), tol=tol,
+                   options={"maxiter": int(max_iter)})
+    out[:] = np.clip(res.x, wmin, wmax)
+    return int(res.status)

@@ -1,0 +1,99 @@
+"""The ablation's variants (predrl.ablation) and its verdict table (analysis.ablation)."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from analysis import ablation as AB
+from analysis.claims import ClaimResult
+from predrl import ablation
+from predrl.config import load_config, to_plain
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, prefix + k + "."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def _cfg(overrides):
+    d = _flat(to_plain(load_config(list(overrides))))
+    d.pop("profile")
+    return d
+
+
+def test_each_variant_differs_from_its_base_in_its_switch_only():
+    table = ablation.variants()
+    paper, rc = _cfg(table["paper"]), _cfg(table["rcognita"])
+    touched = set()
+    for name, ovr in ablation.SWITCHES.items():
+        keys = {o.split("=", 1)[0] for o in ovr}
+        touched |= keys
+        p = _cfg(table[f"paper+{name}"])
+        assert {k for k in p if p[k] != paper[k]} == keys, name
+        r = _cfg(table[f"rcognita-{name}"])
+        diff = {k for k in r if r[k] != rc[k]}
+        assert diff == keys, name
+        assert all(r[k] == paper[k] for k in keys), name  # switched back to predrl's value
+    # together the switches are the whole difference between the profiles
+    assert {k for k in paper if paper[k] != rc[k]} == touched
+    fp = _cfg(table["paper+frozen_critic"])
+    assert {k for k in fp if fp[k] != paper[k]} == {"agent.critic.learning"}
+
+
+def _claim(n, verdict):
+    return ClaimResult(n, f"claim {n}", verdict, "numbers", "rule")
+
+
+def test_flips_name_the_switches_that_change_a_verdict():
+    res = {
+        "paper": [_claim(1, "holds"), _claim(2, "does not hold")],
+        "paper+clock": [_claim(1, "holds"), _claim(2, "mixed")],
+        "paper+plant": [_claim(1, "holds"), _claim(2, "does not hold")],
+        "rcognita": [_claim(1, "does not hold"), _claim(2, "mixed")],
+        "rcognita-actor": [_claim(1, "holds"), _claim(2, "mixed")],
+    }
+    fl = AB.flips(res)
+    assert fl == {2: {"paper": ["clock (does not hold → mixed)"]},
+                  1: {"rcognita": ["actor (does not hold → holds)"]}}
+    md = AB.markdown(res, fl)
+    assert "| paper+clock | holds | mixed |" in md
+    assert "from `paper`, flipped by: no single switch" in md  # claim 1
+
+
+def test_cost_bookkeeping_variant_is_derived_from_the_other_sum(tmp_path):
+    """The bookkeeping switch changes no trajectory: its variant re-reads the base runs with
+    the other stored sum as the total cost, and the claims see those costs."""
+    rows = []
+    for agent, scale in (("mpc", 1.0), ("rql", 3.0)):
+        for n in (1, 5, 10):
+            for run in range(6):
+                c = scale * (100.0 / n + run)
+                rows.append(dict(agent=agent, sampling_time=0.01, step_multiplier=2.0,
+                                 horizon=n, config_hash="h", run=run, status="ok",
+                                 total_cost=c, cost_control=c, cost_integrator=2 * c + run,
+                                 parked=True, parked_at_end=True, t_park=1.0,
+                                 solver_iterations_max=3, variant="paper"))
+    runs = pd.DataFrame(rows)
+    res = AB.evaluate(runs)
+    assert set(res) == {"paper", "paper+cost_bookkeeping"}
+    # same number of claims, evaluated on different costs
+    assert [c.number for c in res["paper"]] == [c.number for c in res["paper+cost_bookkeeping"]]
+    doc = json.dumps({v: [c.to_dict() for c in cl] for v, cl in res.items()})
+    assert "paper+cost_bookkeeping" in doc
+
+
+@pytest.mark.parametrize("bad", [["--variants", "nope"], ["--agents", "ppo"]])
+def test_bad_arguments_name_what_is_allowed(bad, capsys):
+    with pytest.raises(SystemExit) as e:
+        ablation.parse_args(bad)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "allowed are" in err

@@ -1,0 +1,291 @@
+"""The reproduction switches and profiles (README, "Reproduction choices"): composition,
+validation, hashing, and each rcognita behaviour against an independent reference (scipy's
+RK45, scipy's SLSQP, a numpy model of rcognita's buffer, the sampling rule written out)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import RK45
+from scipy.optimize import Bounds, minimize
+
+import predrl
+from predrl.config import CHOICES, ConfigError, config_hash
+from predrl.engine import critic_variants as V
+from predrl.engine.critic import NFEAT, features
+from predrl.engine.rk45 import rk45_step
+from tests.conftest import make_cfg
+
+RCOGNITA = {  # conf/profile/rcognita.yaml, key by key (README, "Reproduction choices")
+    "agent.solver": "slsqp", "agent.warm_start": False, "agent.max_iter": 300,
+    "agent.fallback": False, "agent.predictor_start": "stale",
+    "agent.slsqp.gradient": "numerical", "agent.slsqp.variables": "physical",
+    "agent.slsqp.ftol": 1e-7, "agent.critic.optimizer": "slsqp",
+    "agent.critic.slsqp.restart": "initial", "agent.critic.slsqp.tol": 1e-7,
+    "agent.critic.slsqp.max_iter": 200, "agent.critic.slsqp.gradient": "numerical",
+    "agent.critic.weight_min": 0.0, "agent.critic.weight_max": 1000.0,
+    "agent.critic.ridge": 0.0, "agent.critic.psd_projection": False,
+    "agent.critic.data": "oldest", "agent.critic.buffer_size": 50,
+    "agent.critic.buffer_rows": 200, "agent.critic.pair": "previous_action",
+    "plant.integrator": "rk45", "plant.clock": "rcognita", "plant.cost": "integrator",
+}
+
+
+def _get(cfg, key):
+    node = cfg
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+def test_profiles_compose_and_hash():
+    paper = make_cfg("agent=rql")
+    rc = make_cfg("agent=rql", "profile=rcognita")
+    assert paper.profile == "paper" and rc.profile == "rcognita"
+    for key, value in RCOGNITA.items():
+        assert _get(rc, key) == value, key
+        assert _get(paper, key) != value, key  # every switch differs from the paper profile
+    # later overrides win over the profile, and the profile is part of the hash
+    mixed = make_cfg("agent=rql", "profile=rcognita", "agent.critic.psd_projection=true")
+    assert mixed.agent.critic.psd_projection is True
+    assert len({config_hash(paper), config_hash(rc), config_hash(mixed)}) == 3
+
+
+@pytest.mark.parametrize("key", sorted(CHOICES))
+def test_unknown_switch_value_names_the_allowed_ones(key):
+    with pytest.raises(ConfigError) as e:
+        make_cfg(f"{key}=bogus")
+    msg = str(e.value)
+    assert key in msg and "bogus" in msg and all(v in msg for v in CHOICES[key])
+    assert "\n" not in msg
+
+
+def test_unknown_profile_rejected():
+    with pytest.raises(Exception) as e:
+        make_cfg("profile=nonsense")
+    assert "profile" in str(e.value) and "rcognita" in str(e.value)
+
+
+# ----------------------------------------------------------------------------- plant, clock
+
+
+def test_rk45_matches_scipy_step_by_step_with_its_fsal_stage():
+    """The compiled RK45 takes scipy's steps, including the first stage of a step reusing the
+    derivative of the previous step's end, computed under the action held then."""
+    m, inertia = 10.0, 1.0
+    act = np.zeros(2)
+
+    def fun(t, y):
+        return np.array([y[3] * np.cos(y[2]), y[3] * np.sin(y[2]), y[4], act[0] / m,
+                         act[1] / inertia])
+
+    y0 = np.array([3.0, -4.0, 2.2, 0.0, 0.0])
+    ref = RK45(fun, 0.0, y0, 3.0, max_step=0.005, first_step=1e-6, rtol=1e-3, atol=1e-5)
+    t, y, f, h = 0.0, y0.copy(), fun(0.0, y0), 1e-6
+    K, yn, fn = np.empty((7, 5)), np.empty(5), np.empty(5)
+    rng = np.random.default_rng(3)
+    n = 0
+    while ref.status == "running":
+        if n % 3 == 1:
+            act[:] = rng.uniform([-300, -100], [300, 100])
+        ref.step()
+        t, h, ok = rk45_step(t, y, f, h, act.copy(), m, inertia, 0.005, 1e-3, 1e-5, 3.0, K, yn,
+                             fn)
+        y, f = yn.copy(), fn.copy()
+        assert ok and t == pytest.approx(ref.t, abs=1e-14)
+        np.testing.assert_allclose(y, ref.y, rtol=1e-12, atol=1e-12)
+        n += 1
+    assert n > 500
+
+
+def _rcognita_sample_times(dt, t_final, first_step=1e-6):
+    """rcognita's sampling rule written out: the integrator's grid (first step 1e-6, growing
+    tenfold up to δ/2), a sample whenever t − clock ≥ δ."""
+    t, h, clock, out = 0.0, first_step, 0.0, []
+    while t < t_final:
+        hs = min(h, dt / 2, t_final - t)
+        t = t + hs
+        h = min(10 * h, dt / 2)
+        if t - clock >= dt:
+            clock = t
+            out.append(t)
+    return np.array(out)
+
+
+def test_rcognita_clock_samples_on_the_integrator_grid():
+    cfg = make_cfg("plant.clock=rcognita", "experiment.t_final=3", "log.interval=0")
+    df, s = predrl.run_episode(cfg, 0)
+    ref = _rcognita_sample_times(0.01, 3.0)
+    np.testing.assert_array_equal(df.t.to_numpy(), ref)
+    gaps = np.round(np.diff(ref), 9)
+    assert set(gaps) == {0.01, 0.015}  # rounding on the δ/2 grid
+    assert s["steps"] == len(ref) and s["t_end"] == pytest.approx(3.0)
+    # before the first sample the initial action is held
+    assert df.t.iloc[0] > 0.01
+
+
+def test_exact_plant_agrees_with_rk45_plant_to_its_tolerance():
+    a = predrl.run_episode(make_cfg("experiment.t_final=2", "log.interval=0"), 1)[0]
+    b = predrl.run_episode(make_cfg("experiment.t_final=2", "log.interval=0",
+                                    "plant.integrator=rk45", "plant.rtol=1e-10",
+                                    "plant.atol=1e-12"), 1)[0]
+    np.testing.assert_allclose(b[["x", "y", "alpha"]].to_numpy()[:20],
+                               a[["x", "y", "alpha"]].to_numpy()[:20], atol=1e-6)
+
+
+def test_cost_bookkeeping_per_integrator_step_is_about_twice_the_integral():
+    """rcognita adds ρ·δ after every integrator step of δ/2: about 2 ∫ρ dt."""
+    s = predrl.run_episode(make_cfg("plant.clock=rcognita", "plant.cost=integrator",
+                                    "experiment.t_final=4"), 0)[1]
+    assert s["total_cost"] / s["cost_integral"] == pytest.approx(2.0, rel=0.05)
+    d = predrl.run_episode(make_cfg("experiment.t_final=4"), 0)[1]
+    assert d["total_cost"] == d["cost_integral"]  # exact clock, control bookkeeping
+
+
+def test_stale_prediction_start_enters_only_the_predictor():
+    """J with predictor_start=stale: stage 1 at the current state, x̂_2 = Φ(stale, u_1)."""
+    from predrl.engine import objective as O
+    from predrl.engine.model import EULER
+    rng = np.random.default_rng(0)
+    x = np.array([1.0, -2.0, 0.3, 0.5, -0.2])
+    xs = x + rng.normal(0, 0.1, 5)
+    U = rng.uniform([-300, -100], [300, 100], (4, 2))
+    R = np.array([1.0, 10.0, 1.0, 0.1, 0.2, 1e-3, 1e-3])
+    P = np.empty((4, 7, 7))
+    O.stage_weights(O.MPC, R, np.zeros((7, 7)), 1.0, P)
+    h = 0.02
+
+    def phi(z, u):
+        return z + h * np.array([z[3] * np.cos(z[2]), z[3] * np.sin(z[2]), z[4], u[0] / 10.0,
+                                 u[1] / 1.0])
+
+    X = [x, phi(xs, U[0])]
+    for i in range(1, 3):
+        X.append(phi(X[-1], U[i]))
+    ref = sum(float(np.concatenate([X[i], U[i]]) @ (R * np.concatenate([X[i], U[i]])))
+              for i in range(4))
+    G = np.empty((4, 2))
+    got = O.objective(x, xs, U, P, h, 10.0, 1.0, EULER, G)
+    assert got == pytest.approx(ref, rel=1e-13)
+    fd = np.empty((4, 2))
+    for i in range(4):
+        for a in range(2):
+            e = 1e-4 * (300 if a == 0 else 100)
+            Up, Um = U.copy(), U.copy()
+            Up[i, a] += e
+            Um[i, a] -= e
+            fd[i, a] = (O.objective(x, xs, Up, P, h, 10.0, 1.0, EULER, np.empty((0, 0)))
+                        - O.objective(x, xs, Um, P, h, 10.0, 1.0, EULER,
+                                      np.empty((0, 0)))) / (2 * e)
+    np.testing.assert_allclose(G, fd, rtol=1e-5, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- critic
+
+
+def _phi(z):
+    out = np.empty(NFEAT)
+    features(z[:5], z[5:], out)
+    return out
+
+
+def test_oldest_rows_of_a_zero_buffer_as_rcognita_pushes_them():
+    """data=oldest reads rows 0..M-1 of a B-row buffer that starts as zeros and to which every
+    push appends a row at the end (np.vstack([buf[1:], row]), rcognita's push_vec)."""
+    rng = np.random.default_rng(5)
+    B, M, nh = 12, 5, 14
+    R = np.array([1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    buf_z = np.zeros((B, 7))
+    hphi, hrho = np.zeros((nh, NFEAT)), np.zeros(nh)
+    P0, P1, r0 = np.empty((M, NFEAT)), np.empty((M, NFEAT)), np.empty(M)
+    for n in range(1, 30):
+        z = rng.normal(size=7)
+        buf_z = np.vstack([buf_z[1:], z])
+        hphi[(n - 1) % nh] = _phi(z)
+        hrho[(n - 1) % nh] = float(z @ (R * z))
+        m = V.history_rows(hphi, hrho, n, V.DATA_OLDEST, M, B, P0, P1, r0)
+        ref = [(buf_z[r - 1], buf_z[r]) for r in range(1, M) if buf_z[r].any()]
+        assert m == len(ref)
+        for i, (zp, zn) in enumerate(ref):
+            np.testing.assert_array_equal(P0[i], _phi(zp))
+            np.testing.assert_array_equal(P1[i], _phi(zn))
+            assert r0[i] == float(zp @ (R * zp))
+    assert n - B + 1 >= M  # the window filled up
+
+
+def test_critic_slsqp_is_scipys_slsqp_on_the_td_cost():
+    rng = np.random.default_rng(2)
+    m = 20
+    P0 = rng.normal(size=(m, NFEAT))
+    P1 = rng.normal(size=(m, NFEAT))
+    r0 = rng.uniform(0, 5, m)
+    tp = np.ones(NFEAT)
+
+    def jc(w):
+        e = P0 @ w - 0.9 * (P1 @ tp) - r0
+        return 0.5 * float(e @ e)
+
+    ref = minimize(jc, np.ones(NFEAT), method="SLSQP", tol=1e-7,
+                   bounds=Bounds(np.zeros(NFEAT), np.full(NFEAT, 1e3), keep_feasible=True),
+                   options={"maxiter": 200})
+    out = np.empty(NFEAT)
+    status = V.critic_slsqp(P0, P1, r0, tp, np.ones(NFEAT), 0.9, 0.0, 1e3, 1e-7, 200, True, out)
+    assert status == ref.status
+    np.testing.assert_allclose(out, np.clip(ref.x, 0, 1e3), rtol=1e-10, atol=1e-12)
+    G = np.empty(NFEAT)
+    assert V.td_cost(out, P0, P1, r0, tp, 0.9, G) == pytest.approx(jc(out), rel=1e-12)
+    e = P0 @ out - 0.9 * (P1 @ tp) - r0
+    np.testing.assert_allclose(G, P0.T @ e, rtol=1e-10)
+
+
+def test_frozen_critic_keeps_its_initial_weights():
+    s = predrl.run_episode(make_cfg("agent=rql", "agent.critic.learning=false",
+                                    "experiment.t_final=2"), 0)[1]
+    assert s["critic"]["updates"] == 0
+    assert s["critic"]["final_weights"] == [1.0] * NFEAT
+
+
+def test_generic_critic_path_reproduces_the_sliding_one():
+    """The row-rebuilding critic (used by every non-default switch) computes what the sliding
+    sums compute when given the default choices: pair=previous_action off, data=latest; the
+    only difference is summation order, so the runs agree closely over a short horizon."""
+    base = predrl.run_episode(make_cfg("agent=rql", "experiment.t_final=0.3",
+                                       "log.interval=0"), 0)
+    # data=oldest with B = M + 1 and one row more in the window is the latest-M rule shifted
+    # by nothing: rows 0..M-1 of a buffer of M+1 rows are the pairs pushed 1..M samples ago
+    alt = predrl.run_episode(make_cfg("agent=rql", "experiment.t_final=0.3", "log.interval=0",
+                                      "agent.critic.data=oldest", "agent.critic.buffer_size=51",
+                                      "agent.critic.buffer_rows=51"), 0)
+    np.testing.assert_allclose(alt[0].to_numpy(), base[0].to_numpy(), rtol=1e-6, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- against rcognita
+
+# rcognita's ENDI preset run unchanged (critic: 28 quadratic features, stack 50, buffer 200;
+# δ = 0.01, s = 2) from predrl's runs 0 and 1 for 8 s: ∫ρ dt and the first parked sample time
+# (issue 10; ../shared/REFERENCE.md). (agent, N, run) -> (cost, park time or None)
+RCOGNITA_CELLS = {
+    ("mpc", 3, 0): (629.0, None), ("mpc", 3, 1): (391.0, None),
+    ("mpc", 5, 0): (149.0, 1.90), ("mpc", 5, 1): (162.0, 2.29),
+    ("rql", 3, 0): (4.57e3, None), ("rql", 3, 1): (1.16e3, None),
+    ("rql", 5, 0): (494.0, 7.24), ("rql", 5, 1): (178.0, 5.60),
+    ("sql", 3, 0): (9.26e3, None), ("sql", 3, 1): (9.49e3, None),
+    ("sql", 5, 0): (1.12e4, None), ("sql", 5, 1): (1.98e4, None),
+}
+COST_FACTOR = {"mpc": 1.5, "rql": 1.5, "sql": 3.0}
+
+
+@pytest.mark.parametrize("cell", sorted(RCOGNITA_CELLS), ids=lambda c: f"{c[0]}-N{c[1]}-run{c[2]}")
+def test_rcognita_profile_matches_rcognita(cell):
+    agent, N, run = cell
+    cost, t_park = RCOGNITA_CELLS[cell]
+    cfg = make_cfg(f"agent={agent}", f"horizon={N}", "profile=rcognita", "experiment.t_final=8")
+    s = predrl.run_episode(cfg, run)[1]
+    assert s["status"] == "ok"
+    f = COST_FACTOR[agent]
+    assert cost / f <= s["cost_integral"] <= cost * f, (s["cost_integral"], cost)
+    assert s["parked"] == (t_park is not None)
+    if t_park is not None:
+        assert abs(s["t_park"] - t_park) <= 0.3
