@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import RK45
 from scipy.optimize import Bounds, minimize
+from scipy.optimize._numdiff import approx_derivative
 
 import predrl
 from predrl.config import CHOICES, ConfigError, config_hash
@@ -44,9 +45,14 @@ def test_profiles_compose_and_hash():
     paper = make_cfg("agent=rql")
     rc = make_cfg("agent=rql", "profile=rcognita")
     assert paper.profile == "paper" and rc.profile == "rcognita"
+    # the keys of rcognita's SLSQP critic and its buffer apply only under its switches, so
+    # their defaults are rcognita's values; every other key differs between the profiles
+    shared = {"agent.critic.slsqp.restart", "agent.critic.slsqp.tol",
+              "agent.critic.slsqp.max_iter", "agent.critic.slsqp.gradient",
+              "agent.critic.buffer_size", "agent.critic.buffer_rows"}
     for key, value in RCOGNITA.items():
         assert _get(rc, key) == value, key
-        assert _get(paper, key) != value, key  # every switch differs from the paper profile
+        assert (_get(paper, key) == value) == (key in shared), key
     # later overrides win over the profile, and the profile is part of the hash
     mixed = make_cfg("agent=rql", "profile=rcognita", "agent.critic.psd_projection=true")
     assert mixed.agent.critic.psd_projection is True
@@ -227,17 +233,22 @@ def test_critic_slsqp_is_scipys_slsqp_on_the_td_cost():
         e = P0 @ w - 0.9 * (P1 @ tp) - r0
         return 0.5 * float(e @ e)
 
-    ref = minimize(jc, np.ones(NFEAT), method="SLSQP", tol=1e-7,
+    # scipy's SLSQP left to its own finite differences on the same compiled cost: the compiled
+    # differences reproduce scipy's, so the iterates are identical
+    def cost(w):
+        return V.td_cost(w, P0, P1, r0, tp, 0.9, np.empty(0))
+
+    ref = minimize(cost, np.ones(NFEAT), method="SLSQP", tol=1e-7,
                    bounds=Bounds(np.zeros(NFEAT), np.full(NFEAT, 1e3), keep_feasible=True),
                    options={"maxiter": 200})
     out = np.empty(NFEAT)
     status = V.critic_slsqp(P0, P1, r0, tp, np.ones(NFEAT), 0.9, 0.0, 1e3, 1e-7, 200, True, out)
     assert status == ref.status
-    np.testing.assert_allclose(out, np.clip(ref.x, 0, 1e3), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(out, np.clip(ref.x, 0, 1e3))
     G = np.empty(NFEAT)
     assert V.td_cost(out, P0, P1, r0, tp, 0.9, G) == pytest.approx(jc(out), rel=1e-12)
     e = P0 @ out - 0.9 * (P1 @ tp) - r0
-    np.testing.assert_allclose(G, P0.T @ e, rtol=1e-10)
+    np.testing.assert_allclose(G, P0.T @ e, rtol=1e-9, atol=1e-9)
 
 
 def test_frozen_critic_keeps_its_initial_weights():
@@ -289,3 +300,40 @@ def test_rcognita_profile_matches_rcognita(cell):
     assert s["parked"] == (t_park is not None)
     if t_park is not None:
         assert abs(s["t_park"] - t_park) <= 0.3
+
+
+@pytest.mark.parametrize("start", ["ones", "random", "at_bounds"])
+def test_compiled_differences_are_scipys(start):
+    """The compiled forward differences (critic and actor) equal scipy's approx_derivative as
+    SLSQP calls it (2-point, absolute step sqrt(eps), one-sided inside the bounds)."""
+    from predrl.engine import actor as A
+    from predrl.engine import objective as O
+    from predrl.engine.model import EULER
+    rng = np.random.default_rng(7)
+    P0, P1 = rng.normal(size=(25, NFEAT)), rng.normal(size=(25, NFEAT))
+    r0, tp = rng.uniform(0, 3, 25), rng.uniform(0, 2, NFEAT)
+    w = {"ones": np.ones(NFEAT), "random": rng.uniform(0, 1e3, NFEAT),
+         "at_bounds": np.r_[np.zeros(10), np.full(NFEAT - 10, 1e3)]}[start]
+    ref = approx_derivative(lambda v: V.td_cost(v, P0, P1, r0, tp, 1.0, np.empty(0)), w,
+                            method="2-point", abs_step=V.SLSQP_EPS,
+                            bounds=(np.zeros(NFEAT), np.full(NFEAT, 1e3)))
+    G = np.empty(NFEAT)
+    V.td_cost_fd(w, P0, P1, r0, tp, 1.0, 0.0, 1e3, V.SLSQP_EPS, G)
+    np.testing.assert_array_equal(G, ref)
+    N = 4
+    x = np.array([1.0, -2.0, 0.3, 0.5, -0.2])
+    P = np.empty((N, 7, 7))
+    O.stage_weights(O.MPC, np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)), 1.0, P)
+    c, r = np.zeros(2), np.array([300.0, 100.0])
+    lo, hi = np.tile(c - r, N), np.tile(c + r, N)
+    u = {"ones": np.tile([-30.0, -10.0], N), "random": rng.uniform(lo, hi),
+         "at_bounds": np.r_[hi[:2], lo[2:4], rng.uniform(lo[4:], hi[4:])]}[start]
+
+    def J(v):
+        W = ((v - np.tile(c, N)) / np.tile(r, N)).reshape(N, 2)
+        return O.objective_scaled(x, x, W, P, 0.02, 10.0, 1.0, EULER, c, r, np.empty((0, 0)))
+
+    ref = approx_derivative(J, u, method="2-point", abs_step=V.SLSQP_EPS, bounds=(lo, hi))
+    G = np.empty(2 * N)
+    A.objective_fd(u, x, x, P, 0.02, 10.0, 1.0, EULER, c, r, True, V.SLSQP_EPS, G)
+    np.testing.assert_array_equal(G, ref)

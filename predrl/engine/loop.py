@@ -132,6 +132,10 @@ def episode(x0, plant, actor, critic, run):
     xn = np.empty(NX)
     x_stale = x0.copy()  # the plant state one integrator step before the current one
     u = init_action.copy()  # the held action (the initial one until the first sample)
+    if not exact_clock:
+        # rcognita's plant holds a zero action over its first integrator step, before the
+        # controller first answers (with its initial action, until its first sample)
+        u[:] = 0.0
     plan = np.empty((N, NU))  # previous plan (scaled)
     for i in range(N):
         plan[i, :] = w_init
@@ -199,6 +203,8 @@ def episode(x0, plant, actor, critic, run):
             integral += stage_cost(x, u, R) * (t_new - t)
             x_stale[:] = x
             x[:] = xn
+            if t == 0.0:
+                u[:] = init_action
             t = t_new
             if not okstep or runaway(x, max_norm):
                 status = STATUS_DIVERGED
