@@ -21,14 +21,15 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from predrl import runner
-from predrl.config import ConfigError, validate
+from predrl import limits, preflight, runner
+from predrl.config import CONF_DIR, ConfigError
+from predrl.lock import LockHeld
 
 EXIT_CONFIG = 2
 EXIT_FAILED_BASE = 10
 MAX_FAILED_CODE = 100
 _BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
-_DEFAULT_CONFIG_PATH = "../conf"
+_DEFAULT_CONFIG_PATH = str(CONF_DIR)  # absolute: found in a checkout and when installed
 _DEFAULT_CONFIG_NAME = "config"
 
 
@@ -36,9 +37,9 @@ def _task(cfg: DictConfig) -> int:
     return runner.hydra_task(cfg)
 
 
-# Hydra resolves config_path against the file of a task function from `__main__` and against
-# the package of one from an imported module (where "../conf" is not a package); mark the task
-# as `__main__`'s so that `main()` finds conf/ also when this module is imported.
+# Hydra resolves a relative config_path against the file of a task function from `__main__`
+# and against the package of one from an imported module; the path is absolute, and the task
+# is marked as `__main__`'s so that `main()` behaves the same when this module is imported.
 _task.__module__ = "__main__"
 app = hydra.main(version_base="1.3", config_path=_DEFAULT_CONFIG_PATH,
                  config_name=_DEFAULT_CONFIG_NAME)(_task)
@@ -86,9 +87,10 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
     if commands > 1:
         raise ConfigError("invalid command line: only one of --run, --multirun, --cfg, --info "
                           "and --shell-completion can be given")
-    if (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion
+    if (args.help or args.hydra_help or args.info or args.shell_completion
             or args.resolve or getattr(args, "experimental_rerun", None)):
         return None
+    print_only = args.cfg is not None  # --cfg job|hydra|all: values checked, nothing runs
     config_name = args.config_name or _DEFAULT_CONFIG_NAME
     search_path = create_automatic_config_search_path(
         __file__, None, args.config_path or _DEFAULT_CONFIG_PATH)
@@ -120,26 +122,49 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
             jobs = []
         jobs = [_strip_hydra(j) for j in jobs]
         for j in jobs:
-            validate(j)
-            runner.check_schema(j)
-    except ConfigError:
+            if print_only:
+                preflight.check_values(j)
+            else:
+                preflight.check_job(j)
+    except (ConfigError, LockHeld):
         raise
     except Exception as e:
         raise ConfigError(f"invalid config: {_one_line(e)}") from e
     finally:
         GlobalHydra.instance().clear()
+    if print_only:
+        return None
     return jobs, mode == RunMode.MULTIRUN
 
 
 # ----------------------------------------------------------------------------- entry point
 
+def _find_sweeps(argv: list[str]) -> list[str]:
+    """`--config-name <study>` of a file in sweeps/ (and not in conf/) without --config-dir:
+    look in the shipped sweeps/ folder, so the paper's studies run from any directory."""
+    from predrl.config import SWEEPS_DIR
+
+    if any(a in ("--config-dir", "-cd") or a.startswith("--config-dir=") for a in argv):
+        return argv
+    for i, a in enumerate(argv):
+        name = (argv[i + 1] if a in ("--config-name", "-cn") and i + 1 < len(argv)
+                else a.split("=", 1)[1] if a.startswith("--config-name=") else None)
+        if name and not (CONF_DIR / f"{name}.yaml").exists() \
+                and (SWEEPS_DIR / f"{name}.yaml").exists():
+            return ["--config-dir", str(SWEEPS_DIR), *argv]
+    return argv
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _find_sweeps(list(sys.argv[1:] if argv is None else argv))
     try:
         checked = precheck(argv)
-    except ConfigError as e:
+    except (ConfigError, LockHeld) as e:
         print(str(e).replace("\n", " "), file=sys.stderr)
         return EXIT_CONFIG
+    if checked:
+        for w in dict.fromkeys(filter(None, map(limits.n_jobs_warning, checked[0]))):
+            print(w, file=sys.stderr)
     previous = runner.install_signal_handlers()
     saved_argv = sys.argv
     sys.argv = [saved_argv[0], *argv]
@@ -162,5 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_FAILED_BASE + min(bad, MAX_FAILED_CODE) if bad else 0
 
 
-if __name__ == "__main__":
+def cli() -> None:
+    """The `predrl` console script."""
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    cli()

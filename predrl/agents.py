@@ -18,6 +18,15 @@ _METHODS = {"euler": K.EULER, "rk4": K.RK4}
 _NOGRAD = np.empty((0, 0))
 
 
+def _state(state) -> np.ndarray:
+    """The state as a contiguous float array of shape (5,); ValueError naming it otherwise."""
+    x = np.ascontiguousarray(state, dtype=float)
+    if x.shape != (K.NX,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"state must be {K.NX} finite numbers (x, y, alpha, v, omega), got "
+                         f"{np.asarray(state).tolist()!r}")
+    return x
+
+
 class Agent:
     """A predictive agent. `plan(state)` optimizes the N × 2 action sequence of the actor
     objective with the current critic weights; `weights` are those critic weights (RQL, SQL)."""
@@ -95,13 +104,13 @@ class Agent:
 
     def objective(self, state, actions) -> float:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
-        x = np.ascontiguousarray(state, dtype=float)
+        x = _state(state)
         return float(K.objective(x, self._actions(actions), self._P, self.h, self.mass,
                                  self.inertia, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
         """∂J/∂u (N × 2) by the adjoint of the prediction."""
-        x = np.ascontiguousarray(state, dtype=float)
+        x = _state(state)
         G = np.empty((self.horizon, K.NU))
         K.objective(x, self._actions(actions), self._P, self.h, self.mass, self.inertia,
                     self.method, G)
@@ -109,8 +118,9 @@ class Agent:
 
     def plan(self, state) -> np.ndarray:
         """Solve the actor problem at `state`; returns the optimized actions (N × 2).
-        Statistics of the solve are in `last_solve`."""
-        x = np.ascontiguousarray(state, dtype=float)
+        Statistics of the solve are in `last_solve`. A state that is not 5 finite numbers
+        raises ValueError."""
+        x = _state(state)
         it, conv, failed, J = K.actor_step(
             x, self._plan, self._P, self.h, self.mass, self.inertia, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,

@@ -17,7 +17,20 @@ from pathlib import Path
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+
+def data_dir(name: str) -> Path:
+    """A folder of YAML files shipped with predrl: `predrl/<name>` in an installed package
+    (the wheel maps conf/ and sweeps/ there), else `<checkout>/<name>` beside the package."""
+    here = Path(__file__).resolve().parent
+    for d in (here / name, here.parent / name):
+        if d.is_dir():
+            return d
+    return here.parent / name
+
+
+CONF_DIR = data_dir("conf")  # the Hydra app's configs
+SWEEPS_DIR = data_dir("sweeps")  # the paper's studies (`--config-name sampling` finds them)
 
 AGENTS = ("mpc", "rql", "sql")
 SOLVERS = ("fast", "slsqp")
@@ -88,6 +101,9 @@ class RunnerConfig:
     n_jobs: int = 2  # joblib workers; -1 = all cores
     overwrite: bool = False  # recompute runs whose results already exist
     progress: bool = True  # tqdm progress bar
+    wait_for_lock: bool = False  # another process holds the experiment's lock: wait (or exit 2)
+    max_horizon: int = 200  # refuse larger horizons (solver memory and time grow as N^2 .. N^3)
+    max_steps: int = 10_000_000  # refuse runs of more control steps (t_final / sampling_time)
 
 
 @dataclass
@@ -146,6 +162,8 @@ def validate(cfg: DictConfig) -> None:
         _fail("horizon", cfg.horizon, "must be an integer >= 1")
     if e.runs < 1:
         _fail("experiment.runs", e.runs, "must be an integer >= 1")
+    if e.seed < 0:
+        _fail("experiment.seed", e.seed, "must be an integer >= 0 (numpy's default_rng)")
     if not 0 < a.gamma <= 1:
         _fail("agent.gamma", a.gamma, "must satisfy 0 < gamma <= 1")
     if a.max_iter < 1:

@@ -18,9 +18,11 @@ import sys
 import time
 from pathlib import Path
 
+from predrl.config import SWEEPS_DIR
+
 STUDIES = ("sampling", "step", "horizon", "sensitivity")
 QUICK = ["experiment.runs=2", "experiment.t_final=2"]
-SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
+SWEEPS = SWEEPS_DIR
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -1,14 +1,15 @@
 """Run one experiment (experiment.runs closed-loop runs of one config) and store its runs.
 
-Parallelism lives here and only here: the runs of an experiment are joblib tasks (loky
-backend, `runner.n_jobs` workers). Each worker runs an episode, writes the run's Parquet file
+Parallelism lives here and only here: the runs of an experiment are tasks of a loky process
+pool (`runner.n_jobs` workers, capped to the CPUs; always at least one worker process, so the
+main process can stop a run at once). Each worker runs an episode, writes the run's Parquet file
 itself (atomically) and sends back only a small summary, consumed as tasks finish, so memory
 does not grow with the number of runs. A run that raises is stored with status `failed`
 and its error text; the other runs go on.
 
 Resume: before dispatching, every run whose file exists, reads back and matches the config
-hash, run index, schema and package version is reused; missing, corrupt, stale and failed
-runs are (re)computed. `runner.overwrite=true` recomputes all.
+hash, run index, schema, package version and engine, and whose trajectory agrees with its
+summary, is reused; missing, corrupt, stale and failed runs are (re)computed. `runner.overwrite=true` recomputes all.
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 import predrl
-from predrl import storage
+from predrl import limits, storage
 from predrl.config import Config, ConfigError, config_hash, format_value, to_plain, validate
+from predrl.lock import ExperimentLock, LockHeld
 
 log = logging.getLogger(__name__)
 
@@ -175,6 +177,7 @@ class ExperimentResult:
     config_hash: str
     runs: list[dict] = field(default_factory=list)  # one summary per run, sorted by run
     wall_time_s: float = 0.0
+    stale: int = 0  # stored runs that were stale or corrupt (recomputed)
 
     def count(self, status: str) -> int:
         return sum(r["status"] == status for r in self.runs)
@@ -209,7 +212,7 @@ def summary_line(cfg: DictConfig, res: ExperimentResult) -> str:
     line = (f"{describe(cfg)} config={res.config_hash}: parked {res.parked}/{n}, "
             f"mean cost {res.mean_cost:.6g}, diverged {res.count('diverged')}, "
             f"failed {res.failed}, computed {n - res.reused}, reused {res.reused}, "
-            f"wall {res.wall_time_s:.2f} s")
+            f"stale {res.stale}, wall {res.wall_time_s:.2f} s")
     if res.failed:
         first = next(r for r in res.runs if r["status"] == "failed")
         last_line = (first["error"] or "").strip().splitlines()[-1:] or [""]
@@ -228,11 +231,12 @@ def results_root(cfg: DictConfig) -> Path:
     return p.absolute()
 
 
-def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict]]:
-    """(experiment directory, config hash, runs to compute, summaries of reusable runs)."""
+def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
+    """(experiment directory, config hash, runs to compute, summaries of reusable runs,
+    number of stored runs found stale or corrupt)."""
     exp_dir = storage.experiment_dir(results_root(cfg), cfg)
     h = config_hash(cfg)
-    todo, reused = [], []
+    todo, reused, stale = [], [], 0
     for j in range(cfg.experiment.runs):
         path = exp_dir / storage.run_filename(j)
         if cfg.runner.overwrite:
@@ -241,53 +245,86 @@ def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict]]:
         meta, reason = storage.reusable(path, config_hash=h, run=j, version=predrl.__version__,
                                         engine=storage.engine_fingerprint())
         if meta is None:
-            if reason != "missing":
+            if reason.startswith(("stale", "corrupt")):
+                stale += 1
+                log.warning("run %d: %s; recomputing", j, reason)
+            elif reason != "missing":
                 log.info("run %d: %s; recomputing", j, reason)
             todo.append(j)
         else:
             reused.append(_summary_from_meta(meta))
-    return exp_dir, h, todo, reused
+    return exp_dir, h, todo, reused, stale
+
+
+def _kill_workers(executor) -> None:
+    """Stop the worker processes now (also inside a long compiled episode) and wait for them."""
+    procs = list((getattr(executor, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.kill()
+        except Exception:  # already gone
+            pass
+    try:
+        executor.shutdown(wait=True, kill_workers=True)
+    except Exception:
+        pass
+    for p in procs:
+        try:
+            p.join(timeout=2)
+        except Exception:
+            pass
 
 
 def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     """Compute (or reuse) every run of one experiment; returns the per-run summaries.
 
+    The runs always execute in worker processes (loky, `runner.n_jobs` of them, capped to the
+    CPUs), also for n_jobs=1, so that an interrupt stops them at once: the main process kills
+    the workers, removes their temporaries and releases the experiment's lock. The lock
+    (`predrl.lock`) is held from planning to the last write.
+
     `episode(cfg, run) -> (DataFrame, dict)` replaces predrl.run_episode (for tests; it must
-    be importable by the worker processes when n_jobs != 1)."""
-    from joblib import Parallel, delayed
+    be importable by the worker processes)."""
+    from concurrent.futures import as_completed
+
+    from joblib.externals.loky import get_reusable_executor
     from tqdm.auto import tqdm
 
     validate(cfg)
+    limits.check(cfg)
     t0 = time.perf_counter()
-    exp_dir, h, todo, reused = plan(cfg)
-    removed = storage.clean_temp_files(exp_dir)
-    if removed:
-        log.info("removed %d leftover temporary file(s) in %s", len(removed), exp_dir)
-    result = ExperimentResult(directory=exp_dir, config_hash=h, runs=list(reused))
-    cfg_json = json.dumps(to_plain(cfg), sort_keys=True)
-    bar = tqdm(total=cfg.experiment.runs, initial=len(reused), desc=describe(cfg), unit="run",
-               disable=not cfg.runner.progress, file=sys.stderr, dynamic_ncols=True)
-    outputs = None
-    try:
-        if todo:
-            exp_dir.mkdir(parents=True, exist_ok=True)
-            parallel = Parallel(n_jobs=cfg.runner.n_jobs, backend="loky",
-                                return_as="generator_unordered")
-            tasks = (delayed(execute_run)(cfg_json, j, str(exp_dir / storage.run_filename(j)),
-                                          episode, os.getpid()) for j in todo)
-            outputs = parallel(tasks)
-            for out in outputs:
-                result.runs.append(out)
-                bar.update(1)
-    except BaseException:
-        # stop the workers first (closing the generator aborts the pool), then remove what a
-        # killed worker may have left behind
-        if outputs is not None:
-            outputs.close()
-        storage.clean_temp_files(exp_dir)
-        raise
-    finally:
-        bar.close()
+    exp_dir = storage.experiment_dir(results_root(cfg), cfg)
+    with ExperimentLock(exp_dir, wait=bool(cfg.runner.wait_for_lock)):
+        exp_dir, h, todo, reused, stale = plan(cfg)
+        removed = storage.clean_temp_files(exp_dir)
+        if removed:
+            log.info("removed %d leftover temporary file(s) in %s", len(removed), exp_dir)
+        result = ExperimentResult(directory=exp_dir, config_hash=h, runs=list(reused),
+                                  stale=stale)
+        cfg_json = json.dumps(to_plain(cfg), sort_keys=True)
+        episode = episode or _episode
+        bar = tqdm(total=cfg.experiment.runs, initial=len(reused), desc=describe(cfg),
+                   unit="run", disable=not cfg.runner.progress, file=sys.stderr,
+                   dynamic_ncols=True)
+        executor = None
+        try:
+            if todo:
+                n = min(limits.effective_n_jobs(cfg.runner.n_jobs), len(todo))
+                executor = get_reusable_executor(max_workers=n, timeout=300)
+                futures = [executor.submit(execute_run, cfg_json, j,
+                                           str(exp_dir / storage.run_filename(j)), episode,
+                                           os.getpid()) for j in todo]
+                for fut in as_completed(futures):
+                    result.runs.append(fut.result())
+                    bar.update(1)
+        except BaseException:
+            # stop the workers first, then remove what a killed worker may have left behind
+            if executor is not None:
+                _kill_workers(executor)
+            storage.clean_temp_files(exp_dir)
+            raise
+        finally:
+            bar.close()
     result.runs.sort(key=lambda r: r["run"])
     result.wall_time_s = time.perf_counter() - t0
     log.info("%s", summary_line(cfg, result))
@@ -301,10 +338,10 @@ def hydra_task(cfg: DictConfig) -> int:
     try:
         validate(cfg)
         check_schema(cfg)
-    except ConfigError as e:
-        print(e, file=sys.stderr)
+        return run_experiment(cfg).failed
+    except (ConfigError, LockHeld) as e:
+        print(str(e).replace("\n", " "), file=sys.stderr)
         sys.exit(2)
-    return run_experiment(cfg).failed
 
 
 def count_failed(cfgs: list[DictConfig]) -> tuple[int, int]:

@@ -1,13 +1,19 @@
-"""Results storage: one Parquet file per run, in a hive-partitioned tree.
+"""Results storage: one Parquet file per run, in a tree of one folder per experiment.
 
 Layout (values formatted with `predrl.config.format_value`)::
 
-    <results_dir>/<study>/runs/agent=<a>/sampling_time=<δ>/step_multiplier=<s>/horizon=<N>/
-        config=<config_hash>/run=<jj>.parquet
+    <results_dir>/<study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/
+        config-<config_hash>/run=<jj>.parquet
 
-Each file holds the run's trajectory (float64 columns `COLUMNS`) and, under the file key-value
-metadata key `predrl`, a JSON object with the run summary and the full resolved config
-(`SCHEMA_VERSION` 1; keys listed in `META_KEYS`).
+Each file holds the run's identity as typed columns (`ID_COLUMNS`: agent, sampling_time,
+step_multiplier, horizon, config, run; the same value on every row) and its trajectory (float64
+columns `COLUMNS`), and, under the file key-value metadata key `predrl`, a JSON object with the
+run summary and the full resolved config (`SCHEMA_VERSION` 1; keys listed in `META_KEYS`).
+The folder names are not hive partitions (no '='), so `pd.read_parquet(<study>/runs)` and
+`pyarrow.dataset` read the typed columns of the files and nothing else.
+
+Files of the earlier layout (hive folders `agent=<a>/sampling_time=<δ>/...`, no identity
+columns) are still read; running their experiment again converts them (`migrate_legacy`).
 
 Writes are atomic: the table goes to a hidden temporary file in the target directory which is
 then renamed over the final name, so a reader never sees a partial file. Hidden files (leading
@@ -24,13 +30,11 @@ import math
 import os
 import re
 import secrets
-from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from predrl.config import config_hash, format_value
@@ -51,16 +55,19 @@ ENGINE_FILES = ("kernels.py", "agents.py", "episode.py")
 SOLVER_KEYS = ("iterations_mean", "iterations_max", "not_converged", "failed", "solves")
 CRITIC_KEYS = ("updates", "failed")
 
-# Types of the partition columns, for readers that want them typed (pyarrow infers int32 or
-# string from the directory names only; a hash made of digits alone would come out as a number).
-PARTITION_SCHEMA = pa.schema([
+# The identity of a run, stored as columns of its file (constant: they compress to nothing).
+ID_SCHEMA = pa.schema([
     ("agent", pa.string()),
     ("sampling_time", pa.float64()),
     ("step_multiplier", pa.float64()),
     ("horizon", pa.int64()),
     ("config", pa.string()),
+    ("run", pa.int64()),
 ])
+ID_COLUMNS = tuple(ID_SCHEMA.names)
 TRAJECTORY_SCHEMA = pa.schema([(c, pa.float64()) for c in COLUMNS])
+FILE_SCHEMA = pa.unify_schemas([ID_SCHEMA, TRAJECTORY_SCHEMA])
+FILE_COLUMNS = ID_COLUMNS + COLUMNS
 
 _RUN_FILE_RE = re.compile(r"^run=(\d+)\.parquet$")
 _TMP_RE = re.compile(r"^\.run=\d+\.parquet\..+\.tmp$")
@@ -77,14 +84,23 @@ def study_dir(results_dir: str | os.PathLike, study: str) -> Path:
     return Path(results_dir) / study
 
 
+def _experiment_parts(cfg, sep: str) -> list[str]:
+    return [f"agent{sep}{cfg.agent.name}",
+            f"sampling_time{sep}{format_value(cfg.sampling_time)}",
+            f"step_multiplier{sep}{format_value(cfg.step_multiplier)}",
+            f"horizon{sep}{format_value(cfg.horizon)}",
+            f"config{sep}{config_hash(cfg)}"]
+
+
 def experiment_dir(results_dir: str | os.PathLike, cfg) -> Path:
-    """Directory of one experiment (one resolved config): the partitions plus the config hash."""
-    return (study_dir(results_dir, cfg.study) / RUNS_DIR
-            / f"agent={cfg.agent.name}"
-            / f"sampling_time={format_value(cfg.sampling_time)}"
-            / f"step_multiplier={format_value(cfg.step_multiplier)}"
-            / f"horizon={format_value(cfg.horizon)}"
-            / f"config={config_hash(cfg)}")
+    """Directory of one experiment (one resolved config): the partition values plus the config
+    hash, as `key-value` folder names."""
+    return study_dir(results_dir, cfg.study).joinpath(RUNS_DIR, *_experiment_parts(cfg, "-"))
+
+
+def legacy_experiment_dir(results_dir: str | os.PathLike, cfg) -> Path:
+    """The same experiment's folder in the earlier, hive-style layout (`key=value`)."""
+    return study_dir(results_dir, cfg.study).joinpath(RUNS_DIR, *_experiment_parts(cfg, "="))
 
 
 def run_filename(run: int) -> str:
@@ -108,46 +124,34 @@ def list_runs(study: str | os.PathLike) -> list[Path]:
     """Every run file of a study directory (`<results_dir>/<study>`), sorted by partition and
     run index. Temporary and other hidden files are not listed."""
     root = Path(study) / RUNS_DIR
-    pattern = "agent=*/sampling_time=*/step_multiplier=*/horizon=*/config=*/run=*.parquet"
-    files = [p for p in root.glob(pattern) if _RUN_FILE_RE.match(p.name) and p.is_file()]
+    files = []
+    for sep in "-=":
+        pattern = "/".join(f"{k}{sep}*" for k in _PATH_KEYS) + "/run=*.parquet"
+        files += [p for p in root.glob(pattern) if _RUN_FILE_RE.match(p.name) and p.is_file()]
     return sorted(files, key=lambda p: (str(p.parent), run_index(p)))
 
 
-def open_dataset(study: str | os.PathLike) -> pads.Dataset:
-    """All trajectories of a study as one pyarrow dataset with typed partition columns."""
-    root = Path(study) / RUNS_DIR
-    return pads.dataset(str(root), format="parquet", schema=pa.unify_schemas(
-        [TRAJECTORY_SCHEMA, PARTITION_SCHEMA]),
-        partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"))
+_PATH_KEYS = ("agent", "sampling_time", "step_multiplier", "horizon", "config")
+
+
+def _split_part(part: str) -> tuple[str, str] | None:
+    for sep in "-=":
+        k, s, v = part.partition(sep)
+        if s and k in _PATH_KEYS:
+            return k, v
+    return None
 
 
 def partition_values(path: str | os.PathLike) -> dict:
     """The partition keys, config hash and run index encoded in a run file's path, typed."""
     p = Path(path)
-    kv = dict(part.split("=", 1) for part in p.parts[-6:-1] if "=" in part)
+    kv = dict(filter(None, (_split_part(part) for part in p.parts[-6:-1])))
     try:
         return {"agent": kv["agent"], "sampling_time": float(kv["sampling_time"]),
                 "step_multiplier": float(kv["step_multiplier"]), "horizon": int(kv["horizon"]),
                 "config": kv["config"], "run": run_index(p)}
     except (KeyError, ValueError) as e:
         raise StorageError(f"{path}: not inside the results layout ({e})") from e
-
-
-def read_trajectories(study: str | os.PathLike, columns=COLUMNS) -> pd.DataFrame:
-    """Every trajectory of a study in one table, with columns agent, sampling_time,
-    step_multiplier, horizon, config and run in front of the trajectory `columns`."""
-    frames = []
-    for p in list_runs(study):
-        df = pq.read_table(p, columns=list(columns)).replace_schema_metadata(None).to_pandas()
-        for i, (k, v) in enumerate(partition_values(p).items()):
-            df.insert(i, k, v)
-        frames.append(df)
-    if not frames:
-        empty = {k: pd.Series(dtype=t) for k, t in [
-            ("agent", object), ("sampling_time", float), ("step_multiplier", float),
-            ("horizon", "int64"), ("config", object), ("run", "int64")]}
-        return pd.DataFrame({**empty, **{c: pd.Series(dtype=float) for c in columns}})
-    return pd.concat(frames, ignore_index=True)
 
 
 # ----------------------------------------------------------------------------- metadata
@@ -202,8 +206,13 @@ def _table(df: pd.DataFrame, meta: dict) -> pa.Table:
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
         raise StorageError(f"trajectory lacks columns {', '.join(missing)}")
-    arrays = [pa.array(np.ascontiguousarray(df[c].to_numpy(dtype=np.float64))) for c in COLUMNS]
-    schema = TRAJECTORY_SCHEMA.with_metadata({META_KEY: dumps_meta(meta).encode()})
+    n = len(df)
+    ident = {"agent": meta["agent"], "sampling_time": meta["sampling_time"],
+             "step_multiplier": meta["step_multiplier"], "horizon": meta["horizon"],
+             "config": meta["config_hash"], "run": meta["run"]}
+    arrays = [pa.array([ident[f.name]] * n, type=f.type) for f in ID_SCHEMA]
+    arrays += [pa.array(np.ascontiguousarray(df[c].to_numpy(dtype=np.float64))) for c in COLUMNS]
+    schema = FILE_SCHEMA.with_metadata({META_KEY: dumps_meta(meta).encode()})
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
@@ -253,22 +262,36 @@ def _meta_from_schema(path, schema: pa.Schema) -> dict:
 
 
 def read_run(path: str | os.PathLike) -> tuple[pd.DataFrame, dict]:
-    """Read and validate one run file: returns (trajectory, metadata). Raises StorageError when
-    the file is unreadable (truncated, corrupt), lacks the metadata, or has other columns."""
+    """Read and validate one run file: returns (trajectory columns `COLUMNS`, metadata). Raises
+    StorageError when the file is unreadable (truncated, corrupt), lacks the metadata, has other
+    columns or types, or identity columns that disagree with the metadata. Files of the earlier
+    layout (trajectory columns only) are read too."""
     try:
         table = pq.read_table(path)
     except Exception as e:
         raise StorageError(f"{path}: unreadable Parquet file ({type(e).__name__}: {e})") from e
     meta = _meta_from_schema(path, table.schema)
     names = tuple(table.schema.names)
-    if names != COLUMNS:
-        raise StorageError(f"{path}: columns {names} != {COLUMNS}")
-    bad = [f.name for f in table.schema if f.type != pa.float64()]
+    if names == FILE_COLUMNS:
+        want = FILE_SCHEMA
+    elif names == COLUMNS:  # earlier layout
+        want = TRAJECTORY_SCHEMA
+    else:
+        raise StorageError(f"{path}: columns {names} != {FILE_COLUMNS}")
+    bad = [f.name for f, w in zip(table.schema, want, strict=True) if f.type != w.type]
     if bad:
-        raise StorageError(f"{path}: columns not float64: {', '.join(bad)}")
+        raise StorageError(f"{path}: columns of the wrong type: {', '.join(bad)}")
     if meta["status"] == "failed" and table.num_rows:
         raise StorageError(f"{path}: a failed run must have an empty trajectory")
-    df = table.replace_schema_metadata(None).to_pandas()
+    if want is FILE_SCHEMA and table.num_rows:
+        ident = {"agent": meta["agent"], "sampling_time": meta["sampling_time"],
+                 "step_multiplier": meta["step_multiplier"], "horizon": meta["horizon"],
+                 "config": meta["config_hash"], "run": meta["run"]}
+        for k, v in ident.items():
+            col = table.column(k)
+            if col.null_count or len(set(col.to_pylist())) != 1 or col[0].as_py() != v:
+                raise StorageError(f"{path}: column {k} disagrees with the metadata ({v!r})")
+    df = table.select(list(COLUMNS)).replace_schema_metadata(None).to_pandas()
     return df, meta
 
 
@@ -289,7 +312,7 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str,
     if not path.exists():
         return None, "missing"
     try:
-        _, meta = read_run(path)
+        df, meta = read_run(path)
     except StorageError as e:
         return None, f"corrupt: {e}"
     checks = [("config_hash", config_hash), ("run", run), ("predrl_version", version)]
@@ -308,7 +331,46 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str,
                 return None, f"stale: {key} {meta.get(key)!r} != {part[key]!r} of the path"
     if meta["status"] == "failed":
         return None, "failed before: retrying"
+    disagreement = trajectory_disagreement(df, meta)
+    if disagreement:
+        return None, f"stale: the trajectory disagrees with the summary ({disagreement})"
     return meta, ""
+
+
+def expected_rows(steps: int, log_every: int) -> int:
+    """Rows the closed loop logs over `steps` control steps: every log_every-th step from
+    step 0, and the last step always."""
+    if steps < 1:
+        return 0
+    return (steps - 1) // log_every + 1 + (1 if (steps - 1) % log_every else 0)
+
+
+def trajectory_disagreement(df: pd.DataFrame, meta: dict) -> str:
+    """'' if an ok / diverged run's summary agrees with its own trajectory (row count from
+    steps and the log interval, last `cost` row equal to total_cost, last `t` at step
+    steps - 1), else what disagrees."""
+    steps, total = meta.get("steps"), meta.get("total_cost")
+    cfg = meta.get("config") or {}
+    try:
+        dt = float(cfg["sampling_time"])
+        interval = float(cfg["log"]["interval"])
+        steps = int(steps)
+    except (KeyError, TypeError, ValueError):
+        return "steps, sampling_time or log.interval missing"
+    log_every = max(1, int(round(interval / dt))) if interval > 0 else 1
+    want = expected_rows(steps, log_every)
+    if len(df) != want:
+        return f"{len(df)} rows, {want} expected for {steps} steps logged every {log_every}"
+    last = float(df["cost"].iloc[-1])
+    if total is None:
+        if math.isfinite(last):
+            return f"total_cost null, last cost row {last!r}"
+    elif last != float(total):
+        return f"total_cost {total!r} != last cost row {last!r}"
+    t_last = float(df["t"].iloc[-1])
+    if not math.isclose(t_last, (steps - 1) * dt, rel_tol=1e-9, abs_tol=1e-12):
+        return f"last t {t_last!r} != (steps - 1) * sampling_time"
+    return ""
 
 
 def clean_temp_files(directory: str | os.PathLike) -> list[Path]:
@@ -324,15 +386,34 @@ def clean_temp_files(directory: str | os.PathLike) -> list[Path]:
     return removed
 
 
-def summaries(paths: Iterable[str | os.PathLike]) -> pd.DataFrame:
-    """One row per run file with the scalar metadata fields (solver/critic flattened)."""
-    rows = []
-    for p in paths:
-        meta = read_meta(p)
-        row = {k: meta[k] for k in META_KEYS if k not in ("config", "solver", "critic")}
-        for group in ("solver", "critic"):
-            for k, v in (meta.get(group) or {}).items():
-                row[f"{group}.{k}"] = v
-        row["path"] = str(p)
-        rows.append(row)
-    return pd.DataFrame(rows)
+def migrate_legacy(results_dir: str | os.PathLike, cfg) -> int:
+    """Move the run files of cfg's experiment from the earlier (hive) layout into its folder,
+    adding the identity columns; a file that does not read is moved as it is (the runner then
+    recomputes it). Returns the number of files moved. Call with the experiment's lock held."""
+    old = legacy_experiment_dir(results_dir, cfg)
+    if not old.is_dir():
+        return 0
+    new = experiment_dir(results_dir, cfg)
+    new.mkdir(parents=True, exist_ok=True)
+    moved = 0
+    for p in sorted(old.iterdir()):
+        if not _RUN_FILE_RE.match(p.name) or not p.is_file():
+            if _TMP_RE.match(p.name):
+                p.unlink(missing_ok=True)
+            continue
+        target = new / p.name
+        if not target.exists():
+            try:
+                df, meta = read_run(p)
+            except StorageError:
+                os.replace(p, target)
+            else:
+                write_run(target, df, meta)
+            moved += 1
+        p.unlink(missing_ok=True)
+    root = study_dir(results_dir, cfg.study) / RUNS_DIR
+    d = old
+    while d != root and d.is_dir() and not any(d.iterdir()):
+        d.rmdir()
+        d = d.parent
+    return moved

@@ -17,12 +17,17 @@ def fake_episode(cfg, run):
     Module-level, so that loky workers can import it."""
     if run == 1:
         raise RuntimeError("boom in run 1")
-    n = 5
-    t = np.arange(n) * cfg.sampling_time
+    # consistent with its summary, as the closed loop logs: 41 steps of 0.01 s logged every
+    # 10 steps (log.interval=0.1) are the 5 rows of steps 0, 10, ..., 40; cost ends at total
+    n, steps = 5, 41
+    t = np.arange(n) * 10 * cfg.sampling_time
     df = pd.DataFrame({c: t + i + run for i, c in enumerate(storage.COLUMNS)})
+    df["t"] = t
+    df["cost"] = np.linspace(0.0, float(run), n)
     return df, {"theta0": 0.1 * run, "total_cost": float(run), "parked": run % 2 == 0,
                 "t_park": 0.01 if run % 2 == 0 else None, "parked_at_end": run % 2 == 0,
-                "status": "diverged" if run == 3 else "ok", "steps": n, "t_end": n * 0.01,
+                "status": "diverged" if run == 3 else "ok", "steps": steps,
+                "t_end": steps * cfg.sampling_time,
                 "solver": {"iterations_mean": 1.0, "iterations_max": 1, "not_converged": 0,
                            "failed": 0, "solves": n},
                 "critic": {"updates": 0, "failed": 0}}
@@ -146,14 +151,15 @@ def test_determinism_real_engine_n_jobs_1_vs_2_and_rerun(tmp_path):
 
 
 def test_worker_pids_show_the_parallel_layer(tmp_path):
-    """n_jobs=2 really runs in worker processes, n_jobs=1 in this one."""
+    """n_jobs=2 really runs in two worker processes; n_jobs=1 in one worker process too (not
+    in this one: so that an interrupt can stop a run at once)."""
     seen = {}
     for n in (1, 2):
         cfg = tiny(tmp_path / str(n), f"runner.n_jobs={n}", "experiment.runs=4")
         run_experiment(cfg, episode=pid_episode)
         seen[n] = {int(storage.read_run(p)[1]["theta0"])
                    for p in storage.list_runs(tmp_path / str(n) / "t")}
-    assert seen[1] == {os.getpid()}
+    assert len(seen[1]) == 1 and os.getpid() not in seen[1]
     assert os.getpid() not in seen[2] and 1 <= len(seen[2]) <= 2
 
 
