@@ -2,7 +2,9 @@
 
 Layout (written by the sweep pipeline)::
 
-    <study>/runs/agent=<a>/sampling_time=<δ>/step_multiplier=<s>/horizon=<N>/config=<h>/run=<jj>.parquet
+    <study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<h>/run=<jj>.parquet
+
+(or the earlier `agent=<a>/sampling_time=<δ>/...`, read the same way).
 
 Only the file footers are read (no trajectory), one tidy row per run. A file that cannot be read,
 has no or malformed `predrl` metadata, an unknown schema version, or whose metadata disagrees with
@@ -33,7 +35,8 @@ STATUSES = ("ok", "diverged", "failed")
 TRAJECTORY_COLUMNS = ("t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost")
 
 _RUN_NAME_RE = re.compile(r"^run=(\d+)\.parquet$")
-_PART_RE = re.compile(r"^(agent|sampling_time|step_multiplier|horizon|config)=(.+)$")
+# folder names `key-value` (predrl's layout) or `key=value` (its earlier, hive-style layout)
+_PART_RE = re.compile(r"^(agent|sampling_time|step_multiplier|horizon|config)[-=](.+)$")
 _REQUIRED = ("schema_version", "agent", "sampling_time", "step_multiplier", "horizon", "run",
              "status")
 

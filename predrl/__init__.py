@@ -4,7 +4,8 @@ from predrl.config import ConfigError, load_config
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "load_config", "make_agent", "run_episode", "__version__"]
+__all__ = ["ConfigError", "load_config", "make_agent", "read_runs", "read_trajectories",
+           "run_episode", "__version__"]
 
 
 def make_agent(cfg):
@@ -17,3 +18,18 @@ def run_episode(cfg, run: int):
     from predrl.episode import run_episode as _run
 
     return _run(cfg, run)
+
+
+def read_runs(study_dir, **filters):
+    """One typed row per run of a study (see `predrl.results.read_runs`)."""
+    from predrl.results import read_runs as _read
+
+    return _read(study_dir, **filters)
+
+
+def read_trajectories(study_dir, columns=None, **filters):
+    """The trajectory rows of a study's runs, typed (see `predrl.results.read_trajectories`)."""
+    from predrl.results import read_trajectories as _read
+    from predrl.storage import COLUMNS
+
+    return _read(study_dir, COLUMNS if columns is None else columns, **filters)

@@ -295,6 +295,9 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     t0 = time.perf_counter()
     exp_dir = storage.experiment_dir(results_root(cfg), cfg)
     with ExperimentLock(exp_dir, wait=bool(cfg.runner.wait_for_lock)):
+        moved = storage.migrate_legacy(results_root(cfg), cfg)
+        if moved:
+            log.info("moved %d run file(s) of the earlier layout into %s", moved, exp_dir)
         exp_dir, h, todo, reused, stale = plan(cfg)
         removed = storage.clean_temp_files(exp_dir)
         if removed:

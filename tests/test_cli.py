@@ -132,7 +132,7 @@ def test_quick_sampling_study_two_agents(tmp_path):
     hashes = {f.split("/")[5] for f in files}
     assert len(hashes) == 1  # one config apart from the swept keys
     h = hashes.pop()
-    assert files == sorted(f"runs/agent={a}/sampling_time={d}/step_multiplier=2/horizon=5/"
+    assert files == sorted(f"runs/agent-{a}/sampling_time-{d}/step_multiplier-2/horizon-5/"
                            f"{h}/run={j:02d}.parquet"
                            for a in ("mpc", "rql") for d in deltas for j in range(2))
     summaries = [ln for ln in p.stdout.splitlines() if "parked" in ln and "mean cost" in ln]
@@ -140,27 +140,27 @@ def test_quick_sampling_study_two_agents(tmp_path):
     assert "10 experiments, 20 runs, 0 failed or missing" in p.stderr
     assert (study / "hydra").is_dir()
 
-    # partitions as columns, for pandas and for pyarrow datasets
+    # the identity of each run as typed columns, for pandas and for pyarrow datasets
     df = pd.read_parquet(study / "runs")
-    assert set(storage.COLUMNS) <= set(df.columns)
-    assert {"agent", "sampling_time", "step_multiplier", "horizon", "config"} <= set(df.columns)
-    assert set(df["agent"].astype(str)) == {"mpc", "rql"}
-    assert sorted(set(df["sampling_time"].astype(float))) == [float(d) for d in deltas]
+    assert list(df.columns) == list(storage.FILE_COLUMNS)
+    assert set(df["agent"]) == {"mpc", "rql"}
+    assert sorted(set(df["sampling_time"])) == [float(d) for d in deltas]
+    assert len(df[df.sampling_time == 0.01]) == len(df) // 5 > 0
+    assert sorted(set(df["run"])) == [0, 1] and set(df["horizon"]) == {5}
     ds = pads.dataset(str(study / "runs"), format="parquet", partitioning="hive")
-    assert {"agent", "sampling_time", "horizon"} <= set(ds.schema.names)
+    assert ds.schema.names == list(storage.FILE_COLUMNS)
     assert ds.count_rows() == len(df)
-    typed = storage.open_dataset(study).to_table(columns=["t", "sampling_time"])
-    assert str(typed.schema.field("sampling_time").type) == "double"
+    assert str(ds.schema.field("sampling_time").type) == "double"
 
     for rel in files:
         schema = pq.read_schema(study / rel)
-        assert schema.names == list(storage.COLUMNS)
-        assert all(str(f.type) == "double" for f in schema)
+        assert schema.names == list(storage.FILE_COLUMNS)
+        assert all(str(f.type) == "double" for f in list(schema)[6:])
         meta = json.loads(schema.metadata[b"predrl"])
         part = storage.partition_values(study / rel)
         assert (meta["agent"], meta["sampling_time"], meta["run"]) == (
             part["agent"], part["sampling_time"], part["run"])
-        assert meta["config_hash"] == part["config"].removeprefix("config=")
+        assert meta["config_hash"] == part["config"]
         assert meta["status"] in ("ok", "diverged") and meta["error"] is None
         assert meta["steps"] == round(1 / meta["sampling_time"])
         assert meta["config"]["experiment"]["runs"] == 2
@@ -231,7 +231,7 @@ def test_submitit_local_launcher(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     study = tmp_path / "res" / "sub"
     files = run_files(study)
-    assert len(files) == 4 and {f.split("/")[1] for f in files} == {"agent=mpc", "agent=sql"}
+    assert len(files) == 4 and {f.split("/")[1] for f in files} == {"agent-mpc", "agent-sql"}
     logs = list((study / "hydra").rglob(".submitit/*/*_log.out"))
     assert len(logs) == 2  # one submitit job per experiment
     assert all("parked" in log.read_text() for log in logs)

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 import pytest
@@ -45,22 +46,33 @@ def meta_for(cfg, run=0, **kw):
 def test_path_layout_and_run_names(cfg, tmp_path):
     p = storage.run_path(tmp_path, cfg, 7)
     rel = p.relative_to(tmp_path).as_posix()
-    assert rel == (f"unit/runs/agent=rql/sampling_time=0.005/step_multiplier=3/horizon=4/"
-                   f"config={config_hash(cfg)}/run=07.parquet")
+    assert rel == (f"unit/runs/agent-rql/sampling_time-0.005/step_multiplier-3/horizon-4/"
+                   f"config-{config_hash(cfg)}/run=07.parquet")
     assert storage.run_filename(0) == "run=00.parquet"
     assert storage.run_filename(123) == "run=123.parquet"
     assert storage.run_index(p) == 7
     assert storage.partition_values(p) == {
         "agent": "rql", "sampling_time": 0.005, "step_multiplier": 3.0, "horizon": 4,
         "config": config_hash(cfg), "run": 7}
+    legacy = storage.legacy_experiment_dir(tmp_path, cfg) / "run=07.parquet"
+    assert legacy.relative_to(tmp_path).as_posix() == (
+        f"unit/runs/agent=rql/sampling_time=0.005/step_multiplier=3/horizon=4/"
+        f"config={config_hash(cfg)}/run=07.parquet")
+    assert storage.partition_values(legacy) == storage.partition_values(p)
 
 
 def test_roundtrip_columns_and_metadata(cfg, tmp_path):
     p = storage.run_path(tmp_path, cfg, 3)
     storage.write_run(p, trajectory(), meta_for(cfg, 3))
     schema = pq.read_schema(p)
-    assert schema.names == list(storage.COLUMNS)
-    assert all(str(f.type) == "double" for f in schema)
+    assert schema.names == ["agent", "sampling_time", "step_multiplier", "horizon", "config",
+                            "run", *storage.COLUMNS]
+    assert [str(f.type) for f in list(schema)[:6]] == ["string", "double", "double", "int64",
+                                                 "string", "int64"]
+    assert all(str(f.type) == "double" for f in list(schema)[6:])
+    ident = pq.read_table(p).select(list(storage.ID_COLUMNS)).to_pylist()
+    assert ident == [{"agent": "rql", "sampling_time": 0.005, "step_multiplier": 3.0,
+                      "horizon": 4, "config": config_hash(cfg), "run": 3}] * len(trajectory())
     raw = json.loads(schema.metadata[b"predrl"])
     assert set(raw) == set(storage.META_KEYS) | set(storage.OPTIONAL_META_KEYS)
     assert raw["schema_version"] == 1 and raw["predrl_version"] == predrl.__version__
@@ -125,18 +137,33 @@ def test_read_run_rejects_bad_files(cfg, tmp_path):
     m["schema_version"] = 0
     t = pq.read_table(good)
     pq.write_table(t.replace_schema_metadata({b"predrl": json.dumps(m).encode()}), old_schema)
+    wrong_id = d / "run=05.parquet"
+    t = pq.read_table(good)
+    t = t.set_column(5, "run", pa.array([5] * t.num_rows, pa.int64()))  # metadata says run 0
+    pq.write_table(t, wrong_id)
     for bad, words in [(truncated, "unreadable"), (no_meta, "no 'predrl' metadata"),
-                       (wrong_cols, "columns"), (old_schema, "schema_version")]:
+                       (wrong_cols, "columns"), (old_schema, "schema_version"),
+                       (wrong_id, "column run disagrees")]:
         with pytest.raises(storage.StorageError, match=words):
             storage.read_run(bad)
     assert storage.read_run(good)[1]["run"] == 0
+
+
+def consistent_trajectory(cfg, steps=400, total=12.5):
+    """What the closed loop logs for `steps` steps of δ = 0.005 s every log.interval = 0.1 s
+    (every 20 steps, and the last step): rows at steps 0, 20, ..., 380 and 399."""
+    ks = list(range(0, steps, 20)) + [steps - 1]
+    df = trajectory(len(ks))
+    df["t"] = [k * cfg.sampling_time for k in ks]
+    df["cost"] = np.linspace(0.0, total, len(ks))
+    return df
 
 
 def test_reusable_decisions(cfg, tmp_path):
     d = storage.experiment_dir(tmp_path, cfg)
     h = config_hash(cfg)
     v = predrl.__version__
-    storage.write_run(d / "run=00.parquet", trajectory(), meta_for(cfg, 0))
+    storage.write_run(d / "run=00.parquet", consistent_trajectory(cfg), meta_for(cfg, 0))
     failed = build_meta(cfg, 1, None, status="failed", error="RuntimeError: x",
                         wall_time_s=0.1, cfg_hash=h)
     storage.write_run(d / "run=01.parquet", storage.empty_trajectory(), failed)
@@ -156,9 +183,19 @@ def test_reusable_decisions(cfg, tmp_path):
                             engine=e)[1] == ""
     assert storage.reusable(d / "run=00.parquet", config_hash=h, run=0, version=v,
                             engine="0" * 12)[1].startswith("stale: engine")
+    # a summary that disagrees with its own trajectory is stale
+    storage.write_run(d / "run=02.parquet", consistent_trajectory(cfg, total=3.0),
+                      meta_for(cfg, 2))
+    assert storage.reusable(d / "run=02.parquet", config_hash=h, run=2, version=v)[1] == (
+        "stale: the trajectory disagrees with the summary (total_cost 12.5 != last cost row "
+        "3.0)")
+    storage.write_run(d / "run=03.parquet", consistent_trajectory(cfg, steps=401),
+                      meta_for(cfg, 3))
+    assert "22 rows, 21 expected for 400 steps logged every 20" in storage.reusable(
+        d / "run=03.parquet", config_hash=h, run=3, version=v)[1]
     moved = storage.experiment_dir(tmp_path, load_config(
         [f"results_dir={tmp_path}", "study=unit", "agent=rql", "sampling_time=0.005",
-         "step_multiplier=3", "horizon=5"])).parent / f"config={h}" / "run=00.parquet"
+         "step_multiplier=3", "horizon=5"])).parent / f"config-{h}" / "run=00.parquet"
     moved.parent.mkdir(parents=True)
     moved.write_bytes((d / "run=00.parquet").read_bytes())  # horizon=4 file under horizon=5
     assert storage.reusable(moved, config_hash=h, run=0,
@@ -198,22 +235,76 @@ def test_temp_files_are_ignored_by_readers_and_cleaned(cfg, tmp_path):
     assert not leftover.exists() and other.exists()
 
 
-def test_dataset_and_trajectory_readers(cfg, tmp_path):
+def write_two_experiments(cfg, tmp_path):
     cfg2 = load_config([f"results_dir={tmp_path}", "study=unit", "agent=mpc", "horizon=2"])
     for c in (cfg, cfg2):
         for j in range(2):
             storage.write_run(storage.run_path(tmp_path, c, j), trajectory(3, offset=j),
                               meta_for(c, j))
-    study = tmp_path / "unit"
-    t = storage.open_dataset(study).to_table()
-    assert t.num_rows == 12
-    assert str(t.schema.field("sampling_time").type) == "double"
-    assert str(t.schema.field("horizon").type) == "int64"
-    df = storage.read_trajectories(study)
+    return tmp_path / "unit", cfg2
+
+
+def test_plain_pandas_and_pyarrow_read_typed_columns(cfg, tmp_path):
+    study, _ = write_two_experiments(cfg, tmp_path)
+    df = pd.read_parquet(study / "runs")
     assert len(df) == 12
-    assert set(df.groupby(["agent", "horizon", "run"]).size()) == {3}
-    first = df[(df.agent == "mpc") & (df.run == 1)]
-    assert first["t"].tolist() == [1.0, 2.0, 3.0]
-    s = storage.summaries(storage.list_runs(study))
-    assert sorted(s["agent"]) == ["mpc", "mpc", "rql", "rql"]
-    assert s["solver.solves"].tolist() == [400] * 4
+    assert str(df.sampling_time.dtype) == "float64" and str(df.horizon.dtype) == "int64"
+    assert str(df.step_multiplier.dtype) == "float64" and str(df.run.dtype) == "int64"
+    assert len(df[df.sampling_time == 0.01]) == 6 and len(df[df.sampling_time == 0.005]) == 6
+    assert len(df[(df.agent == "mpc") & (df.run == 1)]) == 3
+    t = pads.dataset(str(study / "runs"), format="parquet").to_table()
+    assert t.num_rows == 12
+    assert [str(t.schema.field(k).type) for k in ("sampling_time", "horizon", "run")] == [
+        "double", "int64", "int64"]
+    # the default hive discovery finds no partition in the folder names (no '=')
+    hive = pads.dataset(str(study / "runs"), format="parquet", partitioning="hive")
+    assert hive.schema.names == list(storage.FILE_COLUMNS)
+
+
+def test_read_runs_and_trajectories_typed_and_filtered(cfg, tmp_path, capsys):
+    study, cfg2 = write_two_experiments(cfg, tmp_path)
+    bad = storage.run_path(tmp_path, cfg2, 5)
+    bad.write_bytes(b"PAR1 not a parquet file")
+    runs = predrl.read_runs(study)
+    assert len(runs) == 4
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "unreadable" in err[0]
+    assert str(runs.sampling_time.dtype) == "float64" and str(runs.horizon.dtype) == "int64"
+    assert sorted(runs.agent) == ["mpc", "mpc", "rql", "rql"]
+    assert runs.solver_solves.tolist() == [400.0] * 4 and runs.total_cost.tolist() == [12.5] * 4
+    assert len(runs[runs.sampling_time == 0.005]) == 2
+    assert predrl.read_runs(study, agent="mpc", run=[1]).run.tolist() == [1]
+    traj = predrl.read_trajectories(study)
+    assert len(traj) == 12
+    assert list(traj.columns) == [*storage.ID_COLUMNS, *storage.COLUMNS]
+    assert set(traj.groupby(["agent", "horizon", "run"]).size()) == {3}
+    one = predrl.read_trajectories(study, ["t", "cost"], agent="mpc", horizon=2, run=1)
+    assert one["t"].tolist() == [1.0, 2.0, 3.0] and list(one.columns)[-2:] == ["t", "cost"]
+    assert str(one.sampling_time.dtype) == "float64"
+    # the bad file again (unfiltered read); the filtered one does not open it
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    with pytest.raises(TypeError, match="unknown filter delta"):
+        predrl.read_runs(study, delta=0.01)
+    empty = predrl.read_trajectories(study, agent="sql")
+    assert len(empty) == 0 and str(empty.horizon.dtype) == "int64"
+
+
+def test_legacy_layout_is_read_and_converted(cfg, tmp_path):
+    """A file of the earlier layout: hive folders, trajectory columns only."""
+    old = storage.legacy_experiment_dir(tmp_path, cfg) / "run=00.parquet"
+    old.parent.mkdir(parents=True)
+    meta = meta_for(cfg, 0)
+    table = pa.Table.from_pandas(trajectory(), preserve_index=False)
+    pq.write_table(table.replace_schema_metadata({b"predrl": storage.dumps_meta(meta).encode()}),
+                   old)
+    df, m = storage.read_run(old)
+    pd.testing.assert_frame_equal(df, trajectory())
+    assert storage.list_runs(tmp_path / "unit") == [old]
+    assert storage.migrate_legacy(tmp_path, cfg) == 1
+    new = storage.run_path(tmp_path, cfg, 0)
+    assert storage.list_runs(tmp_path / "unit") == [new]
+    assert not (tmp_path / "unit" / "runs" / "agent=rql").exists()
+    df2, m2 = storage.read_run(new)
+    pd.testing.assert_frame_equal(df2, df)
+    assert m2 == m
+    assert pq.read_schema(new).names == list(storage.FILE_COLUMNS)

@@ -1,0 +1,131 @@
+"""Reading a study: `read_runs` (one typed row per run, from the file metadata) and
+`read_trajectories` (the trajectory rows, with the run's identity in front). Both skip a run file
+that cannot be read, naming it on stderr in one line, as `python -m analysis` does."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from predrl import storage
+
+RUN_COLUMNS = (
+    "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed", "theta0",
+    "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
+    "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
+    "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
+    "predrl_version", "path",
+)
+_TYPES = {"agent": "string", "sampling_time": "float64", "step_multiplier": "float64",
+          "horizon": "int64", "config": "string", "run": "int64", "seed": "int64",
+          "status": "string", "parked": "boolean", "parked_at_end": "boolean",
+          "steps": "Int64", "error": "string", "predrl_version": "string", "path": "string"}
+FILTER_KEYS = storage.ID_COLUMNS
+
+
+def _warn(path, exc) -> None:
+    reason = str(exc).removeprefix(f"{path}: ")
+    print(f"predrl: skipping unreadable run file {path}: {reason}".replace("\n", " "),
+          file=sys.stderr)
+
+
+def _number(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _files(study_dir) -> list[Path]:
+    study = Path(study_dir)
+    if not (study / storage.RUNS_DIR).is_dir():
+        raise FileNotFoundError(f"{study} has no {storage.RUNS_DIR}/ folder (not a study)")
+    return storage.list_runs(study)
+
+
+def _row(meta: dict, path: Path) -> dict:
+    solver, critic = meta.get("solver") or {}, meta.get("critic") or {}
+    row = {k: meta.get(k) for k in ("agent", "sampling_time", "step_multiplier", "horizon",
+                                    "run", "seed", "status", "parked", "parked_at_end",
+                                    "steps", "error", "predrl_version")}
+    row["config"] = meta.get("config_hash")
+    for k in ("theta0", "total_cost", "t_park", "t_end", "wall_time_s"):
+        row[k] = _number(meta.get(k))
+    for k in ("iterations_mean", "iterations_max", "not_converged", "failed", "solves"):
+        row[f"solver_{k}"] = _number(solver.get(k))
+    for k in ("updates", "failed"):
+        row[f"critic_{k}"] = _number(critic.get(k))
+    row["path"] = str(path)
+    return row
+
+
+def _matches(values: dict, filters: dict) -> bool:
+    for k, want in filters.items():
+        allowed = want if isinstance(want, (list, tuple, set)) else [want]
+        v = values[k]
+        if isinstance(v, float):
+            if not any(math.isclose(v, float(a), rel_tol=1e-9, abs_tol=0.0) for a in allowed):
+                return False
+        elif v not in allowed:
+            return False
+    return True
+
+
+def _check_filters(filters: dict) -> None:
+    bad = [k for k in filters if k not in FILTER_KEYS]
+    if bad:
+        raise TypeError(f"unknown filter {', '.join(bad)} (allowed: {', '.join(FILTER_KEYS)})")
+
+
+def read_runs(study_dir: str | os.PathLike, **filters) -> pd.DataFrame:
+    """One row per run file of the study `<results_dir>/<study>` (columns `RUN_COLUMNS`, typed:
+    sampling_time, step_multiplier float64; horizon, run int64; absent numbers NaN), from the
+    file footers only. `filters` (agent=, sampling_time=, step_multiplier=, horizon=, config=,
+    run=; a value or a list) select runs by their path."""
+    _check_filters(filters)
+    rows = []
+    for p in _files(study_dir):
+        try:
+            if filters and not _matches(storage.partition_values(p), filters):
+                continue
+            rows.append(_row(storage.read_meta(p), p))
+        except storage.StorageError as e:
+            _warn(p, e)
+    return pd.DataFrame(rows, columns=list(RUN_COLUMNS)).astype(_TYPES)
+
+
+def read_trajectories(study_dir: str | os.PathLike, columns=storage.COLUMNS,
+                      **filters) -> pd.DataFrame:
+    """The trajectory rows of every (selected) run of a study: columns agent, sampling_time,
+    step_multiplier, horizon, config, run (typed), then `columns`. Each file is validated
+    (`storage.read_run`); `filters` as for `read_runs`."""
+    _check_filters(filters)
+    columns = list(columns)
+    unknown = [c for c in columns if c not in storage.COLUMNS]
+    if unknown:
+        raise ValueError(f"unknown trajectory columns {unknown} (allowed: {storage.COLUMNS})")
+    frames = []
+    for p in _files(study_dir):
+        try:
+            ident = storage.partition_values(p)
+            if filters and not _matches(ident, filters):
+                continue
+            df, meta = storage.read_run(p)
+        except storage.StorageError as e:
+            _warn(p, e)
+            continue
+        ident.update(agent=meta["agent"], sampling_time=float(meta["sampling_time"]),
+                     step_multiplier=float(meta["step_multiplier"]),
+                     horizon=int(meta["horizon"]), config=meta["config_hash"],
+                     run=int(meta["run"]))
+        df = df[columns]
+        for i, k in enumerate(storage.ID_COLUMNS):
+            df.insert(i, k, ident[k])
+        frames.append(df)
+    empty = pd.DataFrame({k: pd.Series(dtype=_TYPES[k]) for k in storage.ID_COLUMNS}
+                         | {c: pd.Series(dtype="float64") for c in columns})
+    if not frames:
+        return empty
+    return pd.concat(frames, ignore_index=True).astype(
+        {k: _TYPES[k] for k in storage.ID_COLUMNS})
