@@ -144,10 +144,24 @@ def test_stop_inside_a_long_compiled_run_with_one_worker(tmp_path, sig, group):
     assert elapsed < 3.0, elapsed
     assert "interrupted" in err and "Traceback" not in err
     assert list(exp.iterdir()) == []  # no run file, no temporary, no lock
-    # no worker process of this run is left behind (its session is gone)
-    time.sleep(0.2)
-    with pytest.raises(ProcessLookupError):
-        os.killpg(proc.pid, 0)
+    # no process of this run's session is left running (the worker was killed; the resource
+    # trackers exit with the main process; zombies are not running: this container's init
+    # does not reap them)
+    time.sleep(0.5)
+    assert session_alive(proc.pid) == []
+
+
+def session_alive(sid: int) -> list[int]:
+    alive = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid and fields[0] != "Z":
+                alive.append(int(d.name))
+    return alive
 
 
 # ----------------------------------------------------------------------------- lock
@@ -157,6 +171,7 @@ def test_second_process_on_the_same_experiment_is_refused(tmp_path):
     try:
         holder = json.loads((exp / lock.LOCK_NAME).read_text())
         assert holder["pid"] == proc.pid and holder["host"] == socket.gethostname()
+        time.sleep(3)  # the first process has cleaned up after earlier writers and runs
         # a temporary file of the first process's worker, being written
         tmp = exp / f".run=00.parquet.{proc.pid + 1}.abcd1234.tmp"
         tmp.write_bytes(b"PAR1 in progress")
