@@ -307,3 +307,16 @@ def test_expected_rows_by_hand():
     assert storage.expected_rows(9, 4) == 3  # 0, 4, 8 (8 is the last)
     assert storage.expected_rows(1, 10) == 1
     assert storage.expected_rows(5, 1) == 5
+
+
+# ----------------------------------------------------------------------------- API input
+
+def test_plan_rejects_a_state_that_is_not_five_finite_numbers():
+    agent = predrl.make_agent(load_config(["agent=rql", "horizon=3"]))
+    for bad in ([np.nan, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, np.inf, 0.0], [1.0, 2.0, 3.0]):
+        with pytest.raises(ValueError, match=r"state must be 5 finite numbers .*got"):
+            agent.plan(bad)
+        with pytest.raises(ValueError, match="state must be 5 finite numbers"):
+            agent.objective(bad, np.zeros((3, 2)))
+    U = agent.plan([3.0, -4.0, 0.5, 0.0, 0.0])
+    assert U.shape == (3, 2) and np.all(np.isfinite(U))
