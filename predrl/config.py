@@ -18,7 +18,6 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 
-
 def data_dir(name: str) -> Path:
     """A folder of YAML files shipped with predrl: `predrl/<name>` in an installed package
     (the wheel maps conf/ and sweeps/ there), else `<checkout>/<name>` beside the package."""

@@ -9,7 +9,8 @@ and its error text; the other runs go on.
 
 Resume: before dispatching, every run whose file exists, reads back and matches the config
 hash, run index, schema, package version and engine, and whose trajectory agrees with its
-summary, is reused; missing, corrupt, stale and failed runs are (re)computed. `runner.overwrite=true` recomputes all.
+summary, is reused; missing, corrupt, stale and failed runs are (re)computed.
+`runner.overwrite=true` recomputes all.
 """
 
 from __future__ import annotations
