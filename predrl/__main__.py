@@ -8,7 +8,8 @@ file. Exit codes:
 
     0        every run stored with status ok or diverged
     1        unexpected error outside the runs (traceback printed)
-    2        invalid configuration or command line; nothing ran, nothing written
+    2        invalid configuration or command line, a limit exceeded, results_dir unusable, or
+             the experiment locked by another process; nothing ran, nothing written
     10 + n   n runs failed or are missing (n capped at 100, so 11..110)
     130/143  interrupted by SIGINT / SIGTERM (finished runs are kept; rerun to resume)
 """
