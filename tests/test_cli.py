@@ -21,9 +21,17 @@ ROOT = Path(__file__).resolve().parent.parent
 SWEEPS = ROOT / "sweeps"
 
 
+def checkout_env():
+    """The environment of a subprocess that imports this checkout's predrl (not an installed
+    copy: the subprocess runs in another directory)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
 def predrl(*args, cwd, timeout=240):
     return subprocess.run([sys.executable, "-m", "predrl", *args], cwd=cwd, text=True,
-                          capture_output=True, timeout=timeout)
+                          capture_output=True, timeout=timeout, env=checkout_env())
 
 
 def all_files(d: Path):
@@ -191,7 +199,8 @@ def test_interrupt_and_resume(tmp_path, reference, sig, group):
     study = tmp_path / "intr"
     proc = subprocess.Popen([sys.executable, "-m", "predrl", *SWEEP, f"results_dir={tmp_path}"],
                             cwd=tmp_path, text=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True)
+                            stderr=subprocess.PIPE, start_new_session=True,
+                            env=checkout_env())
     deadline = time.monotonic() + 120
     while len(storage.list_runs(study)) < 2 and proc.poll() is None:
         assert time.monotonic() < deadline
