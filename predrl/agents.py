@@ -17,7 +17,7 @@ from predrl.engine import critic_variants as V
 from predrl.engine import model as M
 from predrl.engine import objective as O
 from predrl.engine.loop import RunSettings
-from predrl.engine.model import NU, NZ, PlantSettings
+from predrl.engine.model import NU, NX, NZ, PlantSettings
 
 _KINDS = {"mpc": A.MPC, "rql": A.RQL, "sql": A.SQL}
 _SOLVERS = {"fast": A.FAST, "slsqp": A.SLSQP}
@@ -33,6 +33,15 @@ _CODES = {
     "cost": {"control": M.COST_CONTROL, "integrator": M.COST_INTEGRATOR},
 }
 _NOGRAD = np.empty((0, 0))
+
+
+def _state(state) -> np.ndarray:
+    """The state as a contiguous float array of shape (5,); ValueError naming it otherwise."""
+    x = np.ascontiguousarray(state, dtype=float)
+    if x.shape != (NX,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"state must be {NX} finite numbers (x, y, alpha, v, omega), got "
+                         f"{np.asarray(state).tolist()!r}")
+    return x
 
 
 class Agent:
@@ -123,13 +132,13 @@ class Agent:
 
     def objective(self, state, actions) -> float:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
-        x = np.ascontiguousarray(state, dtype=float)
+        x = _state(state)
         return float(O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass,
                                  self.inertia, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
         """∂J/∂u (N × 2) by the adjoint of the prediction."""
-        x = np.ascontiguousarray(state, dtype=float)
+        x = _state(state)
         G = np.empty((self.horizon, NU))
         O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass, self.inertia,
                     self.method, G)
@@ -137,8 +146,9 @@ class Agent:
 
     def plan(self, state) -> np.ndarray:
         """Solve the actor problem at `state`; returns the optimized actions (N × 2).
-        Statistics of the solve are in `last_solve`."""
-        x = np.ascontiguousarray(state, dtype=float)
+        Statistics of the solve are in `last_solve`. A state that is not 5 finite numbers
+        raises ValueError."""
+        x = _state(state)
         it, conv, failed, J = A.actor_step(
             x, x, self._plan, self._P, self.pred_step, self.mass, self.inertia, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
