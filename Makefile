@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench lint clean install sweeps figures paper paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: test bench lint clean install sweeps figures paper paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -46,6 +46,11 @@ sweeps: $(addprefix sweep-,$(STUDIES))
 # study and results/paper/REPORT.md; paper-sensitivity adds the solver-sensitivity study
 paper: $(STAMP)
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
+
+# the ablation: each reproduction switch from profile=paper to rcognita's value and back from
+# profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
+paper-ablation: $(STAMP)
+	$(PY) -m predrl.ablation --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-sensitivity: $(STAMP)
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
