@@ -1,5 +1,7 @@
 """CLI: `python -m analysis STUDY [STUDY ...]`, `--all ROOT` (every study under ROOT), or
-`--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders).
+`--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders). A study is a folder
+holding runs/ (the raw run files) or runs.parquet (one row per run). Figure options:
+analysis.options.
 
 Exit codes: 0 done; 1 done but some run files were unreadable and --strict was given;
 2 nothing could be analysed (missing or empty folder, no readable run, bad arguments).
@@ -16,15 +18,15 @@ from analysis.load import AnalysisError
 
 
 def study_folders(root: Path) -> list[Path]:
-    """Every folder under `root` (itself included) that holds a runs/ folder, not looking
-    inside runs/ trees."""
+    """Every folder under `root` (itself included) that holds a runs/ folder or a runs.parquet,
+    not looking inside runs/ trees."""
     out = []
     if not root.is_dir():
         return out
     stack = [root]
     while stack:
         d = stack.pop()
-        if (d / "runs").is_dir():
+        if (d / "runs").is_dir() or (d / "runs.parquet").is_file():
             out.append(d)
         stack += [c for c in d.iterdir() if c.is_dir() and c.name != "runs"
                   and not c.name.startswith(".") and c.name != "figures"]
@@ -36,9 +38,10 @@ def main(argv=None) -> int:
         prog="python -m analysis",
         description="Summaries, figures and REPORT.md of predrl studies.")
     ap.add_argument("studies", nargs="*", type=Path, metavar="STUDY",
-                    help="study folder(s), e.g. results/sampling (holding runs/)")
+                    help="study folder(s), e.g. results/sampling (holding runs/ or "
+                         "runs.parquet)")
     ap.add_argument("--all", type=Path, metavar="ROOT", dest="all_root",
-                    help="analyse every study folder (one holding runs/) under ROOT")
+                    help="analyse every study folder (holding runs/ or runs.parquet) under ROOT")
     ap.add_argument("--combine", type=Path, metavar="DIR",
                     help="write DIR/REPORT.md over the studies in DIR's sub-folders")
     ap.add_argument("--only", help="with --combine: comma-separated sub-folders to use")
@@ -46,9 +49,34 @@ def main(argv=None) -> int:
                     help="with --combine: analyse every study again first")
     ap.add_argument("--no-trajectories", action="store_true",
                     help="skip the default trajectory figures (they read trajectories)")
+    ap.add_argument("--trajectories-compute", action="store_true",
+                    help="recompute the raw runs the trajectory figures need when they are "
+                         "absent (only those, through predrl's runner, into STUDY/runs/)")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when any run file is unreadable (default: report it, exit 0)")
+    g = ap.add_argument_group("figure options (the defaults are the paper's style)")
+    g.add_argument("--stat", default="mean", metavar="mean|median",
+                   help="cost curves: mean with the Student-t 95 %% CI (default) or median with "
+                        "a seeded bootstrap 95 %% CI (scipy.stats.bootstrap, BCa)")
+    g.add_argument("--cost-axis", default="auto", metavar="auto|log|linear",
+                   help="cost axis scale; auto: log when the curves span > 2 decades")
+    g.add_argument("--format", default="png,pdf", metavar="png,pdf,svg",
+                   help="comma-separated figure formats (default png,pdf)")
+    g.add_argument("--figsize", metavar="W,H",
+                   help="size of the cost, parking and paired figures in inches")
+    g.add_argument("--column", action="store_true",
+                   help="one-column paper figure: 3.4 x 2.6 in, small fonts, legend below")
     args = ap.parse_args(argv)
+    from analysis.options import FigureOptions, OptionError, parse_figsize, parse_formats
+
+    try:
+        opts = FigureOptions(stat=args.stat, cost_axis=args.cost_axis,
+                             formats=parse_formats(args.format),
+                             figsize=parse_figsize(args.figsize) if args.figsize else None,
+                             column=args.column)
+    except OptionError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if not args.studies and not args.combine and not args.all_root:
         ap.print_usage(sys.stderr)
         print("error: give a study folder, --all ROOT or --combine DIR", file=sys.stderr)
@@ -56,7 +84,8 @@ def main(argv=None) -> int:
     if args.all_root:
         found = study_folders(args.all_root)
         if not found:
-            print(f"error: no study folder (holding runs/) under {args.all_root}",
+            print(f"error: no study folder (holding runs/ or runs.parquet) under "
+                  f"{args.all_root}",
                   file=sys.stderr)
             return 2
         args.studies = [*args.studies, *found]
@@ -70,7 +99,13 @@ def main(argv=None) -> int:
             study = load_study(s)
             for b in study.bad_files:
                 print(b.line(), file=sys.stderr)
-            o = analyse(study, trajectories=not args.no_trajectories)
+            if study.note:
+                print(study.note, file=sys.stderr)
+            o = analyse(study, trajectories=not args.no_trajectories, options=opts,
+                        compute_trajectories=args.trajectories_compute,
+                        log=lambda line: print(line, file=sys.stderr))
+            if o.trajectory_note:
+                print(o.trajectory_note, file=sys.stderr)
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)
@@ -86,7 +121,7 @@ def main(argv=None) -> int:
         try:
             only = [x for x in (args.only or "").split(",") if x] or None
             out = combine(args.combine, only=only, reanalyze=args.reanalyze,
-                          trajectories=not args.no_trajectories)
+                          trajectories=not args.no_trajectories, options=opts)
             print(f"wrote {out}")
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)

@@ -1,7 +1,9 @@
 """Figures of a study: cost vs a swept key (mean, 95 % CI band), parking count vs the key
 (grouped bars with the number of runs as ceiling), paired relative cost differences vs the key.
 
-Every figure is written as PNG (200 dpi) and PDF. Each agent has one colour in every figure.
+Every figure is written as PNG (200 dpi) and PDF (or the formats of `FigureOptions`), with the
+data it draws next to it as <stem>.csv (analysis.curves). Each agent has one colour in every
+figure.
 """
 
 from __future__ import annotations
@@ -20,8 +22,13 @@ import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from analysis.curves import cost_curve, paired_curve, parking_bars  # noqa: E402
+from analysis.curves import spans_decades as spans_decades  # noqa: E402
 from analysis.design import AXIS_LABELS, NAMES, describe_levels, fmt_value  # noqa: E402
 from analysis.load import AGENT_ORDER, agents_in  # noqa: E402
+from analysis.options import FigureOptions  # noqa: E402
+
+DEFAULT = FigureOptions()
 
 DPI = 200
 _PALETTE = sns.color_palette("colorblind", 10)
@@ -39,18 +46,47 @@ def agent_label(agent: str) -> str:
     return agent.upper()
 
 
-def _theme() -> None:
-    sns.set_theme(style="whitegrid", context="notebook", font_scale=0.9)
+def _theme(opts: FigureOptions = DEFAULT) -> None:
+    sns.set_theme(style="whitegrid", context="notebook", font_scale=opts.font_scale)
 
 
-def save(fig, out_dir: Path, stem: str) -> list[Path]:
-    """Write <stem>.png (200 dpi) and <stem>.pdf; close the figure; return both paths."""
+_NO_DATE = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
+
+
+def save(fig, out_dir: Path, stem: str, formats=("png", "pdf"),
+         data: pd.DataFrame | None = None) -> list[Path]:
+    """Write <stem>.<fmt> for every format (PNG at 200 dpi) and, if given, the plotted data as
+    <stem>.csv; close the figure; return the paths (figures first, in the order given)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
-    fig.savefig(paths[0], dpi=DPI, bbox_inches="tight")
-    fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None})
+    paths = []
+    for f in formats:
+        p = out_dir / f"{stem}.{f}"
+        if f == "png":
+            fig.savefig(p, dpi=DPI, bbox_inches="tight")
+        else:
+            fig.savefig(p, bbox_inches="tight", metadata=_NO_DATE.get(f))
+        paths.append(p)
     plt.close(fig)
+    if data is not None:
+        p = out_dir / f"{stem}.csv"
+        data.to_csv(p, index=False, float_format="%.10g")
+        paths.append(p)
     return paths
+
+
+def _legend(ax, handles, labels, opts: FigureOptions) -> None:
+    if opts.column:
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=3,
+                  frameon=False, fontsize="small")
+    else:
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+
+
+def _title(ax, title: str, sub: str, opts: FigureOptions) -> None:
+    if opts.column:  # no room for the subtitle: the caption says it
+        ax.set_title(title, fontsize="medium")
+    else:
+        ax.set_title(f"{title}\n{sub}", fontsize=9.5)
 
 
 def _x_ticks(ax, key: str, values) -> None:
@@ -58,13 +94,6 @@ def _x_ticks(ax, key: str, values) -> None:
     ax.set_xticklabels([fmt_value(key, v) for v in values])
     if key == "sampling_time" and len(values) > 6:
         plt.setp(ax.get_xticklabels(), rotation=45, ha="right")
-
-
-def spans_decades(values, decades: float = 2.0) -> bool:
-    """True when the positive finite values span more than `decades` orders of magnitude."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v) & (v > 0)]
-    return bool(v.size >= 2 and v.max() / v.min() > 10 ** decades)
 
 
 def _nonok_text(diverged, failed) -> str:
@@ -77,35 +106,38 @@ def _nonok_text(diverged, failed) -> str:
 
 
 def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
-                title_suffix: str = "") -> list[Path]:
-    """Mean accumulated cost vs `key` with the 95 % CI band, one line per agent.
-    `summary` holds the rows of the slice (other keys at `levels`)."""
-    _theme()
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+                title_suffix: str = "", *, runs: pd.DataFrame,
+                opts: FigureOptions = DEFAULT) -> list[Path]:
+    """Accumulated cost vs `key` with its 95 % band, one line per agent: the mean with the
+    Student-t interval, or (opts.stat == "median") the median with a bootstrap interval.
+    `summary` holds the rows of the slice (other keys at `levels`), `runs` the runs of the same
+    slice (needed for the median and for the band cut at 0)."""
+    _theme(opts)
+    curve, log = cost_curve(summary, runs, key, opts)
+    fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
     values = sorted(summary[key].unique())
-    log = spans_decades(summary["mean_cost"])
-    floor = np.nanmin(summary["mean_cost"].where(summary["mean_cost"] > 0)) / 10 if log else None
-    any_nonok = clipped_band = False
+    any_nonok = clipped_log = clipped_zero = False
     for k, a in enumerate(agents_in(summary)):
-        c = summary[summary["agent"] == a].sort_values(key)
+        c = curve[curve["agent"] == a]
         col = agent_color(a)
         x = c[key].to_numpy(float)
-        lo, hi = c["ci_low"].to_numpy(float), c["ci_high"].to_numpy(float)
+        lo = c["ci_low"].to_numpy(float)
         if log:
-            clipped_band |= bool(np.any(lo <= 0))
-            lo = np.maximum(lo, floor)
-        ax.fill_between(x, lo, hi, color=col, alpha=0.2, linewidth=0)
-        ax.plot(x, c["mean_cost"], color=col, marker=AGENT_MARKERS.get(a, "o"), markersize=5,
+            clipped_log |= bool(np.any(lo <= 0))
+        else:
+            clipped_zero |= bool(np.any(c["band_low"].to_numpy(float) > lo))
+        ax.fill_between(x, c["band_low"], c["band_high"], color=col, alpha=0.2, linewidth=0)
+        ax.plot(x, c["center"], color=col, marker=AGENT_MARKERS.get(a, "o"), markersize=5,
                 linewidth=1.8, label=f"{agent_label(a)}")
         for r in c.itertuples():
             t = _nonok_text(r.diverged, r.failed)
-            if t and np.isfinite(r.mean_cost):
+            if t and np.isfinite(r.center):
                 any_nonok = True
-                ax.annotate(t, (getattr(r, key), r.mean_cost), textcoords="offset points",
+                ax.annotate(t, (getattr(r, key), r.center), textcoords="offset points",
                             xytext=(4, 5 + 9 * k), fontsize=7, color=col)
             elif t:  # no ok run at all: mark the value at the bottom of the axes
                 any_nonok = True
-                ax.annotate(f"{agent_label(a)}: {t}, no mean", (getattr(r, key), 0),
+                ax.annotate(f"{agent_label(a)}: {t}, no {opts.stat}", (getattr(r, key), 0),
                             xycoords=("data", "axes fraction"), textcoords="offset points",
                             xytext=(0, 4 + 11 * k), fontsize=7, color=col, ha="center",
                             bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": col,
@@ -116,35 +148,46 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
     ax.set_xlabel(AXIS_LABELS[key])
     ax.set_ylabel("accumulated cost" + (" (log scale)" if log else ""))
     n = int(summary["runs"].max()) if len(summary) else 0
-    sub = f"{describe_levels(levels)}; line: mean of the ok runs (of {n}); band: 95 % CI (t)"
+    if opts.stat == "mean":
+        what = f"line: mean of the ok runs (of {n}); band: 95 % CI (t)"
+    else:
+        what = f"line: median of the ok runs (of {n}); band: 95 % bootstrap CI (BCa)"
+    sub = f"{describe_levels(levels)}; {what}"
     if title_suffix:
         sub += f"\n{title_suffix}"
-    ax.set_title(f"Accumulated cost vs {NAMES[key]}\n{sub}", fontsize=9.5)
+    _title(ax, f"Accumulated cost vs {NAMES[key]}", sub, opts)
     handles, labels = ax.get_legend_handles_labels()
     if any_nonok:
         handles.append(plt.Line2D([], [], linestyle="none"))
-        labels.append("text: runs not ok\n(not in the mean)")
-    if clipped_band:
+        labels.append("text: runs not ok\n(not in the mean)" if opts.stat == "mean"
+                      else "text: runs not ok\n(not in the median)")
+    if clipped_log:
         handles.append(plt.Line2D([], [], linestyle="none"))
-        labels.append("band cut at 1/10 of the\nsmallest mean: its lower\nend is ≤ 0")
-    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    return save(fig, out_dir, stem)
+        labels.append("band cut at 1/10 of the\nsmallest mean: its lower\nend is ≤ 0"
+                      if opts.stat == "mean" else
+                      "band cut at 1/10 of the\nsmallest median: its lower\nend is ≤ 0")
+    if clipped_zero:
+        handles.append(plt.Line2D([], [], linestyle="none"))
+        labels.append("band cut at 0 (costs ≥ 0):\nits lower end is < 0")
+    _legend(ax, handles, labels, opts)
+    return save(fig, out_dir, stem, opts.formats, curve)
 
 
 def parking_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
-                   title_suffix: str = "") -> list[Path]:
+                   title_suffix: str = "", opts: FigureOptions = DEFAULT) -> list[Path]:
     """Parking counts vs `key`: grouped bars per agent (runs that parked at some time), a dot for
     the runs parked at the end, and the number of runs drawn as a black ceiling over each bar."""
-    _theme()
+    _theme(opts)
+    bars = parking_bars(summary, key)
     values = sorted(summary[key].unique())
     agents = agents_in(summary)
     wide = min(12.0, max(6.0, 0.5 * len(values) * len(agents) + 2.5))
-    fig, ax = plt.subplots(figsize=(wide, 4.4))
+    fig, ax = plt.subplots(figsize=opts.size((wide, 4.4)))
     width = 0.8 / max(len(agents), 1)
     top = int(summary["runs"].max()) if len(summary) else 1
     ceiling_drawn = end_drawn = False
     for j, a in enumerate(agents):
-        c = summary[summary["agent"] == a].set_index(key)
+        c = bars[bars["agent"] == a].set_index(key)
         col = agent_color(a)
         for i, v in enumerate(values):
             if v not in c.index:
@@ -174,33 +217,28 @@ def parking_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path,
     sub = f"{describe_levels(levels)}; bars: runs that parked at some time"
     if title_suffix:
         sub += f"\n{title_suffix}"
-    ax.set_title(f"Parking count vs {NAMES[key]}\n{sub}", fontsize=9.5)
+    _title(ax, f"Parking count vs {NAMES[key]}", sub, opts)
     ax.grid(axis="x", visible=False)
     handles, labels = ax.get_legend_handles_labels()
     order = sorted(range(len(labels)), key=lambda i: labels[i] in ("number of runs",
                                                                     "parked at the end"))
-    ax.legend([handles[i] for i in order], [labels[i] for i in order], loc="upper left",
-              bbox_to_anchor=(1.01, 1.0), frameon=False)
-    return save(fig, out_dir, stem)
+    _legend(ax, [handles[i] for i in order], [labels[i] for i in order], opts)
+    return save(fig, out_dir, stem, opts.formats, bars)
 
 
 _COMP_STYLE = {"sql-mpc": "-", "rql-mpc": "-", "sql-rql": "--"}
 
 
 def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
-                  title_suffix: str = "") -> list[Path]:
+                  title_suffix: str = "", opts: FigureOptions = DEFAULT) -> list[Path]:
     """Paired cost difference A − B relative to B's mean cost [%], with its 95 % CI."""
-    _theme()
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    _theme(opts)
+    curve = paired_curve(paired, key)
+    fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
     values = sorted(paired[key].unique())
     rel_all = []
-    for comp, c in paired.groupby("comparison", sort=False):
-        c = c.sort_values(key)
-        base = c["mean_cost_b"].to_numpy(float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rel = 100 * c["mean_diff"].to_numpy(float) / base
-            lo = 100 * c["ci_low"].to_numpy(float) / base
-            hi = 100 * c["ci_high"].to_numpy(float) / base
+    for comp, c in curve.groupby("comparison", sort=False):
+        rel, lo, hi = (c[k].to_numpy(float) for k in ("rel", "rel_low", "rel_high"))
         rel_all.extend([*lo, *hi, *rel])
         a = c["a"].iloc[0]
         col = agent_color(a)
@@ -227,6 +265,7 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
            "< 0: 1st cheaper")
     if title_suffix:
         sub += f"\n{title_suffix}"
-    ax.set_title(f"Paired cost differences vs {NAMES[key]}\n{sub}", fontsize=9.5)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    return save(fig, out_dir, stem)
+    _title(ax, f"Paired cost differences vs {NAMES[key]}", sub, opts)
+    handles, labels = ax.get_legend_handles_labels()
+    _legend(ax, handles, labels, opts)
+    return save(fig, out_dir, stem, opts.formats, curve)

@@ -1,4 +1,6 @@
-"""Read a study's run summaries from the `predrl` key-value metadata of its Parquet files.
+"""Read a study's run summaries from the `predrl` key-value metadata of its Parquet files, or,
+when the raw runs/ folder is absent, from the study's `runs.parquet` (one row per run, written by
+the analysis; the resolved configs ride along in its `predrl_configs` metadata key).
 
 Layout (written by the sweep pipeline)::
 
@@ -8,6 +10,11 @@ Only the file footers are read (no trajectory), one tidy row per run. A file tha
 has no or malformed `predrl` metadata, an unknown schema version, or whose metadata disagrees with
 its path is a `BadFile`: it is named (one line each) and counted, never dropped without a trace.
 Hidden files (name starting with '.', e.g. a writer's temporary file) are not run files.
+
+Which source is used (`Study.source`): the raw runs when runs/ holds run files, except when they
+are a strict subset of the rows of runs.parquet and agree with them (e.g. only the runs of the
+trajectory figures were recomputed): then the tables come from runs.parquet. `Study.note` says
+which, in one line.
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ import pyarrow.parquet as pq
 SCHEMA_VERSION = 1
 SUPPORTED_SCHEMA_VERSIONS = (1,)
 METADATA_KEY = b"predrl"
+CONFIGS_KEY = b"predrl_configs"  # runs.parquet: {config hash: resolved config}
+SUMMARY_FILE = "runs.parquet"
 
 HP_KEYS = ("sampling_time", "step_multiplier", "horizon")
 BASELINE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
@@ -68,6 +77,8 @@ class Study:
     runs: pd.DataFrame
     configs: dict[str, dict] = field(default_factory=dict)
     bad_files: list[BadFile] = field(default_factory=list)
+    source: str = "runs"  # "runs" (the raw run files) or "runs.parquet"
+    note: str = ""  # one line on the source when it is not simply runs/
 
     @property
     def name(self) -> str:
@@ -178,20 +189,43 @@ def run_files(study_dir: Path) -> list[Path]:
 
 
 def load_study(study_dir: str | Path) -> Study:
-    """Load every run summary of a study folder.
+    """Load every run summary of a study folder: from runs/ (the raw run files) or, when it is
+    absent or holds no run file, from runs.parquet (see the module docstring for the choice).
 
-    Raises AnalysisError if the folder or its runs/ subfolder is missing or holds no run file.
-    Individual bad files are returned in `Study.bad_files` (the caller names them).
+    Raises AnalysisError if the folder is missing or holds neither. Individual bad run files
+    are returned in `Study.bad_files` (the caller names them).
     """
     study_dir = Path(study_dir)
     if not study_dir.is_dir():
         raise AnalysisError(f"study folder {study_dir} does not exist")
     runs_dir = study_dir / "runs"
-    if not runs_dir.is_dir():
-        raise AnalysisError(f"study folder {study_dir} has no runs/ folder (nothing to analyse)")
-    files = run_files(study_dir)
+    table = study_dir / SUMMARY_FILE
+    files = run_files(study_dir) if runs_dir.is_dir() else []
     if not files:
+        if table.is_file():
+            runs, configs = read_summary_table(table)
+            why = "no runs/ folder" if not runs_dir.is_dir() else "no run file under runs/"
+            return Study(path=study_dir, runs=runs, configs=configs, source=SUMMARY_FILE,
+                         note=f"{study_dir}: {why}, analysing {SUMMARY_FILE} "
+                              f"({len(runs)} runs, one row each)")
+        if not runs_dir.is_dir():
+            raise AnalysisError(f"study folder {study_dir} has no runs/ folder and no "
+                                f"{SUMMARY_FILE} (nothing to analyse)")
         raise AnalysisError(f"no run files (*.parquet) under {runs_dir}")
+    study = _load_run_files(study_dir, files)
+    if table.is_file() and not study.bad_files:
+        runs, configs = read_summary_table(table)
+        if _strict_agreeing_subset(study.runs, runs):
+            return Study(path=study_dir, runs=runs, configs={**configs, **study.configs},
+                         source=SUMMARY_FILE,
+                         note=f"{study_dir}: runs/ holds {len(study.runs)} of the {len(runs)} "
+                              f"runs of {SUMMARY_FILE}, with the same results: tables from "
+                              f"{SUMMARY_FILE}, trajectories from runs/")
+    return study
+
+
+def _load_run_files(study_dir: Path, files: list[Path]) -> Study:
+    runs_dir = study_dir / "runs"
     rows, bad, configs = [], [], {}
     for path in files:
         rel = path.relative_to(study_dir).as_posix()
@@ -213,12 +247,80 @@ def load_study(study_dir: str | Path) -> Study:
         cfg = d.get("config")
         if isinstance(cfg, dict) and row["config_hash"] not in configs:
             configs[row["config_hash"]] = cfg
-    runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
+    runs = _typed(pd.DataFrame(rows, columns=list(RUN_COLUMNS)))
+    return Study(path=study_dir, runs=runs, configs=configs, bad_files=bad)
+
+
+def _typed(runs: pd.DataFrame) -> pd.DataFrame:
     if len(runs):
-        runs = runs.astype({"horizon": "int64", "run": "int64", "parked": "bool",
+        runs = runs.astype({"sampling_time": "float64", "step_multiplier": "float64",
+                            "horizon": "int64", "run": "int64", "parked": "bool",
                             "parked_at_end": "bool"})
         runs = sort_runs(runs)
-    return Study(path=study_dir, runs=runs, configs=configs, bad_files=bad)
+    return runs
+
+
+# columns that a recomputed run must reproduce (not wall time, file or version)
+_KEY_COLUMNS = ("agent", *HP_KEYS, "config_hash", "run")
+_RESULT_COLUMNS = ("status", "total_cost", "parked", "t_park", "parked_at_end", "steps",
+                   "t_end", "theta0")
+
+
+def _strict_agreeing_subset(raw: pd.DataFrame, table: pd.DataFrame) -> bool:
+    """True when every raw run is a row of `table` with the same results, and `table` has more."""
+    if len(raw) >= len(table):
+        return False
+    m = raw.merge(table, on=list(_KEY_COLUMNS), how="left", suffixes=("", "_t"),
+                  indicator=True)
+    if len(m) != len(raw) or (m["_merge"] != "both").any():
+        return False
+    for c in _RESULT_COLUMNS:
+        a, b = m[c], m[f"{c}_t"]
+        same = (a == b) | (a.isna() & b.isna())
+        if not bool(same.all()):
+            return False
+    return True
+
+
+def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]:
+    """The run table of a runs.parquet (as `load_study` builds it from the run files) and the
+    resolved configs stored with it ({} when the file has none)."""
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # any pyarrow/OS error
+        raise AnalysisError(f"{path} is not a readable Parquet file ({type(exc).__name__})") \
+            from None
+    missing = [c for c in RUN_COLUMNS if c not in table.column_names]
+    if missing:
+        raise AnalysisError(f"{path} lacks the run columns {', '.join(missing)} "
+                            f"(written by another version of the analysis?)")
+    runs = table.to_pandas()[list(RUN_COLUMNS)]
+    if runs.empty:
+        raise AnalysisError(f"{path} holds no run")
+    bad = sorted(set(runs["status"]) - set(STATUSES))
+    if bad:
+        raise AnalysisError(f"{path}: unknown status {bad[0]!r} (allowed: {', '.join(STATUSES)})")
+    configs = {}
+    blob = (table.schema.metadata or {}).get(CONFIGS_KEY)
+    if blob:
+        try:
+            configs = json.loads(blob.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise AnalysisError(f"{path}: metadata {CONFIGS_KEY.decode()} is not JSON "
+                                f"({exc})") from None
+    return _typed(runs.reset_index(drop=True)), configs
+
+
+def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str | Path) -> None:
+    """runs.parquet: one row per run, the resolved config of each config hash in the metadata."""
+    import pyarrow as pa
+
+    table = pa.Table.from_pandas(runs, preserve_index=False)
+    used = {h: configs[h] for h in sorted(set(runs["config_hash"])) if h in configs}
+    meta = dict(table.schema.metadata or {})
+    meta[CONFIGS_KEY] = json.dumps(used, sort_keys=True).encode("utf-8")
+    pq.write_table(table.replace_schema_metadata(meta), path)
 
 
 def agent_sort_key(agent: str) -> tuple[int, str]:

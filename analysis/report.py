@@ -3,10 +3,14 @@
 `analyse(study_dir)` writes into the study folder:
     summary.csv, summary.md   per agent × (δ, s, N) statistics (analysis.stats.summarize)
     paired.csv                paired agent comparisons (analysis.stats.paired_comparisons)
-    runs.parquet              one row per run (the run summaries read from the metadata)
+    runs.parquet              one row per run (the run summaries read from the metadata) and
+                              the resolved configs; not rewritten when it is the source
     claims.json               the claim verdicts (analysis.claims), read by `combine`
     figures/                  cost_vs_<key>, parking_vs_<key>, paired_vs_<key>, trajectories_*
     REPORT.md                 all of the above explained, figures embedded
+A study without runs/ is analysed from its runs.parquet (tables, curves, claims); the trajectory
+figures need the raw runs and are skipped (`trajectory_note` says how to recompute them) unless
+`compute_trajectories` runs them again (analysis.recompute).
 When a study holds runs of more than one config hash (e.g. two solver settings), every per-key
 figure and the claims are made per config ("variant"), with the hash in the file names.
 """
@@ -26,6 +30,7 @@ import pandas as pd
 
 from analysis import claims as C
 from analysis import figures as F
+from analysis import recompute as R
 from analysis import trajectories as T
 from analysis.design import (
     NAMES,
@@ -39,12 +44,15 @@ from analysis.design import (
 from analysis.load import (
     HP_KEYS,
     SCHEMA_VERSION,
+    SUMMARY_FILE,
     AnalysisError,
     Study,
     flatten_config,
     load_study,
     variant_labels,
+    write_summary_table,
 )
+from analysis.options import FigureOptions
 from analysis.stats import LEVEL, paired_comparisons, summarize
 
 
@@ -71,6 +79,8 @@ class Outcome:
     variants: list[Variant]
     trajectory_figures: list[Path]
     written: list[Path]
+    trajectory_note: str = ""  # why trajectory figures are missing, and how to get them
+    options: FigureOptions = field(default_factory=FigureOptions)
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -167,10 +177,13 @@ def _variant_title(v: Variant) -> str:
     return f"config {v.config_hash} ({v.label})" if v.label else ""
 
 
-def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
+def analyse(study: str | Path | Study, trajectories: bool = True,
+            options: FigureOptions | None = None, compute_trajectories: bool = False,
+            log=None) -> Outcome:
     """Analyse one study folder, or an already loaded Study (see the module docstring).
     Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
-    are in `Outcome.study.bad_files`."""
+    are in `Outcome.study.bad_files`. `log(line)` gets progress lines of a recomputation."""
+    opts = options or FigureOptions()
     if not isinstance(study, Study):
         study = load_study(study)
     if study.runs.empty:
@@ -197,8 +210,9 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
         written.append(out / name)
     (out / "summary.md").write_text(summary_markdown(summary, labels) + "\n")
     written.append(out / "summary.md")
-    runs.to_parquet(out / "runs.parquet", index=False)
-    written.append(out / "runs.parquet")
+    if study.source != SUMMARY_FILE:  # never overwrite the source itself
+        write_summary_table(runs, study.configs, out / SUMMARY_FILE)
+        written.append(out / SUMMARY_FILE)
 
     variants = []
     for h in sorted(runs["config_hash"].unique()):
@@ -210,25 +224,76 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
         for key in swept_keys(vr):
             levels = fixed_levels(vr, key)
             sl = on_slice(v.summary, levels)
-            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note)
+            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note,
+                                  runs=on_slice(vr, levels), opts=opts)
             paths += F.parking_figure(sl, key, levels, figdir, f"parking_vs_{key}{v.suffix}",
-                                      note)
+                                      note, opts=opts)
             ps = on_slice(v.paired, levels)
             if not ps.empty:
                 paths += F.paired_figure(ps, key, levels, figdir, f"paired_vs_{key}{v.suffix}",
-                                         note)
+                                         note, opts=opts)
             v.figures[key] = paths
             written += paths
         variants.append(v)
-    traj = T.default_figures(study, figdir) if trajectories else []
+    traj, traj_note = [], ""
+    if trajectories:
+        groups = T.default_groups(runs)
+        missing = T.missing_files(study, groups)
+        if len(missing) and compute_trajectories:
+            differ = R.recompute(study, missing, log=log or (lambda line: None))
+            if differ:
+                traj_note = (f"{differ} recomputed run(s) differ from {SUMMARY_FILE} (the "
+                             f"engine changed since?): the trajectory figures show the "
+                             f"recomputed runs")
+            missing = T.missing_files(study, groups)
+        if len(missing):
+            traj_note = (f"trajectory figures skipped: they need {R.describe(missing)} whose "
+                         f"raw run files are absent; `{R.command(study)}` recomputes just "
+                         f"those into {out / 'runs'} and draws them")
+        else:
+            traj = T.default_figures(study, figdir, formats=opts.formats)
     written += traj
-    outcome = Outcome(study, summary, paired, variants, traj, written)
+    outcome = Outcome(study, summary, paired, variants, traj, written, traj_note, opts)
     (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
                                                 ensure_ascii=False) + "\n")
     written.append(out / "claims.json")
     (out / "REPORT.md").write_text(report_markdown(outcome))
     written.append(out / "REPORT.md")
     return outcome
+
+
+def step_us_median(g: pd.DataFrame) -> float:
+    """Median over runs of each run's wall time per control step [µs] (runs with steps)."""
+    ok = g[(g["steps"] > 0) & np.isfinite(g["wall_time_s"])]
+    if ok.empty:
+        return math.nan
+    return float(np.median(1e6 * ok["wall_time_s"].to_numpy(float)
+                           / ok["steps"].to_numpy(float)))
+
+
+def _embedded(paths: list[Path]) -> str:
+    """The suffix of the figures embedded in REPORT.md: PNG, else SVG, else none."""
+    sfx = {p.suffix for p in paths}
+    return ".png" if ".png" in sfx else (".svg" if ".svg" in sfx else "")
+
+
+def _figure_links(paths: list[Path], base: Path) -> list[str]:
+    emb = _embedded(paths)
+    lines = []
+    for p in paths:
+        if p.suffix == emb:
+            lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+    others = [p for p in paths if p.suffix not in (emb, ".csv")]
+    if others:
+        kinds = "/".join(dict.fromkeys(p.suffix[1:].upper() for p in others))
+        lines.append(f"{kinds} versions: " + ", ".join(
+            f"[{p.name}]({_rel(p, base)})" for p in others) + ".")
+    data = [p for p in paths if p.suffix == ".csv"]
+    if data:
+        lines.append("Plotted data: " + ", ".join(
+            f"[{p.name}]({_rel(p, base)})" for p in data) + ".")
+    lines.append("")
+    return lines
 
 
 def claims_document(o: Outcome) -> dict:
@@ -290,9 +355,18 @@ def report_markdown(o: Outcome) -> str:
     mi = machine_info()
     st = runs["status"].value_counts()
     swept = swept_keys(runs)
-    lines = [f"# Study `{study.name}`", "",
-             f"Generated by `python -m analysis {study.path}` from the run summaries stored in "
-             f"the metadata of {len(runs)} run files (schema version {SCHEMA_VERSION}).", ""]
+    lines = [f"# Study `{study.name}`", ""]
+    if study.source == SUMMARY_FILE:
+        lines += [f"Generated by `python -m analysis {study.path}` from "
+                  f"[{SUMMARY_FILE}]({SUMMARY_FILE}), the run summaries of {len(runs)} runs "
+                  f"(one row each), because "
+                  + ("the raw runs/ folder is absent" if not (study.path / "runs").is_dir()
+                     else "runs/ holds only some of its runs (with the same results)")
+                  + f" (schema version {SCHEMA_VERSION}).", ""]
+    else:
+        lines += [f"Generated by `python -m analysis {study.path}` from the run summaries "
+                  f"stored in the metadata of {len(runs)} run files (schema version "
+                  f"{SCHEMA_VERSION}).", ""]
     lines += ["## Overview", ""]
     lines.append(f"- Runs: {len(runs)} ({int(st.get('ok', 0))} ok, "
                  f"{int(st.get('diverged', 0))} diverged, {int(st.get('failed', 0))} failed); "
@@ -333,14 +407,9 @@ def report_markdown(o: Outcome) -> str:
     lines += ["## Figures", ""]
     for v in o.variants:
         for key, paths in v.figures.items():
-            pngs = [p for p in paths if p.suffix == ".png"]
             title = f"{NAMES[key]} {SYMBOLS[key]}" + (f" — {_variant_title(v)}" if v.label else "")
             lines += [f"### {title[0].upper()}{title[1:]}", ""]
-            for p in pngs:
-                lines += [f"![{p.stem}]({_rel(p, base)})", ""]
-            lines.append("PDF versions: " + ", ".join(
-                f"[{p.name}]({_rel(p, base)})" for p in paths if p.suffix == ".pdf") + ".")
-            lines.append("")
+            lines += _figure_links(paths, base)
     if not any(v.figures for v in o.variants):
         lines += ["No hyper-parameter is swept, so there are no cost or parking curves.", ""]
     if o.trajectory_figures:
@@ -350,8 +419,11 @@ def report_markdown(o: Outcome) -> str:
                   "line: first parking). Other configurations: `python -m analysis.trajectories "
                   f"{study.path} --agent A --sampling-time δ --step-multiplier s --horizon N`.", ""]
         for p in o.trajectory_figures:
-            if p.suffix == ".png":
+            if p.suffix == _embedded(o.trajectory_figures):
                 lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+    elif o.trajectory_note:
+        lines += ["### Trajectories", "", o.trajectory_note[0].upper() + o.trajectory_note[1:]
+                  + ".", ""]
 
     lines += ["## Summary table", "",
               "Per agent and configuration. *runs*: run files; *n*: runs in the cost statistics "
@@ -384,10 +456,16 @@ def report_markdown(o: Outcome) -> str:
         w = float(np.nansum(g["wall_time_s"]))
         steps = float(np.nansum(g["steps"]))
         rows.append([a.upper(), len(g), _hours(w), _num(w / len(g), 3),
+                     _num(step_us_median(g), 3),
                      _num(1e6 * w / steps, 3) if steps > 0 else "–"])
     lines += [md_table(rows, ["agent", "runs", "total", "mean per run [s]",
-                              "per control step [µs]"], "lrrrr"), "",
-              "Wall time per run includes the whole episode (simulation, actor, critic).", ""]
+                              "per control step, median over runs [µs]",
+                              "Σ wall / Σ steps [µs]"], "lrrrrr"), "",
+              "Wall time per run includes the whole episode (simulation, actor, critic). The "
+              "first run of each worker process also includes loading the compiled kernels "
+              "(numba's compile or cache load, up to a few seconds), which inflates Σ wall / "
+              "Σ steps for short studies; the median over runs of each run's wall time per "
+              "control step leaves it out and is the figure to quote.", ""]
 
     lines += ["## Configuration", ""] + _config_markdown(study, runs)
     lines += ["## Statistics used", "",
@@ -429,7 +507,7 @@ def _timings_section(path: Path, mi: dict, studies: list[str]) -> list[str]:
 
 
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
-            trajectories: bool = True) -> Path:
+            trajectories: bool = True, options: FigureOptions | None = None) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
     study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
     The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
@@ -437,7 +515,8 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
     if not paper_dir.is_dir():
         raise AnalysisError(f"folder {paper_dir} does not exist")
     subs = sorted(p for p in paper_dir.iterdir() if p.is_dir()
-                  and ((p / "claims.json").is_file() or (p / "runs").is_dir()))
+                  and ((p / "claims.json").is_file() or (p / "runs").is_dir()
+                       or (p / SUMMARY_FILE).is_file()))
     if only:
         missing = [s for s in only if not (paper_dir / s).is_dir()]
         if missing:
@@ -451,7 +530,11 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             study = load_study(s)
             for b in study.bad_files:
                 print(b.line(), file=sys.stderr)
-            analyse(study, trajectories=trajectories)
+            if study.note:
+                print(study.note, file=sys.stderr)
+            o = analyse(study, trajectories=trajectories, options=options)
+            if o.trajectory_note:
+                print(o.trajectory_note, file=sys.stderr)
         try:
             docs.append((s, json.loads((s / "claims.json").read_text())))
         except (OSError, json.JSONDecodeError) as exc:

@@ -89,8 +89,34 @@ def _exp(study: Study, h: str, key: str, default: float) -> float:
         return default
 
 
+def _log_interval(study: Study, h: str) -> float:
+    try:
+        return float(study.configs[h]["log"]["interval"])
+    except (KeyError, TypeError, ValueError):
+        return math.nan
+
+
+def action_steps(t, u, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The held action as a step curve: row k's action u_k is held on [t_k, t_k + δ) (then,
+    between logged rows, until the next row). Returns (t', u') for a `where="post"` step plot
+    ending at t_last + δ."""
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    if t.size == 0:
+        return t, u
+    return np.append(t, t[-1] + dt), np.append(u, u[-1])
+
+
+def decimation(t, dt: float) -> int:
+    """How many control steps lie between logged rows (1: every step logged)."""
+    t = np.asarray(t, float)
+    if t.size < 2 or not dt > 0:
+        return 1
+    return max(1, int(round(float(np.median(np.diff(t))) / dt)))
+
+
 def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
-                      with_hash: bool = False) -> list[Path]:
+                      with_hash: bool = False, formats=("png", "pdf")) -> list[Path]:
     """One figure for the runs in `group` (one agent, one configuration)."""
     sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
     first = group.iloc[0]
@@ -166,8 +192,19 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         axes[0].plot(tt, t["y"], label="y", color=col, linestyle="--")
         axes[0].legend(loc="best", fontsize=7, ncol=2, frameon=True, framealpha=0.8)
         axes[1].plot(tt, np.degrees(t["alpha"]), color=col)
-        axes[2].plot(tt, t["F"], color=col, linewidth=0.8)
-        axes[3].plot(tt, t["M"], color=col, linewidth=0.8)
+        dt = float(first.sampling_time)
+        every = decimation(tt, dt)
+        for a, name in ((axes[2], "F"), (axes[3], "M")):
+            ts, us = action_steps(tt, t[name], dt)
+            a.step(ts, us, where="post", color=col, linewidth=0.8)
+        li = _log_interval(study, h)
+        if every > 1:
+            step_note = (f"logged every {li if math.isfinite(li) else every * dt:g} s: 1 of "
+                         f"{every} actions (δ = {dt:g} s) shown, held to the next row")
+        else:
+            step_note = f"every applied action, held for δ = {dt:g} s"
+        axes[2].text(0.99, 0.95, step_note, transform=axes[2].transAxes, ha="right",
+                     va="top", fontsize=6.5, color="0.3")
         axes[4].plot(tt, t["cost"], color=col)
         if np.isfinite(r.t_park):
             for a in axes:
@@ -187,16 +224,28 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
     th0 = f"θ₀ = {math.degrees(r.theta0):.0f}°, " if np.isfinite(r.theta0) else ""
     cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
     axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
-    return save(fig, out_dir, _stem(group, with_hash))
+    return save(fig, out_dir, _stem(group, with_hash), formats)
 
 
-def default_figures(study: Study, out_dir: Path) -> list[Path]:
+def default_groups(runs: pd.DataFrame) -> list[pd.DataFrame]:
+    """The run groups of the default trajectory figures: per config hash, one per agent at the
+    baseline configuration (see `select`)."""
+    return [g for h in sorted(runs["config_hash"].unique())
+            for g in select(runs[runs["config_hash"] == h])]
+
+
+def missing_files(study: Study, groups: list[pd.DataFrame]) -> pd.DataFrame:
+    """The runs of `groups` whose raw run file is not in the study folder."""
+    rows = pd.concat(groups) if groups else study.runs.iloc[0:0]
+    return rows[[not (study.path / f).is_file() for f in rows["file"]]]
+
+
+def default_figures(study: Study, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
     """One trajectory figure per agent (and config variant) at the baseline configuration."""
     paths = []
-    hashes = sorted(study.runs["config_hash"].unique())
-    for h in hashes:
-        for g in select(study.runs[study.runs["config_hash"] == h]):
-            paths += trajectory_figure(study, g, out_dir, with_hash=len(hashes) > 1)
+    with_hash = study.runs["config_hash"].nunique() > 1
+    for g in default_groups(study.runs):
+        paths += trajectory_figure(study, g, out_dir, with_hash=with_hash, formats=formats)
     return paths
 
 

@@ -59,7 +59,8 @@ def test_outputs_written(sampling):
                 for e in ("png", "pdf")}
     expected |= {f"trajectories_{a}_d0.01_s2_N5.{e}" for a in ("mpc", "rql", "sql")
                  for e in ("png", "pdf")}
-    assert figs == expected
+    data = {f"{k}_vs_sampling_time.csv" for k in ("cost", "parking", "paired")}
+    assert figs == expected | data
     for f in expected:
         _assert_figure(st / "figures" / f)
     assert set(map(str, o.written)) >= {str(st / "figures" / f) for f in expected}
