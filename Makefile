@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench lint clean install sweeps figures paper paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: test bench lint clean install sweeps figures paper-figures paper paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -50,13 +50,21 @@ paper: $(STAMP)
 paper-sensitivity: $(STAMP)
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
 
-# the analysis of every study under $(RESULTS) that has runs
+# the analysis of every study under $(RESULTS): from its raw runs/ or, when absent, from its
+# committed runs.parquet (no run is computed), then results/paper/REPORT.md; figure flags in
+# ARGS, e.g. `make paper-figures ARGS="--stat median --format svg"`
+PAPER_STUDIES := sampling step horizon sensitivity
+
 figures: $(STAMP)
-	@set -e; for d in $(RESULTS)/*/; do \
-	    if [ -d "$$d/runs" ]; then \
-	        echo "$(PY) -m analysis $${d%/}"; $(PY) -m analysis "$${d%/}"; \
-	    fi; \
-	done
+	$(PY) -m analysis --all $(RESULTS) $(ARGS)
+	@if [ -d "$(RESULTS)/paper" ]; then \
+	    echo "$(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon"; \
+	    $(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon $(ARGS); \
+	fi
+
+paper-figures: $(STAMP)
+	$(PY) -m analysis $(addprefix results/paper/,$(PAPER_STUDIES)) $(ARGS)
+	$(PY) -m analysis --combine results/paper --only sampling,step,horizon $(ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench

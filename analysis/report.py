@@ -250,9 +250,16 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
             traj_note = (f"trajectory figures skipped: they need {R.describe(missing)} whose "
                          f"raw run files are absent; `{R.command(study)}` recomputes just "
                          f"those into {out / 'runs'} and draws them")
+            kept = T.existing_figures(study, figdir, formats=opts.formats)
+            if kept:
+                traj += kept
+                traj_note = (f"trajectory figures not redrawn (the ones shown were drawn "
+                             f"earlier from the raw runs): they need {R.describe(missing)} "
+                             f"whose raw run files are absent; `{R.command(study)}` "
+                             f"recomputes just those into {out / 'runs'} and draws them")
         else:
             traj = T.default_figures(study, figdir, formats=opts.formats)
-    written += traj
+            written += traj
     outcome = Outcome(study, summary, paired, variants, traj, written, traj_note, opts)
     (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
                                                 ensure_ascii=False) + "\n")
@@ -413,8 +420,10 @@ def report_markdown(o: Outcome) -> str:
     if not any(v.figures for v in o.variants):
         lines += ["No hyper-parameter is swept, so there are no cost or parking curves.", ""]
     if o.trajectory_figures:
-        lines += ["### Trajectories", "",
-                  "Left: x–y paths of all runs of one configuration (dashed: start circle; green "
+        lines += ["### Trajectories", ""]
+        if o.trajectory_note:
+            lines += [o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".", ""]
+        lines += ["Left: x–y paths of all runs of one configuration (dashed: start circle; green "
                   "disc: goal; white dots: starts). Right: time series of one run (dotted green "
                   "line: first parking). Other configurations: `python -m analysis.trajectories "
                   f"{study.path} --agent A --sampling-time δ --step-multiplier s --horizon N`.", ""]

@@ -240,6 +240,14 @@ def missing_files(study: Study, groups: list[pd.DataFrame]) -> pd.DataFrame:
     return rows[[not (study.path / f).is_file() for f in rows["file"]]]
 
 
+def existing_figures(study: Study, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
+    """The default trajectory figures already in `out_dir` (drawn earlier from the raw runs)."""
+    with_hash = study.runs["config_hash"].nunique() > 1
+    paths = [out_dir / f"{_stem(g, with_hash)}.{f}" for g in default_groups(study.runs)
+             for f in formats]
+    return [p for p in paths if p.is_file()]
+
+
 def default_figures(study: Study, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
     """One trajectory figure per agent (and config variant) at the baseline configuration."""
     paths = []
