@@ -319,7 +319,7 @@ def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str 
     table = pa.Table.from_pandas(runs, preserve_index=False)
     used = {h: configs[h] for h in sorted(set(runs["config_hash"])) if h in configs}
     meta = dict(table.schema.metadata or {})
-    meta[CONFIGS_KEY] = json.dumps(used, sort_keys=True).encode("utf-8")
+    meta[CONFIGS_KEY] = json.dumps(used).encode("utf-8")
     pq.write_table(table.replace_schema_metadata(meta), path)
 
 
