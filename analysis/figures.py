@@ -69,7 +69,7 @@ def save(fig, out_dir: Path, stem: str, formats=("png", "pdf"),
     plt.close(fig)
     if data is not None:
         p = out_dir / f"{stem}.csv"
-        data.to_csv(p, index=False, float_format="%.10g")
+        data.to_csv(p, index=False)  # full precision (shortest round trip)
         paths.append(p)
     return paths
 
