@@ -204,7 +204,8 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         else:
             step_note = f"every applied action, held for δ = {dt:g} s"
         axes[2].text(0.99, 0.95, step_note, transform=axes[2].transAxes, ha="right",
-                     va="top", fontsize=6.5, color="0.3")
+                     va="top", fontsize=6.5, color="0.3",
+                     bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1})
         axes[4].plot(tt, t["cost"], color=col)
         if np.isfinite(r.t_park):
             for a in axes:
