@@ -279,6 +279,12 @@ def main(argv=None) -> int:
         out = args.out or (Path(args.study) / "figures")
         groups = select(study.runs, args.agent, args.sampling_time, args.step_multiplier,
                         args.horizon, args.config)
+        gone = missing_files(study, groups)
+        if len(gone):
+            raise AnalysisError(f"the raw run files of {len(gone)} selected run(s) are absent "
+                                f"(e.g. {gone['file'].iloc[0]}); `python -m analysis "
+                                f"{args.study} --trajectories-compute` recomputes those of "
+                                f"the default figures, `make paper` all")
         for g in groups:
             paths = trajectory_figure(study, g, out, run=args.run,
                                       with_hash=study.runs["config_hash"].nunique() > 1)
