@@ -591,8 +591,9 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
         lines.append("")
     lines += ["## Figures", ""]
     for s, _ in docs:
-        for f in sorted((s / "figures").glob("cost_vs_*.png")) + sorted(
-                (s / "figures").glob("parking_vs_*.png")):
+        fd = s / "figures"
+        ext = "png" if list(fd.glob("cost_vs_*.png")) else "svg"  # what REPORT.md can embed
+        for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
             lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
     out = paper_dir / "REPORT.md"
     out.write_text("\n".join(lines))
