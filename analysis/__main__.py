@@ -3,13 +3,15 @@
 
 Exit codes: 0 done; 1 done but some run files were unreadable and --strict was given;
 2 nothing could be analysed (missing or empty folder, no readable run, bad arguments).
-Every unreadable run file is named on stderr (one line each) and listed in REPORT.md.
+Every unreadable run file is named on stderr (one line each) and listed in REPORT.md; so are
+runs missing compared with the configs and run files newer than the analysis start (warnings).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from analysis.load import AnalysisError
@@ -32,6 +34,7 @@ def study_folders(root: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
+    started = time.time()
     ap = argparse.ArgumentParser(
         prog="python -m analysis",
         description="Summaries, figures and REPORT.md of predrl studies.")
@@ -70,7 +73,7 @@ def main(argv=None) -> int:
             study = load_study(s)
             for b in study.bad_files:
                 print(b.line(), file=sys.stderr)
-            o = analyse(study, trajectories=not args.no_trajectories)
+            o = analyse(study, trajectories=not args.no_trajectories, started=started)
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)

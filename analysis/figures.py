@@ -85,7 +85,7 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
     values = sorted(summary[key].unique())
     log = spans_decades(summary["mean_cost"])
     floor = np.nanmin(summary["mean_cost"].where(summary["mean_cost"] > 0)) / 10 if log else None
-    any_nonok = clipped_band = False
+    any_nonok = clipped_band = any_flat = False
     for k, a in enumerate(agents_in(summary)):
         c = summary[summary["agent"] == a].sort_values(key)
         col = agent_color(a)
@@ -98,6 +98,12 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
         ax.plot(x, c["mean_cost"], color=col, marker=AGENT_MARKERS.get(a, "o"), markersize=5,
                 linewidth=1.8, label=f"{agent_label(a)}")
         for r in c.itertuples():
+            if getattr(r, "degenerate", False) and np.isfinite(r.mean_cost):
+                any_flat = True
+                ax.plot(getattr(r, key), r.mean_cost, marker="X", markersize=9, color="black",
+                        linestyle="none")
+                ax.annotate("flat", (getattr(r, key), r.mean_cost), textcoords="offset points",
+                            xytext=(5, -10 - 9 * k), fontsize=7, color=col)
             t = _nonok_text(r.diverged, r.failed)
             if t and np.isfinite(r.mean_cost):
                 any_nonok = True
@@ -124,6 +130,9 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
     if any_nonok:
         handles.append(plt.Line2D([], [], linestyle="none"))
         labels.append("text: runs not ok\n(not in the mean)")
+    if any_flat:
+        handles.append(plt.Line2D([], [], marker="X", color="black", linestyle="none"))
+        labels.append("degenerate cell: flat\nobjective (left out of\nagent comparisons)")
     if clipped_band:
         handles.append(plt.Line2D([], [], linestyle="none"))
         labels.append("band cut at 1/10 of the\nsmallest mean: its lower\nend is ≤ 0")

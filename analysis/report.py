@@ -18,6 +18,7 @@ import math
 import os
 import platform
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import pandas as pd
 from analysis import claims as C
 from analysis import figures as F
 from analysis import trajectories as T
+from analysis.completeness import missing_runs, newer_files
 from analysis.design import (
     NAMES,
     SYMBOLS,
@@ -57,6 +59,7 @@ class Variant:
     paired: pd.DataFrame
     claims: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)  # key -> [png paths]
+    adjusted: dict = field(default_factory=dict)  # see claims.Context.adjusted
 
     @property
     def suffix(self) -> str:
@@ -71,6 +74,8 @@ class Outcome:
     variants: list[Variant]
     trajectory_figures: list[Path]
     written: list[Path]
+    missing: pd.DataFrame = field(default_factory=pd.DataFrame)
+    newer_files: list[Path] = field(default_factory=list)
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -96,7 +101,7 @@ def summary_markdown(summary: pd.DataFrame, labels: dict[str, str] | None = None
     has_var = "config_hash" in summary.columns
     header = ["agent", "δ [s]", "s", "N", *(["config"] if has_var else []), "runs", "n",
               "mean cost", "95 % CI", "median", "parked", "parked at end", "diverged", "failed",
-              "solver iter.", "failed solves"]
+              "solver iter.", "failed solves", "degenerate"]
     rows = []
     for r in summary.itertuples():
         ci = (f"[{_num(r.ci_low)}, {_num(r.ci_high)}]" if math.isfinite(r.ci_low) else "–")
@@ -107,14 +112,16 @@ def summary_markdown(summary: pd.DataFrame, labels: dict[str, str] | None = None
                      *([(labels or {}).get(r.config_hash, r.config_hash)] if has_var else []),
                      r.runs, r.n, _num(r.mean_cost), ci, _num(r.median_cost), r.parked,
                      r.parked_at_end, r.diverged, r.failed, _num(r.solver_iterations_mean, 3),
-                     "–" if not math.isfinite(fr) else f"{100 * fr:.2g} %"])
-    align = "lrrr" + ("l" if has_var else "") + "rrrlrrrrrrr"
+                     "–" if not math.isfinite(fr) else f"{100 * fr:.2g} %",
+                     "**flat objective**" if getattr(r, "degenerate", False) else ""])
+    align = "lrrr" + ("l" if has_var else "") + "rrrlrrrrrrrl"
     return md_table(rows, header, align)
 
 
 def paired_markdown(paired: pd.DataFrame) -> str:
     header = ["A − B", "δ [s]", "s", "N", "pairs", "mean diff", "95 % CI", "rel. [%]",
-              "Wilcoxon p", "A wins", "B wins", "ties", "parked A", "parked B", "McNemar p"]
+              "median diff", "HL", "Wilcoxon p", "A wins", "B wins", "ties", "parked A",
+              "parked B", "McNemar p", "degenerate"]
     rows = []
     for r in paired.itertuples():
         rel = 100 * r.mean_diff / r.mean_cost_b if r.mean_cost_b else math.nan
@@ -123,9 +130,11 @@ def paired_markdown(paired: pd.DataFrame) -> str:
                      fmt_value("sampling_time", r.sampling_time),
                      fmt_value("step_multiplier", r.step_multiplier),
                      fmt_value("horizon", r.horizon), r.n_pairs, _num(r.mean_diff), ci,
-                     _num(rel, 3), _num(r.wilcoxon_p, 2), r.a_wins, r.b_wins, r.ties,
-                     r.a_parked, r.b_parked, _num(r.parking_p, 2)])
-    return md_table(rows, header, "lrrrrrlrrrrrrrr")
+                     _num(rel, 3), _num(r.median_diff), _num(r.hl_diff), _num(r.wilcoxon_p, 2),
+                     r.a_wins, r.b_wins, r.ties, r.a_parked, r.b_parked, _num(r.parking_p, 2),
+                     ", ".join(x.upper() for x, d in ((r.a, r.degenerate_a), (r.b, r.degenerate_b))
+                               if d)])
+    return md_table(rows, header, "lrrrrrlrrrrrrrrrrl")
 
 
 # ---------------------------------------------------------------------------- machine
@@ -167,10 +176,14 @@ def _variant_title(v: Variant) -> str:
     return f"config {v.config_hash} ({v.label})" if v.label else ""
 
 
-def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
+def analyse(study: str | Path | Study, trajectories: bool = True,
+            started: float | None = None) -> Outcome:
     """Analyse one study folder, or an already loaded Study (see the module docstring).
     Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
-    are in `Outcome.study.bad_files`."""
+    are in `Outcome.study.bad_files`. `started` (time.time() at the analysis start; default:
+    now) dates the run files: newer ones are warned about. Missing runs (compared with the
+    configs' experiment.runs) and newer files are warned about on stderr and in REPORT.md."""
+    started = time.time() if started is None else started
     if not isinstance(study, Study):
         study = load_study(study)
     if study.runs.empty:
@@ -183,6 +196,7 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
     labels = variant_labels(study.configs, runs["config_hash"])
     summary = summarize(runs)
     paired = paired_comparisons(runs)
+    missing = missing_runs(runs, study.configs)
     written = []
 
     s_out = summary.copy()
@@ -192,9 +206,8 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
                      s_out["config_hash"].map(labels))
         p_out.insert(p_out.columns.get_loc("config_hash") + 1, "variant",
                      p_out["config_hash"].map(labels))
-    for df, name in ((s_out, "summary.csv"), (p_out, "paired.csv")):
-        _write_csv(df, out / name)
-        written.append(out / name)
+    _write_csv(s_out, out / "summary.csv")
+    written.append(out / "summary.csv")
     (out / "summary.md").write_text(summary_markdown(summary, labels) + "\n")
     written.append(out / "summary.md")
     runs.to_parquet(out / "runs.parquet", index=False)
@@ -204,8 +217,9 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
     for h in sorted(runs["config_hash"].unique()):
         vr = runs[runs["config_hash"] == h].reset_index(drop=True)
         v = Variant(h, labels[h], vr, summarize(vr), paired_comparisons(vr))
-        ctx = C.Context(vr, v.summary, v.paired)
+        ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == h])
         v.claims = C.evaluate_claims(ctx)
+        v.adjusted = ctx.adjusted
         note = _variant_title(v)
         for key in swept_keys(vr):
             levels = fixed_levels(vr, key)
@@ -220,15 +234,59 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
             v.figures[key] = paths
             written += paths
         variants.append(v)
+    _write_csv(_with_adjusted(p_out, variants), out / "paired.csv")
+    written.append(out / "paired.csv")
     traj = T.default_figures(study, figdir) if trajectories else []
     written += traj
-    outcome = Outcome(study, summary, paired, variants, traj, written)
+    newer = newer_files(study.path, started)
+    outcome = Outcome(study, summary, paired, variants, traj, written, missing, newer)
+    for line in warning_lines(outcome):
+        print(f"warning: {line}", file=sys.stderr)
     (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
                                                 ensure_ascii=False) + "\n")
     written.append(out / "claims.json")
     (out / "REPORT.md").write_text(report_markdown(outcome))
     written.append(out / "REPORT.md")
     return outcome
+
+
+def _with_adjusted(p_out: pd.DataFrame, variants: list[Variant]) -> pd.DataFrame:
+    """paired.csv with the Holm-adjusted p-values of the cells a claim pools (p_adj_cost,
+    p_adj_parking, p_adj_tost) and the family each was adjusted in."""
+    out = p_out.copy()
+    for what in ("cost", "park", "tost"):
+        out[f"p_adj_{'parking' if what == 'park' else what}"] = math.nan
+    out["p_adj_family"] = ""
+    for v in variants:
+        for (comp, dt, s, n, what), (p, fam) in v.adjusted.items():
+            m = ((out["comparison"] == comp) & (out["sampling_time"] == dt)
+                 & (out["step_multiplier"] == s) & (out["horizon"] == n))
+            if "config_hash" in out.columns:
+                m &= out["config_hash"] == v.config_hash
+            col = f"p_adj_{'parking' if what == 'park' else what}"
+            out.loc[m, col] = p
+            out.loc[m, "p_adj_family"] = out.loc[m, "p_adj_family"].map(
+                lambda x, f=fam: f if not x else (x if f in x else f"{x}; {f}"))
+    return out
+
+
+def warning_lines(o: Outcome) -> list[str]:
+    """Missing runs (compared with the configs) and run files newer than the analysis start."""
+    lines = []
+    m = o.missing
+    if m is not None and len(m):
+        lines.append(f"{o.study.path}: {int(m['missing'].sum())} runs missing in {len(m)} "
+                     f"experiments compared with their configs (experiment.runs); verdicts on "
+                     f"this study are undecidable")
+        for r in m.head(10).itertuples():
+            lines.append(f"  {r.agent} δ={fmt_value('sampling_time', r.sampling_time)} "
+                         f"s={fmt_value('step_multiplier', r.step_multiplier)} N={r.horizon} "
+                         f"config={r.config_hash}: {r.present} of {r.expected} runs (missing "
+                         f"run {r.missing_runs})")
+    if o.newer_files:
+        lines.append(f"{o.study.path}: {len(o.newer_files)} run files are newer than the "
+                     f"analysis start (a sweep may still be writing): e.g. {o.newer_files[0]}")
+    return lines
 
 
 def claims_document(o: Outcome) -> dict:
@@ -242,6 +300,9 @@ def claims_document(o: Outcome) -> dict:
         "wall_time_s": float(np.nansum(runs["wall_time_s"])),
         "swept": swept_keys(runs),
         "agents": sorted(runs["agent"].unique()),
+        "missing_runs": int(o.missing["missing"].sum()) if len(o.missing) else 0,
+        "newer_files": [str(p) for p in o.newer_files],
+        "warnings": warning_lines(o),
         "variants": [{"config_hash": v.config_hash, "label": v.label,
                       "claims": [c.to_dict() for c in v.claims]} for v in o.variants],
     }
@@ -249,6 +310,15 @@ def claims_document(o: Outcome) -> dict:
 
 def _rel(p: Path, base: Path) -> str:
     return p.relative_to(base).as_posix()
+
+
+def sensitivity_markdown(rows: list[dict], robustness: str) -> list[str]:
+    """The rule-sensitivity table of one claim and its robustness line."""
+    if not rows:
+        return []
+    return ["Rule sensitivity:", "",
+            md_table([[r["rule"], f"**{r['verdict']}**", r["numbers"]] for r in rows],
+                     ["rule", "verdict", "deciding numbers"]), "", f"*{robustness}*", ""]
 
 
 def _claims_markdown(claims: list, level: str = "###") -> list[str]:
@@ -259,6 +329,8 @@ def _claims_markdown(claims: list, level: str = "###") -> list[str]:
                   f"Rule: {c.rule}", ""]
         lines += [f"- {e}" for e in c.evidence] or ["- (no numbers: " + c.summary + ")"]
         lines.append("")
+        if c.verdict != C.NA:
+            lines += sensitivity_markdown(c.sensitivity, c.robustness)
     return lines
 
 
@@ -293,6 +365,9 @@ def report_markdown(o: Outcome) -> str:
     lines = [f"# Study `{study.name}`", "",
              f"Generated by `python -m analysis {study.path}` from the run summaries stored in "
              f"the metadata of {len(runs)} run files (schema version {SCHEMA_VERSION}).", ""]
+    warn = warning_lines(o)
+    if warn:
+        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
     lines += ["## Overview", ""]
     lines.append(f"- Runs: {len(runs)} ({int(st.get('ok', 0))} ok, "
                  f"{int(st.get('diverged', 0))} diverged, {int(st.get('failed', 0))} failed); "
@@ -324,7 +399,12 @@ def report_markdown(o: Outcome) -> str:
     lines += ["## The paper's claims checked on this study", "",
               "Each verdict comes from the decision rule in `analysis/claims.py` (given below each "
               "claim), applied to the numbers of this study. *Not applicable*: the study does "
-              "not sweep the hyper-parameter the claim is about.", ""]
+              "not sweep the hyper-parameter the claim is about. *Undecidable*: the data cannot "
+              "decide (too few runs for the test to reach p < 0.05, a part not applicable, runs "
+              "missing). Paired comparisons take direction and size from the Hodges–Lehmann "
+              f"estimate and significance from Wilcoxon / McNemar; pooled cells are "
+              f"{C.MULTIPLICITY}-adjusted; degenerate cells (flat objective) are left out of the "
+              "comparisons between agents. Each claim ends with its rule-sensitivity table.", ""]
     for v in o.variants:
         if v.label:
             lines += [f"### Variant {_variant_title(v)}", ""]
@@ -396,8 +476,12 @@ def report_markdown(o: Outcome) -> str:
               "- Costs: runs with status ok only; diverged and failed runs are counted in the "
               "tables and marked in the figures. Parking counts are over all runs, as recorded "
               "in each run's metadata.",
-              "- Paired tests: Wilcoxon signed-rank (costs), exact McNemar (parking), "
-              "significance level 0.05.", ""]
+              "- Paired tests: Wilcoxon signed-rank (costs; direction and size: Hodges–Lehmann "
+              "estimate), exact McNemar (parking), significance level 0.05; Holm correction "
+              "over the cells a claim pools; a test whose smallest attainable p (2·2⁻ⁿ with n "
+              "pairs) is not below the level is undecidable.",
+              "- Degenerate cell: every run ended with solver.iterations_max = 0 (the optimizer "
+              "never moved: flat objective); flagged in the tables and figures.", ""]
     if study.bad_files:
         lines += ["## Unreadable files", "",
                   f"{len(study.bad_files)} file(s) under runs/ could not be used; they are not "
@@ -433,6 +517,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
     study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
     The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
+    started = time.time()
     paper_dir = Path(paper_dir)
     if not paper_dir.is_dir():
         raise AnalysisError(f"folder {paper_dir} does not exist")
@@ -451,7 +536,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             study = load_study(s)
             for b in study.bad_files:
                 print(b.line(), file=sys.stderr)
-            analyse(study, trajectories=trajectories)
+            analyse(study, trajectories=trajectories, started=started)
         try:
             docs.append((s, json.loads((s / "claims.json").read_text())))
         except (OSError, json.JSONDecodeError) as exc:
@@ -480,22 +565,34 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
     rows = []
     for i, text in C.CLAIM_TEXTS.items():
-        verdicts = []
+        verdicts, found = [], []
         for _, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             verdicts.append(c["verdict"] if c else C.NA)
-        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(verdicts)}**"])
+            if c:
+                found.append(c)
+        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(found)}**"])
+    warn = [w for _, d in docs for w in d.get("warnings", [])]
+    if warn:
+        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
     lines += ["## Claims", "",
-              "Overall: holds if it holds in every study where it applies, does not hold if it "
-              "does not hold in every one of them, mixed otherwise; not applicable if no "
-              "study has what the claim needs.", "",
+              "Overall: each part of a claim is joined over the studies where it applies (they "
+              "must agree, else mixed), then the parts are combined (holds if every part holds, "
+              "does not hold if none does, mixed otherwise); undecidable when an undecided part "
+              "or study could change that; not applicable if no study has what the claim "
+              "needs. A study column reads *undecidable* for a claim whose other parts belong "
+              "to other studies.", "",
               md_table(rows, header, "rl" + "l" * (len(cols) + 1)), ""]
     for i, _text in C.CLAIM_TEXTS.items():
         lines += [f"### Claim {i}", ""]
         for name, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             if c and c["verdict"] != C.NA:
-                lines.append(f"- {name}: **{c['verdict']}** — {c['summary']}")
+                parts = ", ".join(f"{k}: {x}" for k, x in (c.get("parts") or {}).items() if k)
+                lines += [f"- {name}: **{c['verdict']}**" + (f" ({parts})" if parts else "")
+                          + f" — {c['summary']}", ""]
+                lines += ["  " + x if x else "" for x in
+                          sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))]
         lines.append("")
     lines += ["## Figures", ""]
     for s, _ in docs:

@@ -10,6 +10,14 @@
   (scipy.stats.wilcoxon, two-sided, zero differences discarded; all differences zero → p = 1),
   win counts. Parking: McNemar's exact test on the discordant pairs (binomial test of
   "A parked, B not" against "B parked, A not" with p = ½; no discordant pair → p = 1).
+* One paired statistic decides a comparison: the Hodges–Lehmann estimate (median of the Walsh
+  averages of the differences) gives direction and size, the Wilcoxon signed-rank test its
+  significance; `min_p` is the smallest two-sided p the exact test can give with n pairs
+  (2 · 2⁻ⁿ: 0.25 with 3 pairs), so a comparison with min_p ≥ 0.05 cannot decide anything.
+  McNemar's smallest attainable p from k discordant pairs is 2 · 2⁻ᵏ (`parking_min_p`).
+* A cell is *degenerate* for an agent when every one of its runs ended with
+  solver.iterations_max = 0: the optimizer never moved from its start at any solve, i.e. the
+  objective was flat (MPC at N = 1, 2 under the default R).
 """
 
 from __future__ import annotations
@@ -59,6 +67,89 @@ def wilcoxon_p(d) -> float:
         return float(stats.wilcoxon(d).pvalue)
 
 
+def min_p(n: int) -> float:
+    """Smallest two-sided p-value an exact sign-type test (Wilcoxon signed-rank, McNemar) can
+    give on n pairs / discordant pairs: all n of one sign, 2 · 2⁻ⁿ (1.0 for n = 0)."""
+    n = int(n)
+    return 1.0 if n <= 0 else min(1.0, 2.0 * 0.5**n)
+
+
+def hodges_lehmann(d) -> float:
+    """Hodges–Lehmann estimate of the location of paired differences: median of the Walsh
+    averages (d_i + d_j) / 2, i ≤ j (NaN if no finite difference)."""
+    d = np.asarray(d, dtype=float)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return math.nan
+    i, j = np.triu_indices(d.size)
+    return float(np.median((d[i] + d[j]) / 2))
+
+
+def holm(pvalues) -> np.ndarray:
+    """Holm step-down adjusted p-values (NaN entries stay NaN and are not counted)."""
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(p.shape, math.nan)
+    ok = np.flatnonzero(np.isfinite(p))
+    m = ok.size
+    if m == 0:
+        return out
+    order = ok[np.argsort(p[ok], kind="stable")]
+    running = 0.0
+    for k, idx in enumerate(order):
+        running = max(running, min(1.0, (m - k) * p[idx]))
+        out[idx] = running
+    return out
+
+
+def tost_log_ratio(a, b, margin: float) -> float:
+    """Equivalence p-value (two one-sided Wilcoxon signed-rank tests) of the paired log cost
+    ratios log(a / b) against the bounds ±log(1 + margin): the larger of the two one-sided
+    p-values; small p: the ratio lies within the margin. NaN without a positive pair."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
+    if not ok.any():
+        return math.nan
+    r = np.log(a[ok] / b[ok])
+    bound = math.log1p(margin)
+    return max(_one_sided(r + bound, "greater"), _one_sided(r - bound, "less"))
+
+
+def _one_sided(x: np.ndarray, alternative: str) -> float:
+    """One-sided Wilcoxon signed-rank p of x against 0 (1.0 when every x is 0)."""
+    if not np.any(x != 0):
+        return 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(stats.wilcoxon(x, alternative=alternative).pvalue)
+
+
+def geo_mean_ci(values, level: float = LEVEL) -> tuple[float, float, float]:
+    """Geometric mean of the positive finite values with the Student-t CI of the mean log,
+    exponentiated: (gm, low, high); NaN CI for fewer than 2 values."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x) & (x > 0)]
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    n, m, lo, hi, _ = mean_ci(np.log(x), level)
+    return float(np.exp(m)), float(np.exp(lo)), float(np.exp(hi))
+
+
+def median_boot_ci(values, level: float = LEVEL, seed: int = 0,
+                   n_resamples: int = 2000) -> tuple[float, float, float]:
+    """Median with a seeded percentile-bootstrap CI (scipy.stats.bootstrap): (med, low, high);
+    NaN CI for fewer than 2 values or no spread."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    med = float(np.median(x))
+    if x.size < 2 or np.all(x == x[0]):
+        return med, math.nan, math.nan
+    r = stats.bootstrap((x,), np.median, confidence_level=level, n_resamples=n_resamples,
+                        method="percentile", random_state=np.random.default_rng(seed))
+    return med, float(r.confidence_interval.low), float(r.confidence_interval.high)
+
+
 def mcnemar_p(a_only: int, b_only: int) -> float:
     """Exact McNemar p-value from the discordant pair counts (1.0 when there are none)."""
     n = int(a_only) + int(b_only)
@@ -84,8 +175,17 @@ def _ok_costs(g: pd.DataFrame) -> np.ndarray:
 SUMMARY_STATS = (
     "runs", "n", "mean_cost", "ci_low", "ci_high", "ci_half", "sd_cost", "median_cost",
     "parked", "parked_at_end", "ok", "diverged", "failed", "t_park_median",
-    "solver_iterations_mean", "solver_failed_fraction",
+    "solver_iterations_mean", "solver_failed_fraction", "degenerate",
 )
+
+
+def is_degenerate(g: pd.DataFrame) -> bool:
+    """Every run of the cell ended with solver.iterations_max = 0 (and at least one solve):
+    the optimizer never left its starting point, the objective was flat at every solve."""
+    it = g["solver_iterations_max"].to_numpy(float)
+    solves = g["solver_solves"].to_numpy(float)
+    return bool(len(g) and np.all(np.isfinite(it)) and np.all(it == 0)
+                and np.all(np.nan_to_num(solves) > 0))
 
 
 def summarize(runs: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
@@ -135,6 +235,7 @@ def summarize(runs: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
             "t_park_median": float(np.median(tpark)) if tpark.size else math.nan,
             "solver_iterations_mean": iters,
             "solver_failed_fraction": failed_frac,
+            "degenerate": is_degenerate(g),
         })
     out = pd.DataFrame(rows, columns=[*cols, *SUMMARY_STATS])
     if len(out):
@@ -143,9 +244,10 @@ def summarize(runs: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
 
 
 PAIRED_STATS = (
-    "n_pairs", "mean_diff", "ci_low", "ci_high", "median_diff", "wilcoxon_p",
-    "a_wins", "b_wins", "ties", "mean_cost_b", "a_parked", "b_parked", "a_only_parked",
-    "b_only_parked", "parking_p",
+    "n_pairs", "mean_diff", "ci_low", "ci_high", "median_diff", "hl_diff", "wilcoxon_p",
+    "min_p", "a_wins", "b_wins", "ties", "mean_cost_b", "a_parked", "b_parked", "a_only_parked",
+    "b_only_parked", "n_runs_both", "parking_p", "parking_min_p", "a_parked_end", "b_parked_end",
+    "a_only_parked_end", "b_only_parked_end", "parking_end_p", "degenerate_a", "degenerate_b",
 )
 
 
@@ -155,9 +257,12 @@ def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
 
     Columns: comparison ('sql-mpc'), a, b, the configuration, then PAIRED_STATS:
     n_pairs (runs present for both agents with both `ok`), mean_diff and its Student-t CI,
-    median_diff, wilcoxon_p, a_wins (A cheaper), b_wins, ties, mean_cost_b (mean cost of B on the
+    median_diff, hl_diff (Hodges–Lehmann), wilcoxon_p, min_p (smallest attainable Wilcoxon p
+    with n_pairs), a_wins (A cheaper), b_wins, ties, mean_cost_b (mean cost of B on the
     pairs, for relative differences); parking over every run index present for both agents
-    (whatever the status): a_parked, b_parked, a_only_parked, b_only_parked, parking_p (McNemar).
+    (whatever the status; n_runs_both of them): a_parked, b_parked, a_only_parked, b_only_parked, parking_p (McNemar),
+    parking_min_p (smallest attainable McNemar p with that many discordant pairs), the same for
+    parked at the end (`*_end`); degenerate_a/_b: the agent's cell is degenerate (`is_degenerate`).
     """
     cols = [c for c in group_columns(runs) if c != "agent"]
     present = set(agents_in(runs)) if len(runs) else set()
@@ -165,7 +270,8 @@ def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
     for a, b in comparisons:
         if a not in present or b not in present:
             continue
-        keep = [*cols, "run", "status", "total_cost", "parked"]
+        keep = [*cols, "run", "status", "total_cost", "parked", "parked_at_end",
+                "solver_iterations_max", "solver_solves"]
         both = runs.loc[runs["agent"] == a, keep].merge(
             runs.loc[runs["agent"] == b, keep], on=[*cols, "run"], how="inner",
             suffixes=("_a", "_b"))
@@ -183,17 +289,33 @@ def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
             pb = g["parked_b"].to_numpy(bool)
             a_only = int(np.sum(pa & ~pb))
             b_only = int(np.sum(pb & ~pa))
+            ea = g["parked_at_end_a"].to_numpy(bool)
+            eb = g["parked_at_end_b"].to_numpy(bool)
+            ea_only, eb_only = int(np.sum(ea & ~eb)), int(np.sum(eb & ~ea))
+            deg = {}
+            for side in ("a", "b"):
+                sub = runs[(runs["agent"] == (a if side == "a" else b))
+                           & np.logical_and.reduce([runs[c] == v for c, v in zip(cols, key,
+                                                                                 strict=True)])]
+                deg[side] = is_degenerate(sub)
             rows.append({
                 "comparison": f"{a}-{b}", "a": a, "b": b,
                 **dict(zip(cols, key, strict=True)),
                 "n_pairs": n, "mean_diff": m, "ci_low": lo, "ci_high": hi,
                 "median_diff": float(np.median(d)) if n else math.nan,
-                "wilcoxon_p": wilcoxon_p(d),
+                "hl_diff": hodges_lehmann(d),
+                "wilcoxon_p": wilcoxon_p(d), "min_p": min_p(n),
                 "a_wins": int(np.sum(d < 0)), "b_wins": int(np.sum(d > 0)),
                 "ties": int(np.sum(d == 0)),
                 "mean_cost_b": float(cb.mean()) if n else math.nan,
                 "a_parked": int(pa.sum()), "b_parked": int(pb.sum()),
                 "a_only_parked": a_only, "b_only_parked": b_only,
+                "n_runs_both": len(g),
                 "parking_p": mcnemar_p(a_only, b_only),
+                "parking_min_p": min_p(a_only + b_only),
+                "a_parked_end": int(ea.sum()), "b_parked_end": int(eb.sum()),
+                "a_only_parked_end": ea_only, "b_only_parked_end": eb_only,
+                "parking_end_p": mcnemar_p(ea_only, eb_only),
+                "degenerate_a": deg["a"], "degenerate_b": deg["b"],
             })
     return pd.DataFrame(rows, columns=["comparison", "a", "b", *cols, *PAIRED_STATS])

@@ -35,10 +35,14 @@ def ctx(tmp_path, name, key, base, parked=None, runs=12, sd=0.05):
 
 def test_verdict_combinators():
     assert C.verdict_from([True, True]) == C.HOLDS
-    assert C.verdict_from([False, None]) == C.NOT_HOLD
-    assert C.verdict_from([True, False]) == C.MIXED
-    assert C.verdict_from([None]) == C.NA
-    assert C.combine_parts([C.HOLDS, C.NA]) == C.HOLDS
+    # an undecided result counts when it could change the verdict
+    assert C.verdict_from([False, None]) == C.UNDECIDABLE
+    assert C.verdict_from([True, False, None]) == C.MIXED
+    assert C.verdict_from([None]) == C.UNDECIDABLE
+    assert C.verdict_from([]) == C.NA
+    # a claim with a part that is not applicable never holds
+    assert C.combine_parts([C.HOLDS, C.NA]) == C.UNDECIDABLE
+    assert C.combine_parts([C.MIXED, C.NA]) == C.MIXED
     assert C.combine_parts([C.NOT_HOLD, C.NOT_HOLD]) == C.NOT_HOLD
     assert C.combine_parts([C.HOLDS, C.NOT_HOLD]) == C.MIXED
     assert C.combine_parts([C.NA, C.NA]) == C.NA
@@ -58,13 +62,13 @@ def test_claim1_sweet_spot_holds(tmp_path):
     r = C.claim_1(ctx(tmp_path, "v", "sampling_time", v_shape))
     assert r.verdict == C.HOLDS
     assert "3 of 3" in r.summary
-    assert all("min at δ = 0.01" in e for e in r.evidence)
+    assert all("lowest median at δ = 0.01" in e for e in r.evidence)
 
 
 def test_claim1_monotone_cost_does_not_hold(tmp_path):
     r = C.claim_1(ctx(tmp_path, "up", "sampling_time", rising))
     assert r.verdict == C.NOT_HOLD
-    assert all("minimum at the smallest δ" in e for e in r.evidence)
+    assert all("lowest median at the smallest δ" in e for e in r.evidence)
 
 
 def test_claim1_mixed_and_insignificant_dip(tmp_path):
@@ -139,14 +143,16 @@ def rl_better_short(a, n):
 
 def test_claim5_holds_when_rl_is_cheaper_at_short_horizons(tmp_path):
     r = C.claim_5(ctx(tmp_path, "c5", "horizon", rl_better_short))
-    assert r.verdict == C.HOLDS
+    assert r.parts["N"] == C.HOLDS
+    # parts δ and s are not in this study: the claim cannot hold on it
+    assert r.verdict == C.UNDECIDABLE and "parts δ, s: not in this study" in r.summary
     assert "RL better in 4, MPC better in 0 of 4 cells" in r.summary
 
 
 def test_claim5_does_not_hold_when_mpc_is_cheaper(tmp_path):
     r = C.claim_5(ctx(tmp_path, "c5b", "horizon",
                       lambda a, n: 1000.0 / n * (1.2 if a != "mpc" else 1.0)))
-    assert r.verdict == C.NOT_HOLD
+    assert r.parts["N"] == C.NOT_HOLD
     assert "MPC better in 4" in r.summary
 
 
@@ -154,10 +160,10 @@ def test_claim5_parking_part_over_s(tmp_path):
     c = ctx(tmp_path, "c5s", "step_multiplier", lambda a, s: 100.0,
             parked=lambda a, s, j: a != "mpc" or j % 2 == 0)  # 6 discordant pairs: p = 0.031
     r = C.claim_5(c)
-    assert r.verdict == C.HOLDS and "parking: RL better in 10" in r.summary
+    assert r.parts["s"] == C.HOLDS and "parking: RL better in 10" in r.summary
     c = ctx(tmp_path, "c5t", "step_multiplier", lambda a, s: 100.0,
             parked=lambda a, s, j: a != "mpc" or j % 4 != 0)  # 3 discordant: not significant
-    assert C.claim_5(c).verdict == C.NOT_HOLD
+    assert C.claim_5(c).parts["s"] == C.NOT_HOLD
 
 
 def test_claim6_holds_and_does_not_hold(tmp_path):

@@ -93,9 +93,11 @@ def test_report_embeds_figures_and_decides_claims(sampling):
     assert "1 diverged" in rep
     doc = json.loads((st / "claims.json").read_text())
     verdicts = {c["number"]: c["verdict"] for c in doc["variants"][0]["claims"]}
-    assert verdicts[1] == "holds"  # the constructed sweet spot
+    # the constructed sweet spot, but 6 runs (5 pairs for MPC at δ = 0.02) cannot reach
+    # p < 0.05 / 6 (Holm over 3 agents × 2 ends): 2 · 2⁻⁶ = 0.031
+    assert verdicts[1] == "undecidable"
     assert verdicts[4] == "not applicable" and verdicts[7] == "not applicable"
-    assert "| 1 |" in rep and "**holds**" in rep
+    assert "| 1 |" in rep and "**undecidable**" in rep
     assert doc["wall_time_s"] == pytest.approx(90 * 0.5)
 
 
@@ -142,8 +144,8 @@ def test_trajectory_cli_selection(tmp_path, capsys):
 
 def test_combine_studies(tmp_path, capsys):
     root = tmp_path / "paper"
-    make_study(root, "sampling", {"sampling_time": [0.001, 0.01, 0.02]}, 4,
-               noisy(_v, 0.05), rows=3)
+    make_study(root, "sampling", {"sampling_time": [0.001, 0.01, 0.02]}, 10,
+               noisy(_v, 0.05), rows=3)  # 10 runs: 4 could not reach p < 0.05
     make_study(root, "horizon", {"horizon": [1, 3, 5, 7, 9]}, 4,
                lambda a, dt, s, n, j: 100.0 / n + j, rows=3)
     assert main(["--all", str(tmp_path), "--no-trajectories"]) == 0
