@@ -213,12 +213,14 @@ class Paired:
     losses: int
     ties: int
     p_adj: float = math.nan
+    family: int = 1  # tests pooled with this one (Holm); 1: not pooled
 
     def decidable(self, m: int = 1) -> bool:
         return self.n > 0 and self.min_p < ALPHA / max(m, 1)
 
     def text(self, cost: bool = True) -> str:
-        adj = f", {MULTIPLICITY} p = {_p(self.p_adj)}" if np.isfinite(self.p_adj) else ""
+        adj = (f", {MULTIPLICITY} p = {_p(self.p_adj)} (of {self.family})"
+               if np.isfinite(self.p_adj) and self.family > 1 else "")
         if cost:
             return (f"HL {_c(self.est)}, wins {self.wins}:{self.losses} (ties {self.ties}, "
                     f"n = {self.n}), Wilcoxon p = {_p(self.p)}{adj}")
@@ -248,6 +250,7 @@ def _adjust(tests: list[Paired], correct: bool = True) -> None:
     adj = holm([t.p for t in tests]) if correct else [t.p for t in tests]
     for t, a in zip(tests, adj, strict=True):
         t.p_adj = float(a)
+        t.family = len(tests) if correct else 1
 
 
 def _better(t: Paired, m: int, smaller_is_better: bool = True) -> str:
@@ -309,7 +312,9 @@ def _c1_interval(ctx, stat):
             ok = [st[j][1] > st[i][2] if np.isfinite(st[j][1]) and np.isfinite(st[i][2])
                   else None for j in (0, last)]
             res[a] = None if None in ok else all(ok)
-        nums.append(f"{_agent(a)} min at δ = {fmt_value('sampling_time', vals[i])}")
+        nums.append(f"{_agent(a)} min at δ = {fmt_value('sampling_time', vals[i])} "
+                    + ", ".join(f"{fmt_value('sampling_time', vals[j])}: {_c(st[j][0])} "
+                                f"[{_c(st[j][1])}, {_c(st[j][2])}]" for j in sorted({0, i, last})))
     return verdict_from(res.values()), _count_line(res, "sweet spot") + "; " + ", ".join(nums)
 
 
@@ -433,10 +438,15 @@ def claim_2(ctx: Context) -> ClaimResult:
     if len(ctx.values("sampling_time")) < 3:
         return _na(2, "δ is not swept over ≥ 3 values in this study", _RULE_2)
     v, s, ev = _c2(ctx, "parked", True)
+    s += " — " + "; ".join(ev)
     res = ClaimResult(2, CLAIM_TEXTS[2], v, s, _RULE_2, ev, {"": v})
-    alts = [_alt("counts without a test (earlier rule)", *_c2(ctx, "parked", False)[:2]),
-            _alt("parked at the end, McNemar", *_c2(ctx, "parked_at_end", True)[:2]),
-            _alt("parked at the end, counts", *_c2(ctx, "parked_at_end", False)[:2])]
+    def alt(col, test):
+        v_, s_, e_ = _c2(ctx, col, test)
+        return v_, s_ + " — " + "; ".join(e_)
+
+    alts = [_alt("counts without a test (earlier rule)", *alt("parked", False)),
+            _alt("parked at the end, McNemar", *alt("parked_at_end", True)),
+            _alt("parked at the end, counts", *alt("parked_at_end", False))]
     return _finish(res, alts)
 
 
@@ -498,12 +508,17 @@ def claim_3(ctx: Context) -> ClaimResult:
     if len(ctx.values(key)) < 2:
         return _na(3, "s is not swept in this study", _RULE_3)
     v, s, ev = _c3(ctx, "paired")
+    s += " — " + "; ".join(ev)
     for a in ctx.agents:
         ev.append(f"{_agent(a)} curve: {_points(_curve(ctx, key, a), key)}")
     res = ClaimResult(3, CLAIM_TEXTS[3], v, s, _RULE_3, ev, {"": v})
-    alts = [_alt("means at the ends (earlier rule)", *_c3(ctx, "mean")[:2]),
-            _alt("geometric means at the ends", *_c3(ctx, "geo")[:2]),
-            _alt("Page's trend test over all s, p < 0.05", *_c3(ctx, "page")[:2])]
+    def alt(stat):
+        v_, s_, e_ = _c3(ctx, stat)
+        return v_, s_ + " — " + "; ".join(e_)
+
+    alts = [_alt("means at the ends (earlier rule)", *alt("mean")),
+            _alt("geometric means at the ends", *alt("geo")),
+            _alt("Page's trend test over all s, p < 0.05", *alt("page"))]
     return _finish(res, alts)
 
 
@@ -596,15 +611,16 @@ def claim_4(ctx: Context) -> ClaimResult:
     if va == NA:
         va = UNDECIDABLE
     vb, sb = _c4b(ctx, "parked")
+    summary = f"(a) {va}: {sa} [{'; '.join(e[4:] for e in ev)}]; (b) {vb}: {sb}"
     ev.append(f"(b) {sb}")
-    summary = f"(a) {va}: {sa}; (b) {vb}: {sb}"
     v = combine_parts([va, vb])
     res = ClaimResult(4, CLAIM_TEXTS[4], v, summary, _RULE_4, ev, {"a": va, "b": vb})
 
     def alt(stat, col):
-        a_, sa_, _ = _c4a(ctx, stat)
+        a_, sa_, ea_ = _c4a(ctx, stat)
         b_, sb_ = _c4b(ctx, col)
-        return combine_parts([a_, b_]), f"(a) {a_}: {sa_}; (b) {b_}: {sb_}"
+        return (combine_parts([a_, b_]),
+                f"(a) {a_}: {sa_} [{'; '.join(e[4:] for e in ea_)}]; (b) {b_}: {sb_}")
 
     alts = [_alt("(a) means, non-overlapping t-CIs (earlier rule)", *alt("mean", "parked")),
             _alt("(a) Page's trend test over all N", *alt("page", "parked")),
@@ -869,8 +885,8 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
                       + ", ".join(f"N = {n}: {_c(x)}" for n, x in zip(ns, ratio, strict=True))
                       + f"; Kendall τ = {_c(tau)}, p = {_p(p)}")
         dec = [x for x in res if x is not None]
-        return (verdict_from(res), f"gap shrinks with N for {sum(dec)} of {len(dec)} RL agents",
-                ev)
+        return (verdict_from(res), f"gap shrinks with N for {sum(dec)} of {len(dec)} RL agents"
+                + (" — " + "; ".join(ev) if ev else ""), ev)
     teq = []
     for a, r in cells:
         if mode == "tost":
@@ -886,6 +902,7 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
                 _record(ctx, a, r, "tost", t.p_adj, "claim 7 (TOST)")
     m = len(teq)
     k = 0
+    ratios = []
     for a, r in cells:
         park_same = bool(r.parking_p >= ALPHA)
         if mode == "parking":
@@ -906,6 +923,7 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
                 eq = bool(t.p_adj < ALPHA and park_same)
                 ratio = float(np.nanmedian(_table(ctx, "horizon", a)[r.horizon]
                                            / _table(ctx, "horizon", "mpc")[r.horizon]))
+                ratios.append(ratio)
                 why = (f"median ratio {_c(ratio)}, TOST p = {_p(t.p)}, {MULTIPLICITY} p = "
                        f"{_p(t.p_adj)}; parked {r.a_parked} vs {r.b_parked} (McNemar p = "
                        f"{_p(r.parking_p)})")
@@ -916,7 +934,9 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
     s = (f"indistinguishable in {sum(dec)} of {len(dec)} cells (N ∈ "
          f"{{{', '.join(str(int(v)) for v in long)}}})" + (f"; undecidable {len(res) - len(dec)}"
                                                             if len(res) > len(dec) else "")
-         + (f"; left out, degenerate: {', '.join(left)}" if left else ""))
+         + (f"; left out, degenerate: {', '.join(left)}" if left else "")
+         + (f"; median cost ratio RL / MPC {_c(min(ratios))} … {_c(max(ratios))}, TOST "
+            f"{MULTIPLICITY} p ≥ {_p(min(t.p_adj for t in teq))}" if ratios else ""))
     v = verdict_from(res) if res else (UNDECIDABLE if left else NA)
     return v, s, ev
 

@@ -591,8 +591,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                 parts = ", ".join(f"{k}: {x}" for k, x in (c.get("parts") or {}).items() if k)
                 lines += [f"- {name}: **{c['verdict']}**" + (f" ({parts})" if parts else "")
                           + f" — {c['summary']}", ""]
-                lines += ["  " + x if x else "" for x in
-                          sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))]
+                lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
         lines.append("")
     lines += ["## Figures", ""]
     for s, _ in docs:

@@ -3,6 +3,7 @@ and does not hold (or is mixed / not applicable) on data built to contradict it.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from analysis import claims as C
@@ -75,9 +76,15 @@ def test_claim1_mixed_and_insignificant_dip(tmp_path):
     r = C.claim_1(ctx(tmp_path, "mix", "sampling_time",
                       lambda a, dt: rising(a, dt) if a == "mpc" else v_shape(a, dt)))
     assert r.verdict == C.MIXED and "(RQL, SQL)" in r.summary
-    # a dip of 0.1 % inside noise of 20 %: interior minimum but CIs overlap → not a sweet spot
-    flat = ctx(tmp_path, "flat", "sampling_time",
-               lambda a, dt: 100 * (1 + 0.001 * ((dt - 0.01) / 0.005) ** 2), sd=0.2)
+    # a dip of 0.1 % inside independent noise of 20 % (each δ its own noise, so the pairs do
+    # not cancel it): interior minimum, but the ends are not significantly costlier
+    def indep(a, dt, s, n, j):
+        z = np.random.default_rng([7, j, int(round(dt * 1e4))]).standard_normal()
+        return 100 * (1 + 0.001 * ((dt - 0.01) / 0.005) ** 2) * (1 + 0.2 * z)
+
+    p = make_study(tmp_path, "flat", {"sampling_time": DTS}, 12, indep, rows=2)
+    r = load_study(p).runs
+    flat = C.Context(r, summarize(r), paired_comparisons(r))
     assert C.claim_1(flat).verdict == C.NOT_HOLD
 
 
@@ -146,7 +153,7 @@ def test_claim5_holds_when_rl_is_cheaper_at_short_horizons(tmp_path):
     assert r.parts["N"] == C.HOLDS
     # parts δ and s are not in this study: the claim cannot hold on it
     assert r.verdict == C.UNDECIDABLE and "parts δ, s: not in this study" in r.summary
-    assert "RL better in 4, MPC better in 0 of 4 cells" in r.summary
+    assert "RL better in 4, MPC better in 0, undecidable 0 of 4 cells" in r.summary
 
 
 def test_claim5_does_not_hold_when_mpc_is_cheaper(tmp_path):
@@ -158,7 +165,8 @@ def test_claim5_does_not_hold_when_mpc_is_cheaper(tmp_path):
 
 def test_claim5_parking_part_over_s(tmp_path):
     c = ctx(tmp_path, "c5s", "step_multiplier", lambda a, s: 100.0,
-            parked=lambda a, s, j: a != "mpc" or j % 2 == 0)  # 6 discordant pairs: p = 0.031
+            parked=lambda a, s, j: a != "mpc" or j % 4 == 0)
+    # 9 discordant pairs per cell: p = 2 · 2⁻⁹ = 0.0039; Holm over 10 cells: 0.039 < 0.05
     r = C.claim_5(c)
     assert r.parts["s"] == C.HOLDS and "parking: RL better in 10" in r.summary
     c = ctx(tmp_path, "c5t", "step_multiplier", lambda a, s: 100.0,
