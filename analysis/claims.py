@@ -33,8 +33,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from analysis.design import SYMBOLS, fixed_levels, fmt_value, on_slice, split_short_long, \
-    swept_keys
+from analysis.design import SYMBOLS, fixed_levels, fmt_value, on_slice, split_short_long, swept_keys
 from analysis.load import agents_in
 from analysis.stats import (
     ALPHA,
@@ -375,7 +374,7 @@ def claim_1(ctx: Context) -> ClaimResult:
                        _count_line(res, "sweet spot")
                        + (f" ({MULTIPLICITY} over {m} tests)" if m else ""),
                        _RULE_1, ev, {"": verdict_from(res.values())})
-    alts = [_alt(f"means, non-overlapping t-CIs (earlier rule)", *_c1_interval(ctx, "mean")),
+    alts = [_alt("means, non-overlapping t-CIs (earlier rule)", *_c1_interval(ctx, "mean")),
             _alt("geometric means, t-CIs of the mean log", *_c1_interval(ctx, "geo")),
             _alt("medians, bootstrap 95 % CIs (seed 0)", *_c1_interval(ctx, "median"))]
     return _finish(res_, alts)
@@ -422,7 +421,8 @@ def _c2(ctx: Context, col: str, test: bool):
             tail = ""
         counts = ", ".join(f"{fmt_value(key, v)}: {int(c)}" for v, c in zip(vals, cnt,
                                                                              strict=True))
-        ev.append(f"{_agent(a)}: {col} {counts} → interior max {int(cnt[i])} at δ = {fmt_value(key, vals[i])} vs ends "
+        ev.append(f"{_agent(a)}: {col} {counts} → interior max {int(cnt[i])} at "
+                  f"δ = {fmt_value(key, vals[i])} vs ends "
                   f"{int(cnt[0])}, {int(cnt[-1])}{tail}")
     return verdict_from(res.values()), _count_line(res, "parking peak inside the δ range"), ev
 

@@ -260,9 +260,10 @@ def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
     median_diff, hl_diff (Hodges–Lehmann), wilcoxon_p, min_p (smallest attainable Wilcoxon p
     with n_pairs), a_wins (A cheaper), b_wins, ties, mean_cost_b (mean cost of B on the
     pairs, for relative differences); parking over every run index present for both agents
-    (whatever the status; n_runs_both of them): a_parked, b_parked, a_only_parked, b_only_parked, parking_p (McNemar),
-    parking_min_p (smallest attainable McNemar p with that many discordant pairs), the same for
-    parked at the end (`*_end`); degenerate_a/_b: the agent's cell is degenerate (`is_degenerate`).
+    (whatever the status; n_runs_both of them): a_parked, b_parked, a_only_parked,
+    b_only_parked, parking_p (McNemar), parking_min_p (smallest attainable McNemar p with that
+    many discordant pairs), the same for parked at the end (`*_end`); degenerate_a/_b: the
+    agent's cell is degenerate (`is_degenerate`).
     """
     cols = [c for c in group_columns(runs) if c != "agent"]
     present = set(agents_in(runs)) if len(runs) else set()
