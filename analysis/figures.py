@@ -203,6 +203,7 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
     fig, ax = plt.subplots(figsize=(7.2, 4.4))
     values = sorted(paired[key].unique())
     rel_all = []
+    any_flat = False
     for comp, c in paired.groupby("comparison", sort=False):
         c = c.sort_values(key)
         base = c["mean_cost_b"].to_numpy(float)
@@ -217,6 +218,12 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
         ax.fill_between(x, lo, hi, color=col, alpha=0.15, linewidth=0)
         ax.plot(x, rel, color=col, linestyle=_COMP_STYLE.get(comp, ":"), marker="o",
                 markersize=4, label=f"{a.upper()} − {c['b'].iloc[0].upper()}")
+        if "degenerate_a" in c.columns:
+            flat = (c["degenerate_a"] | c["degenerate_b"]).to_numpy(bool)
+            if flat.any():
+                any_flat = True
+                ax.plot(x[flat], rel[flat], marker="X", markersize=8, color="black",
+                        linestyle="none")
     ax.axhline(0, color="black", linewidth=0.8)
     r = np.asarray(rel_all, float)
     r = r[np.isfinite(r)]
@@ -237,5 +244,9 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
     if title_suffix:
         sub += f"\n{title_suffix}"
     ax.set_title(f"Paired cost differences vs {NAMES[key]}\n{sub}", fontsize=9.5)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    handles, labels = ax.get_legend_handles_labels()
+    if any_flat:
+        handles.append(plt.Line2D([], [], marker="X", color="black", linestyle="none"))
+        labels.append("degenerate cell (flat\nobjective): left out of\nagent comparisons")
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return save(fig, out_dir, stem)
