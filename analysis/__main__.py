@@ -5,13 +5,15 @@ analysis.options.
 
 Exit codes: 0 done; 1 done but some run files were unreadable and --strict was given;
 2 nothing could be analysed (missing or empty folder, no readable run, bad arguments).
-Every unreadable run file is named on stderr (one line each) and listed in REPORT.md.
+Every unreadable run file is named on stderr (one line each) and listed in REPORT.md; so are
+runs missing compared with the configs and run files newer than the analysis start (warnings).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from analysis.load import AnalysisError
@@ -34,6 +36,7 @@ def study_folders(root: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
+    started = time.time()
     ap = argparse.ArgumentParser(
         prog="python -m analysis",
         description="Summaries, figures and REPORT.md of predrl studies.")
@@ -103,7 +106,7 @@ def main(argv=None) -> int:
                 print(study.note, file=sys.stderr)
             o = analyse(study, trajectories=not args.no_trajectories, options=opts,
                         compute_trajectories=args.trajectories_compute,
-                        log=lambda line: print(line, file=sys.stderr))
+                        log=lambda line: print(line, file=sys.stderr), started=started)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
         except AnalysisError as exc:

@@ -3,7 +3,9 @@
 
 cost curve: agent, <key>, n, center (mean or median of the ok runs' costs), ci_low, ci_high (its
 95 % interval), band_low, band_high (the band as drawn: cut at 0 on a linear axis when the costs
-are non-negative, at 1/10 of the smallest center on a log axis), diverged, failed.
+are non-negative, at 1/10 of the smallest center on a log axis), diverged, failed, degenerate
+(the cell's objective was flat: marked X in the figure).
+paired curve: comparison, a, b, <key>, rel, rel_low, rel_high, degenerate (either agent's cell).
 """
 
 from __future__ import annotations
@@ -57,9 +59,10 @@ def cost_curve(summary: pd.DataFrame, runs: pd.DataFrame, key: str,
                 g = runs[(runs["agent"] == a) & (runs[key] == v) & (runs["status"] == "ok")]
                 n, c, lo, hi = median_ci(g["total_cost"], opts.seed)
             rows.append({"agent": a, key: v, "n": int(n), "center": c, "ci_low": lo,
-                         "ci_high": hi, "diverged": int(r.diverged), "failed": int(r.failed)})
+                         "ci_high": hi, "diverged": int(r.diverged), "failed": int(r.failed),
+                         "degenerate": bool(getattr(r, "degenerate", False))})
     df = pd.DataFrame(rows, columns=["agent", key, "n", "center", "ci_low", "ci_high",
-                                     "diverged", "failed"])
+                                     "diverged", "failed", "degenerate"])
     if opts.cost_axis == "auto":
         log = spans_decades(df["center"])
     else:
@@ -92,8 +95,9 @@ def parking_bars(summary: pd.DataFrame, key: str) -> pd.DataFrame:
 
 
 def paired_curve(paired: pd.DataFrame, key: str) -> pd.DataFrame:
-    """comparison, a, b, <key>, rel, rel_low, rel_high: the paired mean difference and its 95 %
-    interval in % of the second agent's mean cost."""
+    """comparison, a, b, <key>, rel, rel_low, rel_high, degenerate: the paired mean difference
+    and its 95 % interval in % of the second agent's mean cost; degenerate: either agent's cell
+    is degenerate (False when the table has no such columns)."""
     rows = []
     for comp, c in paired.groupby("comparison", sort=False):
         c = c.sort_values(key)
@@ -102,8 +106,13 @@ def paired_curve(paired: pd.DataFrame, key: str) -> pd.DataFrame:
             rel = 100 * c["mean_diff"].to_numpy(float) / base
             lo = 100 * c["ci_low"].to_numpy(float) / base
             hi = 100 * c["ci_high"].to_numpy(float) / base
+        if "degenerate_a" in c.columns:
+            flat = (c["degenerate_a"].astype(bool) | c["degenerate_b"].astype(bool)).to_numpy()
+        else:
+            flat = np.zeros(len(c), bool)
         for i, v in enumerate(c[key]):
             rows.append({"comparison": comp, "a": c["a"].iloc[0], "b": c["b"].iloc[0], key: v,
-                         "rel": rel[i], "rel_low": lo[i], "rel_high": hi[i]})
+                         "rel": rel[i], "rel_low": lo[i], "rel_high": hi[i],
+                         "degenerate": bool(flat[i])})
     return pd.DataFrame(rows, columns=["comparison", "a", "b", key, "rel", "rel_low",
-                                       "rel_high"])
+                                       "rel_high", "degenerate"])

@@ -116,7 +116,7 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
     curve, log = cost_curve(summary, runs, key, opts)
     fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
     values = sorted(summary[key].unique())
-    any_nonok = clipped_log = clipped_zero = False
+    any_nonok = clipped_log = clipped_zero = any_flat = False
     for k, a in enumerate(agents_in(summary)):
         c = curve[curve["agent"] == a]
         col = agent_color(a)
@@ -130,6 +130,12 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
         ax.plot(x, c["center"], color=col, marker=AGENT_MARKERS.get(a, "o"), markersize=5,
                 linewidth=1.8, label=f"{agent_label(a)}")
         for r in c.itertuples():
+            if r.degenerate and np.isfinite(r.center):
+                any_flat = True
+                ax.plot(getattr(r, key), r.center, marker="X", markersize=9, color="black",
+                        linestyle="none")
+                ax.annotate("flat", (getattr(r, key), r.center), textcoords="offset points",
+                            xytext=(5, -10 - 9 * k), fontsize=7, color=col)
             t = _nonok_text(r.diverged, r.failed)
             if t and np.isfinite(r.center):
                 any_nonok = True
@@ -161,6 +167,9 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
         handles.append(plt.Line2D([], [], linestyle="none"))
         labels.append("text: runs not ok\n(not in the mean)" if opts.stat == "mean"
                       else "text: runs not ok\n(not in the median)")
+    if any_flat:
+        handles.append(plt.Line2D([], [], marker="X", color="black", linestyle="none"))
+        labels.append("degenerate cell: flat\nobjective (left out of\nagent comparisons)")
     if clipped_log:
         handles.append(plt.Line2D([], [], linestyle="none"))
         labels.append("band cut at 1/10 of the\nsmallest mean: its lower\nend is ≤ 0"
@@ -237,6 +246,7 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
     fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
     values = sorted(paired[key].unique())
     rel_all = []
+    any_flat = False
     for comp, c in curve.groupby("comparison", sort=False):
         rel, lo, hi = (c[k].to_numpy(float) for k in ("rel", "rel_low", "rel_high"))
         rel_all.extend([*lo, *hi, *rel])
@@ -246,6 +256,11 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
         ax.fill_between(x, lo, hi, color=col, alpha=0.15, linewidth=0)
         ax.plot(x, rel, color=col, linestyle=_COMP_STYLE.get(comp, ":"), marker="o",
                 markersize=4, label=f"{a.upper()} − {c['b'].iloc[0].upper()}")
+        flat = c["degenerate"].to_numpy(bool)
+        if flat.any():
+            any_flat = True
+            ax.plot(x[flat], rel[flat], marker="X", markersize=8, color="black",
+                    linestyle="none")
     ax.axhline(0, color="black", linewidth=0.8)
     r = np.asarray(rel_all, float)
     r = r[np.isfinite(r)]
@@ -267,5 +282,8 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
         sub += f"\n{title_suffix}"
     _title(ax, f"Paired cost differences vs {NAMES[key]}", sub, opts)
     handles, labels = ax.get_legend_handles_labels()
+    if any_flat:
+        handles.append(plt.Line2D([], [], marker="X", color="black", linestyle="none"))
+        labels.append("degenerate cell (flat\nobjective): left out of\nagent comparisons")
     _legend(ax, handles, labels, opts)
     return save(fig, out_dir, stem, opts.formats, curve)
