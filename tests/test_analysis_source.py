@@ -124,7 +124,10 @@ def test_trajectories_skipped_then_recomputed(tiny, capsys):
     assert "--trajectories-compute" in (st / "REPORT.md").read_text()
 
     assert main([str(st), "--trajectories-compute"]) == 0
-    capsys.readouterr()
+    err = capsys.readouterr().err
+    # the run files the recomputation wrote are not a sweep still writing (no newer-file warning)
+    assert "newer than the analysis start" not in err and "warning:" not in err
+    assert "## Warnings" not in (st / "REPORT.md").read_text()
     # only the runs of the trajectory figures: δ = 0.01 (the baseline), both agents, 2 runs
     made = sorted(p.relative_to(st).as_posix() for p in (st / "runs").rglob("*.parquet"))
     assert made == sorted(k for k in raw if "sampling_time=0.01/" in k) and len(made) == 4
