@@ -3,10 +3,14 @@
 `analyse(study_dir)` writes into the study folder:
     summary.csv, summary.md   per agent × (δ, s, N) statistics (analysis.stats.summarize)
     paired.csv                paired agent comparisons (analysis.stats.paired_comparisons)
-    runs.parquet              one row per run (the run summaries read from the metadata)
+    runs.parquet              one row per run (the run summaries read from the metadata) and
+                              the resolved configs; not rewritten when it is the source
     claims.json               the claim verdicts (analysis.claims), read by `combine`
     figures/                  cost_vs_<key>, parking_vs_<key>, paired_vs_<key>, trajectories_*
     REPORT.md                 all of the above explained, figures embedded
+A study without runs/ is analysed from its runs.parquet (tables, curves, claims); the trajectory
+figures need the raw runs and are skipped (`trajectory_note` says how to recompute them) unless
+`compute_trajectories` runs them again (analysis.recompute).
 When a study holds runs of more than one config hash (e.g. two solver settings), every per-key
 figure and the claims are made per config ("variant"), with the hash in the file names.
 """
@@ -18,6 +22,7 @@ import math
 import os
 import platform
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +31,9 @@ import pandas as pd
 
 from analysis import claims as C
 from analysis import figures as F
+from analysis import recompute as R
 from analysis import trajectories as T
+from analysis.completeness import missing_runs, newer_files
 from analysis.design import (
     NAMES,
     SYMBOLS,
@@ -39,12 +46,15 @@ from analysis.design import (
 from analysis.load import (
     HP_KEYS,
     SCHEMA_VERSION,
+    SUMMARY_FILE,
     AnalysisError,
     Study,
     flatten_config,
     load_study,
     variant_labels,
+    write_summary_table,
 )
+from analysis.options import FigureOptions
 from analysis.stats import LEVEL, paired_comparisons, summarize
 
 
@@ -57,6 +67,7 @@ class Variant:
     paired: pd.DataFrame
     claims: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)  # key -> [png paths]
+    adjusted: dict = field(default_factory=dict)  # see claims.Context.adjusted
 
     @property
     def suffix(self) -> str:
@@ -71,6 +82,10 @@ class Outcome:
     variants: list[Variant]
     trajectory_figures: list[Path]
     written: list[Path]
+    trajectory_note: str = ""  # why trajectory figures are missing, and how to get them
+    options: FigureOptions = field(default_factory=FigureOptions)
+    missing: pd.DataFrame = field(default_factory=pd.DataFrame)  # runs missing (completeness)
+    newer_files: list[Path] = field(default_factory=list)
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -96,7 +111,7 @@ def summary_markdown(summary: pd.DataFrame, labels: dict[str, str] | None = None
     has_var = "config_hash" in summary.columns
     header = ["agent", "δ [s]", "s", "N", *(["config"] if has_var else []), "runs", "n",
               "mean cost", "95 % CI", "median", "parked", "parked at end", "diverged", "failed",
-              "solver iter.", "failed solves"]
+              "solver iter.", "failed solves", "degenerate"]
     rows = []
     for r in summary.itertuples():
         ci = (f"[{_num(r.ci_low)}, {_num(r.ci_high)}]" if math.isfinite(r.ci_low) else "–")
@@ -107,14 +122,16 @@ def summary_markdown(summary: pd.DataFrame, labels: dict[str, str] | None = None
                      *([(labels or {}).get(r.config_hash, r.config_hash)] if has_var else []),
                      r.runs, r.n, _num(r.mean_cost), ci, _num(r.median_cost), r.parked,
                      r.parked_at_end, r.diverged, r.failed, _num(r.solver_iterations_mean, 3),
-                     "–" if not math.isfinite(fr) else f"{100 * fr:.2g} %"])
-    align = "lrrr" + ("l" if has_var else "") + "rrrlrrrrrrr"
+                     "–" if not math.isfinite(fr) else f"{100 * fr:.2g} %",
+                     "**flat objective**" if getattr(r, "degenerate", False) else ""])
+    align = "lrrr" + ("l" if has_var else "") + "rrrlrrrrrrrl"
     return md_table(rows, header, align)
 
 
 def paired_markdown(paired: pd.DataFrame) -> str:
     header = ["A − B", "δ [s]", "s", "N", "pairs", "mean diff", "95 % CI", "rel. [%]",
-              "Wilcoxon p", "A wins", "B wins", "ties", "parked A", "parked B", "McNemar p"]
+              "median diff", "HL", "Wilcoxon p", "A wins", "B wins", "ties", "parked A",
+              "parked B", "McNemar p", "degenerate"]
     rows = []
     for r in paired.itertuples():
         rel = 100 * r.mean_diff / r.mean_cost_b if r.mean_cost_b else math.nan
@@ -123,9 +140,11 @@ def paired_markdown(paired: pd.DataFrame) -> str:
                      fmt_value("sampling_time", r.sampling_time),
                      fmt_value("step_multiplier", r.step_multiplier),
                      fmt_value("horizon", r.horizon), r.n_pairs, _num(r.mean_diff), ci,
-                     _num(rel, 3), _num(r.wilcoxon_p, 2), r.a_wins, r.b_wins, r.ties,
-                     r.a_parked, r.b_parked, _num(r.parking_p, 2)])
-    return md_table(rows, header, "lrrrrrlrrrrrrrr")
+                     _num(rel, 3), _num(r.median_diff), _num(r.hl_diff), _num(r.wilcoxon_p, 2),
+                     r.a_wins, r.b_wins, r.ties, r.a_parked, r.b_parked, _num(r.parking_p, 2),
+                     ", ".join(x.upper() for x, d in ((r.a, r.degenerate_a), (r.b, r.degenerate_b))
+                               if d)])
+    return md_table(rows, header, "lrrrrrlrrrrrrrrrrl")
 
 
 # ---------------------------------------------------------------------------- machine
@@ -167,10 +186,17 @@ def _variant_title(v: Variant) -> str:
     return f"config {v.config_hash} ({v.label})" if v.label else ""
 
 
-def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
+def analyse(study: str | Path | Study, trajectories: bool = True,
+            options: FigureOptions | None = None, compute_trajectories: bool = False,
+            log=None, started: float | None = None) -> Outcome:
     """Analyse one study folder, or an already loaded Study (see the module docstring).
     Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
-    are in `Outcome.study.bad_files`."""
+    are in `Outcome.study.bad_files`. `log(line)` gets progress lines of a recomputation.
+    `started` (time.time() at the analysis start; default: now) dates the run files: newer
+    ones are warned about (except those a recomputation writes). Missing runs (compared with
+    the configs' experiment.runs) and newer files are warned about on stderr and in REPORT.md."""
+    opts = options or FigureOptions()
+    started = time.time() if started is None else started
     if not isinstance(study, Study):
         study = load_study(study)
     if study.runs.empty:
@@ -183,6 +209,7 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
     labels = variant_labels(study.configs, runs["config_hash"])
     summary = summarize(runs)
     paired = paired_comparisons(runs)
+    missing = missing_runs(runs, study.configs)
     written = []
 
     s_out = summary.copy()
@@ -192,43 +219,147 @@ def analyse(study: str | Path | Study, trajectories: bool = True) -> Outcome:
                      s_out["config_hash"].map(labels))
         p_out.insert(p_out.columns.get_loc("config_hash") + 1, "variant",
                      p_out["config_hash"].map(labels))
-    for df, name in ((s_out, "summary.csv"), (p_out, "paired.csv")):
-        _write_csv(df, out / name)
-        written.append(out / name)
+    _write_csv(s_out, out / "summary.csv")
+    written.append(out / "summary.csv")
     (out / "summary.md").write_text(summary_markdown(summary, labels) + "\n")
     written.append(out / "summary.md")
-    runs.to_parquet(out / "runs.parquet", index=False)
-    written.append(out / "runs.parquet")
+    if study.source != SUMMARY_FILE:  # never overwrite the source itself
+        write_summary_table(runs, study.configs, out / SUMMARY_FILE)
+        written.append(out / SUMMARY_FILE)
 
     variants = []
     for h in sorted(runs["config_hash"].unique()):
         vr = runs[runs["config_hash"] == h].reset_index(drop=True)
         v = Variant(h, labels[h], vr, summarize(vr), paired_comparisons(vr))
-        ctx = C.Context(vr, v.summary, v.paired)
+        ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == h])
         v.claims = C.evaluate_claims(ctx)
+        v.adjusted = ctx.adjusted
         note = _variant_title(v)
         for key in swept_keys(vr):
             levels = fixed_levels(vr, key)
             sl = on_slice(v.summary, levels)
-            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note)
+            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note,
+                                  runs=on_slice(vr, levels), opts=opts)
             paths += F.parking_figure(sl, key, levels, figdir, f"parking_vs_{key}{v.suffix}",
-                                      note)
+                                      note, opts=opts)
             ps = on_slice(v.paired, levels)
             if not ps.empty:
                 paths += F.paired_figure(ps, key, levels, figdir, f"paired_vs_{key}{v.suffix}",
-                                         note)
+                                         note, opts=opts)
             v.figures[key] = paths
             written += paths
         variants.append(v)
-    traj = T.default_figures(study, figdir) if trajectories else []
-    written += traj
-    outcome = Outcome(study, summary, paired, variants, traj, written)
+    _write_csv(_with_adjusted(p_out, variants), out / "paired.csv")
+    written.append(out / "paired.csv")
+    newer = newer_files(study.path, started)  # before a recomputation writes run files
+    traj, traj_note = [], ""
+    if trajectories:
+        groups = T.default_groups(runs)
+        absent = T.missing_files(study, groups)
+        if len(absent) and compute_trajectories:
+            differ = R.recompute(study, absent, log=log or (lambda line: None))
+            if differ:
+                traj_note = (f"{differ} recomputed run(s) differ from {SUMMARY_FILE} (the "
+                             f"engine changed since?): the trajectory figures show the "
+                             f"recomputed runs")
+            absent = T.missing_files(study, groups)
+        if len(absent):
+            traj_note = (f"trajectory figures skipped: they need {R.describe(absent)} whose "
+                         f"raw run files are absent; `{R.command(study)}` recomputes just "
+                         f"those into {out / 'runs'} and draws them")
+            kept = T.existing_figures(study, figdir, formats=opts.formats)
+            if kept:
+                traj += kept
+                traj_note = (f"trajectory figures not redrawn (the ones shown were drawn "
+                             f"earlier from the raw runs): they need {R.describe(absent)} "
+                             f"whose raw run files are absent; `{R.command(study)}` "
+                             f"recomputes just those into {out / 'runs'} and draws them")
+        else:
+            traj = T.default_figures(study, figdir, formats=opts.formats)
+            written += traj
+    outcome = Outcome(study, summary, paired, variants, traj, written, traj_note, opts,
+                      missing, newer)
+    for line in warning_lines(outcome):
+        print(f"warning: {line}", file=sys.stderr)
     (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
                                                 ensure_ascii=False) + "\n")
     written.append(out / "claims.json")
     (out / "REPORT.md").write_text(report_markdown(outcome))
     written.append(out / "REPORT.md")
     return outcome
+
+
+def step_us_median(g: pd.DataFrame) -> float:
+    """Median over runs of each run's wall time per control step [µs] (runs with steps)."""
+    ok = g[(g["steps"] > 0) & np.isfinite(g["wall_time_s"])]
+    if ok.empty:
+        return math.nan
+    return float(np.median(1e6 * ok["wall_time_s"].to_numpy(float)
+                           / ok["steps"].to_numpy(float)))
+
+
+def _embedded(paths: list[Path]) -> str:
+    """The suffix of the figures embedded in REPORT.md: PNG, else SVG, else none."""
+    sfx = {p.suffix for p in paths}
+    return ".png" if ".png" in sfx else (".svg" if ".svg" in sfx else "")
+
+
+def _figure_links(paths: list[Path], base: Path) -> list[str]:
+    emb = _embedded(paths)
+    lines = []
+    for p in paths:
+        if p.suffix == emb:
+            lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+    others = [p for p in paths if p.suffix not in (emb, ".csv")]
+    if others:
+        kinds = "/".join(dict.fromkeys(p.suffix[1:].upper() for p in others))
+        lines.append(f"{kinds} versions: " + ", ".join(
+            f"[{p.name}]({_rel(p, base)})" for p in others) + ".")
+    data = [p for p in paths if p.suffix == ".csv"]
+    if data:
+        lines.append("Plotted data: " + ", ".join(
+            f"[{p.name}]({_rel(p, base)})" for p in data) + ".")
+    lines.append("")
+    return lines
+
+
+def _with_adjusted(p_out: pd.DataFrame, variants: list[Variant]) -> pd.DataFrame:
+    """paired.csv with the Holm-adjusted p-values of the cells a claim pools (p_adj_cost,
+    p_adj_parking, p_adj_tost) and the family each was adjusted in."""
+    out = p_out.copy()
+    for what in ("cost", "park", "tost"):
+        out[f"p_adj_{'parking' if what == 'park' else what}"] = math.nan
+    out["p_adj_family"] = ""
+    for v in variants:
+        for (comp, dt, s, n, what), (p, fam) in v.adjusted.items():
+            m = ((out["comparison"] == comp) & (out["sampling_time"] == dt)
+                 & (out["step_multiplier"] == s) & (out["horizon"] == n))
+            if "config_hash" in out.columns:
+                m &= out["config_hash"] == v.config_hash
+            col = f"p_adj_{'parking' if what == 'park' else what}"
+            out.loc[m, col] = p
+            out.loc[m, "p_adj_family"] = out.loc[m, "p_adj_family"].map(
+                lambda x, f=fam: f if not x else (x if f in x else f"{x}; {f}"))
+    return out
+
+
+def warning_lines(o: Outcome) -> list[str]:
+    """Missing runs (compared with the configs) and run files newer than the analysis start."""
+    lines = []
+    m = o.missing
+    if m is not None and len(m):
+        lines.append(f"{o.study.path}: {int(m['missing'].sum())} runs missing in {len(m)} "
+                     f"experiments compared with their configs (experiment.runs); verdicts on "
+                     f"this study are undecidable")
+        for r in m.head(10).itertuples():
+            lines.append(f"  {r.agent} δ={fmt_value('sampling_time', r.sampling_time)} "
+                         f"s={fmt_value('step_multiplier', r.step_multiplier)} N={r.horizon} "
+                         f"config={r.config_hash}: {r.present} of {r.expected} runs (missing "
+                         f"run {r.missing_runs})")
+    if o.newer_files:
+        lines.append(f"{o.study.path}: {len(o.newer_files)} run files are newer than the "
+                     f"analysis start (a sweep may still be writing): e.g. {o.newer_files[0]}")
+    return lines
 
 
 def claims_document(o: Outcome) -> dict:
@@ -242,6 +373,9 @@ def claims_document(o: Outcome) -> dict:
         "wall_time_s": float(np.nansum(runs["wall_time_s"])),
         "swept": swept_keys(runs),
         "agents": sorted(runs["agent"].unique()),
+        "missing_runs": int(o.missing["missing"].sum()) if len(o.missing) else 0,
+        "newer_files": [str(p) for p in o.newer_files],
+        "warnings": warning_lines(o),
         "variants": [{"config_hash": v.config_hash, "label": v.label,
                       "claims": [c.to_dict() for c in v.claims]} for v in o.variants],
     }
@@ -249,6 +383,15 @@ def claims_document(o: Outcome) -> dict:
 
 def _rel(p: Path, base: Path) -> str:
     return p.relative_to(base).as_posix()
+
+
+def sensitivity_markdown(rows: list[dict], robustness: str) -> list[str]:
+    """The rule-sensitivity table of one claim and its robustness line."""
+    if not rows:
+        return []
+    return ["Rule sensitivity:", "",
+            md_table([[r["rule"], f"**{r['verdict']}**", r["numbers"]] for r in rows],
+                     ["rule", "verdict", "deciding numbers"]), "", f"*{robustness}*", ""]
 
 
 def _claims_markdown(claims: list, level: str = "###") -> list[str]:
@@ -259,6 +402,8 @@ def _claims_markdown(claims: list, level: str = "###") -> list[str]:
                   f"Rule: {c.rule}", ""]
         lines += [f"- {e}" for e in c.evidence] or ["- (no numbers: " + c.summary + ")"]
         lines.append("")
+        if c.verdict != C.NA:
+            lines += sensitivity_markdown(c.sensitivity, c.robustness)
     return lines
 
 
@@ -290,9 +435,21 @@ def report_markdown(o: Outcome) -> str:
     mi = machine_info()
     st = runs["status"].value_counts()
     swept = swept_keys(runs)
-    lines = [f"# Study `{study.name}`", "",
-             f"Generated by `python -m analysis {study.path}` from the run summaries stored in "
-             f"the metadata of {len(runs)} run files (schema version {SCHEMA_VERSION}).", ""]
+    lines = [f"# Study `{study.name}`", ""]
+    if study.source == SUMMARY_FILE:
+        lines += [f"Generated by `python -m analysis {study.path}` from "
+                  f"[{SUMMARY_FILE}]({SUMMARY_FILE}), the run summaries of {len(runs)} runs "
+                  f"(one row each), because "
+                  + ("the raw runs/ folder is absent" if not (study.path / "runs").is_dir()
+                     else "runs/ holds only some of its runs (with the same results)")
+                  + f" (schema version {SCHEMA_VERSION}).", ""]
+    else:
+        lines += [f"Generated by `python -m analysis {study.path}` from the run summaries "
+                  f"stored in the metadata of {len(runs)} run files (schema version "
+                  f"{SCHEMA_VERSION}).", ""]
+    warn = warning_lines(o)
+    if warn:
+        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
     lines += ["## Overview", ""]
     lines.append(f"- Runs: {len(runs)} ({int(st.get('ok', 0))} ok, "
                  f"{int(st.get('diverged', 0))} diverged, {int(st.get('failed', 0))} failed); "
@@ -324,7 +481,12 @@ def report_markdown(o: Outcome) -> str:
     lines += ["## The paper's claims checked on this study", "",
               "Each verdict comes from the decision rule in `analysis/claims.py` (given below each "
               "claim), applied to the numbers of this study. *Not applicable*: the study does "
-              "not sweep the hyper-parameter the claim is about.", ""]
+              "not sweep the hyper-parameter the claim is about. *Undecidable*: the data cannot "
+              "decide (too few runs for the test to reach p < 0.05, a part not applicable, runs "
+              "missing). Paired comparisons take direction and size from the Hodges–Lehmann "
+              f"estimate and significance from Wilcoxon / McNemar; pooled cells are "
+              f"{C.MULTIPLICITY}-adjusted; degenerate cells (flat objective) are left out of the "
+              "comparisons between agents. Each claim ends with its rule-sensitivity table.", ""]
     for v in o.variants:
         if v.label:
             lines += [f"### Variant {_variant_title(v)}", ""]
@@ -333,25 +495,25 @@ def report_markdown(o: Outcome) -> str:
     lines += ["## Figures", ""]
     for v in o.variants:
         for key, paths in v.figures.items():
-            pngs = [p for p in paths if p.suffix == ".png"]
             title = f"{NAMES[key]} {SYMBOLS[key]}" + (f" — {_variant_title(v)}" if v.label else "")
             lines += [f"### {title[0].upper()}{title[1:]}", ""]
-            for p in pngs:
-                lines += [f"![{p.stem}]({_rel(p, base)})", ""]
-            lines.append("PDF versions: " + ", ".join(
-                f"[{p.name}]({_rel(p, base)})" for p in paths if p.suffix == ".pdf") + ".")
-            lines.append("")
+            lines += _figure_links(paths, base)
     if not any(v.figures for v in o.variants):
         lines += ["No hyper-parameter is swept, so there are no cost or parking curves.", ""]
     if o.trajectory_figures:
-        lines += ["### Trajectories", "",
-                  "Left: x–y paths of all runs of one configuration (dashed: start circle; green "
+        lines += ["### Trajectories", ""]
+        if o.trajectory_note:
+            lines += [o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".", ""]
+        lines += ["Left: x–y paths of all runs of one configuration (dashed: start circle; green "
                   "disc: goal; white dots: starts). Right: time series of one run (dotted green "
                   "line: first parking). Other configurations: `python -m analysis.trajectories "
                   f"{study.path} --agent A --sampling-time δ --step-multiplier s --horizon N`.", ""]
         for p in o.trajectory_figures:
-            if p.suffix == ".png":
+            if p.suffix == _embedded(o.trajectory_figures):
                 lines += [f"![{p.stem}]({_rel(p, base)})", ""]
+    elif o.trajectory_note:
+        lines += ["### Trajectories", "", o.trajectory_note[0].upper() + o.trajectory_note[1:]
+                  + ".", ""]
 
     lines += ["## Summary table", "",
               "Per agent and configuration. *runs*: run files; *n*: runs in the cost statistics "
@@ -384,10 +546,16 @@ def report_markdown(o: Outcome) -> str:
         w = float(np.nansum(g["wall_time_s"]))
         steps = float(np.nansum(g["steps"]))
         rows.append([a.upper(), len(g), _hours(w), _num(w / len(g), 3),
+                     _num(step_us_median(g), 3),
                      _num(1e6 * w / steps, 3) if steps > 0 else "–"])
     lines += [md_table(rows, ["agent", "runs", "total", "mean per run [s]",
-                              "per control step [µs]"], "lrrrr"), "",
-              "Wall time per run includes the whole episode (simulation, actor, critic).", ""]
+                              "per control step, median over runs [µs]",
+                              "Σ wall / Σ steps [µs]"], "lrrrrr"), "",
+              "Wall time per run includes the whole episode (simulation, actor, critic). The "
+              "first run of each worker process also includes loading the compiled kernels "
+              "(numba's compile or cache load, up to a few seconds), which inflates Σ wall / "
+              "Σ steps for short studies; the median over runs of each run's wall time per "
+              "control step leaves it out and is the figure to quote.", ""]
 
     lines += ["## Configuration", ""] + _config_markdown(study, runs)
     lines += ["## Statistics used", "",
@@ -396,8 +564,12 @@ def report_markdown(o: Outcome) -> str:
               "- Costs: runs with status ok only; diverged and failed runs are counted in the "
               "tables and marked in the figures. Parking counts are over all runs, as recorded "
               "in each run's metadata.",
-              "- Paired tests: Wilcoxon signed-rank (costs), exact McNemar (parking), "
-              "significance level 0.05.", ""]
+              "- Paired tests: Wilcoxon signed-rank (costs; direction and size: Hodges–Lehmann "
+              "estimate), exact McNemar (parking), significance level 0.05; Holm correction "
+              "over the cells a claim pools; a test whose smallest attainable p (2·2⁻ⁿ with n "
+              "pairs) is not below the level is undecidable.",
+              "- Degenerate cell: every run ended with solver.iterations_max = 0 (the optimizer "
+              "never moved: flat objective); flagged in the tables and figures.", ""]
     if study.bad_files:
         lines += ["## Unreadable files", "",
                   f"{len(study.bad_files)} file(s) under runs/ could not be used; they are not "
@@ -429,15 +601,17 @@ def _timings_section(path: Path, mi: dict, studies: list[str]) -> list[str]:
 
 
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
-            trajectories: bool = True) -> Path:
+            trajectories: bool = True, options: FigureOptions | None = None) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
     study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
     The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
+    started = time.time()
     paper_dir = Path(paper_dir)
     if not paper_dir.is_dir():
         raise AnalysisError(f"folder {paper_dir} does not exist")
     subs = sorted(p for p in paper_dir.iterdir() if p.is_dir()
-                  and ((p / "claims.json").is_file() or (p / "runs").is_dir()))
+                  and ((p / "claims.json").is_file() or (p / "runs").is_dir()
+                       or (p / SUMMARY_FILE).is_file()))
     if only:
         missing = [s for s in only if not (paper_dir / s).is_dir()]
         if missing:
@@ -451,7 +625,11 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             study = load_study(s)
             for b in study.bad_files:
                 print(b.line(), file=sys.stderr)
-            analyse(study, trajectories=trajectories)
+            if study.note:
+                print(study.note, file=sys.stderr)
+            o = analyse(study, trajectories=trajectories, options=options, started=started)
+            if o.trajectory_note:
+                print(o.trajectory_note, file=sys.stderr)
         try:
             docs.append((s, json.loads((s / "claims.json").read_text())))
         except (OSError, json.JSONDecodeError) as exc:
@@ -480,27 +658,39 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
     rows = []
     for i, text in C.CLAIM_TEXTS.items():
-        verdicts = []
+        verdicts, found = [], []
         for _, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             verdicts.append(c["verdict"] if c else C.NA)
-        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(verdicts)}**"])
+            if c:
+                found.append(c)
+        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(found)}**"])
+    warn = [w for _, d in docs for w in d.get("warnings", [])]
+    if warn:
+        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
     lines += ["## Claims", "",
-              "Overall: holds if it holds in every study where it applies, does not hold if it "
-              "does not hold in every one of them, mixed otherwise; not applicable if no "
-              "study has what the claim needs.", "",
+              "Overall: each part of a claim is joined over the studies where it applies (they "
+              "must agree, else mixed), then the parts are combined (holds if every part holds, "
+              "does not hold if none does, mixed otherwise); undecidable when an undecided part "
+              "or study could change that; not applicable if no study has what the claim "
+              "needs. A study column reads *undecidable* for a claim whose other parts belong "
+              "to other studies.", "",
               md_table(rows, header, "rl" + "l" * (len(cols) + 1)), ""]
     for i, _text in C.CLAIM_TEXTS.items():
         lines += [f"### Claim {i}", ""]
         for name, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             if c and c["verdict"] != C.NA:
-                lines.append(f"- {name}: **{c['verdict']}** — {c['summary']}")
+                parts = ", ".join(f"{k}: {x}" for k, x in (c.get("parts") or {}).items() if k)
+                lines += [f"- {name}: **{c['verdict']}**" + (f" ({parts})" if parts else "")
+                          + f" — {c['summary']}", ""]
+                lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
         lines.append("")
     lines += ["## Figures", ""]
     for s, _ in docs:
-        for f in sorted((s / "figures").glob("cost_vs_*.png")) + sorted(
-                (s / "figures").glob("parking_vs_*.png")):
+        fd = s / "figures"
+        ext = "png" if list(fd.glob("cost_vs_*.png")) else "svg"  # what REPORT.md can embed
+        for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
             lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
     out = paper_dir / "REPORT.md"
     out.write_text("\n".join(lines))
