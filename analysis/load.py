@@ -57,6 +57,10 @@ RUN_COLUMNS = (
     "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
     "predrl_version", "schema_version", "file",
 )
+# Columns added later (the reproduction profile, the config's variant name, the two cost sums
+# and ∫ρ dt); a runs.parquet written before them reads with these defaults.
+EXTRA_COLUMNS = {"profile": "paper", "variant": "", "cost_integral": float("nan"),
+                 "cost_control": float("nan"), "cost_integrator": float("nan")}
 
 
 class AnalysisError(Exception):
@@ -153,7 +157,13 @@ def _check_path(d: dict, path: Path, parts: dict[str, str]) -> None:
 def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
     solver = d.get("solver") or {}
     critic = d.get("critic") or {}
+    cfg = d.get("config") if isinstance(d.get("config"), dict) else {}
     return {
+        "profile": str(cfg.get("profile", EXTRA_COLUMNS["profile"])),
+        "variant": str(cfg.get("variant", EXTRA_COLUMNS["variant"])),
+        "cost_integral": _float(d.get("cost_integral")),
+        "cost_control": _float(d.get("cost_control")),
+        "cost_integrator": _float(d.get("cost_integrator")),
         "agent": str(d["agent"]),
         "sampling_time": float(d["sampling_time"]),
         "step_multiplier": float(d["step_multiplier"]),
@@ -250,7 +260,7 @@ def _load_run_files(study_dir: Path, files: list[Path]) -> Study:
         cfg = d.get("config")
         if isinstance(cfg, dict) and row["config_hash"] not in configs:
             configs[row["config_hash"]] = cfg
-    runs = _typed(pd.DataFrame(rows, columns=list(RUN_COLUMNS)))
+    runs = _typed(pd.DataFrame(rows, columns=[*RUN_COLUMNS, *EXTRA_COLUMNS]))
     return Study(path=study_dir, runs=runs, configs=configs, bad_files=bad)
 
 
@@ -298,7 +308,11 @@ def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]
     if missing:
         raise AnalysisError(f"{path} lacks the run columns {', '.join(missing)} "
                             f"(written by another version of the analysis?)")
-    runs = table.to_pandas()[list(RUN_COLUMNS)]
+    runs = table.to_pandas()
+    for c, default in EXTRA_COLUMNS.items():
+        if c not in runs.columns:
+            runs[c] = default
+    runs = runs[[*RUN_COLUMNS, *EXTRA_COLUMNS]]
     if runs.empty:
         raise AnalysisError(f"{path} holds no run")
     bad = sorted(set(runs["status"]) - set(STATUSES))
@@ -376,6 +390,9 @@ def variant_labels(configs: dict[str, dict], hashes) -> dict[str, str]:
     hashes = sorted(set(hashes))
     if len(hashes) <= 1:
         return {h: "" for h in hashes}
+    named = {h: str((configs.get(h) or {}).get("variant") or "") for h in hashes}
+    if all(named.values()) and len(set(named.values())) == len(hashes):
+        return named  # the configs' own names (e.g. the ablation's variants)
     flat = {h: {k: v for k, v in flatten_config(configs.get(h, {})).items()
                 if k not in _NON_VARIANT_KEYS and not k.startswith("runner.")}
             for h in hashes}

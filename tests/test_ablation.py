@@ -34,7 +34,10 @@ def test_each_variant_differs_from_its_base_in_its_switch_only():
     paper, rc = _cfg(table["paper"]), _cfg(table["rcognita"])
     touched = set()
     for name, ovr in ablation.SWITCHES.items():
+        # the keys the switch sets that the profiles disagree on (the critic SLSQP's own
+        # settings default to rcognita's values: they act only under optimizer=slsqp)
         keys = {o.split("=", 1)[0] for o in ovr}
+        keys = {k for k in keys if paper[k] != rc[k]}
         touched |= keys
         p = _cfg(table[f"paper+{name}"])
         assert {k for k in p if p[k] != paper[k]} == keys, name
@@ -82,10 +85,18 @@ def test_cost_bookkeeping_variant_is_derived_from_the_other_sum(tmp_path):
                                  parked=True, parked_at_end=True, t_park=1.0,
                                  solver_iterations_max=3, variant="paper"))
     runs = pd.DataFrame(rows)
+    from analysis.load import RUN_COLUMNS
+    for c in RUN_COLUMNS:
+        if c not in runs.columns:
+            runs[c] = {"steps": 6000.0, "t_end": 60.0, "solver_solves": 6000.0,
+                       "error": None}.get(c, 0.0)
     res = AB.evaluate(runs)
     assert set(res) == {"paper", "paper+cost_bookkeeping"}
-    # same number of claims, evaluated on different costs
+    # same claims, evaluated on different costs: claim 4 (a) reads the cost at the largest N
+    # against the smallest, which the derived variant takes from cost_integrator
     assert [c.number for c in res["paper"]] == [c.number for c in res["paper+cost_bookkeeping"]]
+    c4 = {v: next(c for c in cl if c.number == 4) for v, cl in res.items()}
+    assert c4["paper"].summary != c4["paper+cost_bookkeeping"].summary
     doc = json.dumps({v: [c.to_dict() for c in cl] for v, cl in res.items()})
     assert "paper+cost_bookkeeping" in doc
 
