@@ -92,6 +92,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--variants", help="comma-separated variant names (default: all)")
     p.add_argument("--quick", action="store_true", help="2 runs x 2 s, into <root>/ablation-quick")
     p.add_argument("--n-jobs", type=int, default=2)
+    p.add_argument("--study", help="study folder name under --root (default: ablation)")
     p.add_argument("--agents", default=",".join(AGENTS), help="comma-separated agents")
     p.add_argument("--cells", help="comma-separated cells, e.g. horizon=3,sampling_time=0.02 "
                    "(default: all three lines)")
@@ -117,7 +118,7 @@ def main(argv=None) -> int:
     from predrl.runner import run_experiment
 
     a = parse_args(argv)
-    study = "ablation-quick" if a.quick else "ablation"
+    study = a.study or ("ablation-quick" if a.quick else "ablation")
     runs, t_final = (2, 2.0) if a.quick else (a.runs, a.t_final)
     table = variants()
     common = [f"results_dir={a.root}", f"study={study}", f"experiment.runs={runs}",
