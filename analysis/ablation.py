@@ -22,7 +22,7 @@ from analysis import claims as C
 from analysis.stats import paired_comparisons, summarize
 
 BASES = {"paper": "paper+", "rcognita": "rcognita-"}
-DERIVED = {  # derived variant: (base, column taken as total_cost)
+DERIVED = {  # derived variant, when not run itself: (base, column taken as total_cost)
     "paper+cost_bookkeeping": ("paper", "cost_integrator"),
     "rcognita-cost_bookkeeping": ("rcognita", "cost_control"),
 }
@@ -43,7 +43,8 @@ def evaluate(runs: pd.DataFrame) -> dict[str, list]:
     out = {}
     groups = {v: g.reset_index(drop=True) for v, g in runs.groupby("variant", sort=False)}
     for name, (base, col) in DERIVED.items():
-        if base in groups and name not in groups and col in groups[base].columns:
+        if (base in groups and name not in groups and col in groups[base].columns
+                and groups[base][col].notna().all()):
             g = groups[base].copy()
             g["total_cost"] = g[col]
             g["variant"] = name

@@ -350,12 +350,23 @@ def trajectory_disagreement(df: pd.DataFrame, meta: dict) -> str:
     if len(df) != want:
         return f"{len(df)} rows, {want} expected for {steps} steps logged every {log_every}"
     last = float(df["cost"].iloc[-1])
+    t_last = float(df["t"].iloc[-1])
+    if (cfg.get("plant") or {}).get("clock", "exact") != "exact":
+        # rcognita's clock: samples at the integrator's times; the run goes on (and, with
+        # plant.cost=integrator, its cost grows) after the last sample up to t_end
+        t_end = meta.get("t_end")
+        if total is None or t_end is None:
+            return "total_cost or t_end null"
+        if not last <= float(total) * (1 + 1e-12) + 1e-300:
+            return f"last cost row {last!r} > total_cost {total!r}"
+        if not t_last <= float(t_end) + 1e-12:
+            return f"last t {t_last!r} > t_end {t_end!r}"
+        return ""
     if total is None:
         if math.isfinite(last):
             return f"total_cost null, last cost row {last!r}"
     elif last != float(total):
         return f"total_cost {total!r} != last cost row {last!r}"
-    t_last = float(df["t"].iloc[-1])
     if not math.isclose(t_last, (steps - 1) * dt, rel_tol=1e-9, abs_tol=1e-12):
         return f"last t {t_last!r} != (steps - 1) * sampling_time"
     return ""
