@@ -80,8 +80,8 @@ def recompute(study: Study, rows: pd.DataFrame, log=print) -> int:
             same = new.get("status") == r.status and _same(new.get("total_cost"), r.total_cost)
             differ += not same
         log(f"  {agent} δ={values['sampling_time']:g} s={values['step_multiplier']:g} "
-            f"N={int(values['horizon'])}: {len(res.runs) - res.reused} computed, "
-            f"{res.reused} reused, wall {res.wall_time_s:.1f} s")
+            f"N={int(values['horizon'])}: {res.computed} computed, "
+            f"{res.reused} reused, {res.linked} linked, wall {res.wall_time_s:.1f} s")
     return differ
 
 

@@ -158,6 +158,7 @@ class RunnerConfig:
     overwrite: bool = False  # recompute runs whose results already exist
     progress: bool = True  # tqdm progress bar
     wait_for_lock: bool = False  # another process holds the experiment's lock: wait (or exit 2)
+    share_runs: bool = True  # take a run another study under results_dir already holds
     max_horizon: int = 200  # refuse larger horizons (solver memory and time grow as N^2 .. N^3)
     max_steps: int = 10_000_000  # refuse runs of more control steps (t_final / sampling_time)
 

@@ -4,6 +4,8 @@ REPORT.md per study and a combined results/paper/REPORT.md.
 
 Each study runs as its own `python -m predrl` process (resumable: a rerun reuses every stored
 run); the wall time of each is written to <root>/timings.json and shown in the combined report.
+The studies share <root>, so an experiment they have in common (the baseline δ = 0.01, s = 2,
+N = 5 of each agent) is computed by the first and linked into the others (`runner.share_runs`).
 
     python -m predrl.paper [--root results/paper] [--studies sampling step horizon]
                            [--quick] [overrides ...]

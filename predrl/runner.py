@@ -11,6 +11,12 @@ Resume: before dispatching, every run whose file exists, reads back and matches 
 hash, run index, schema, package version and engine, and whose trajectory agrees with its
 summary, is reused; missing, corrupt, stale and failed runs are (re)computed.
 `runner.overwrite=true` recomputes all.
+
+Sharing (`runner.share_runs`, default on): a run still to compute is first looked for in every
+other study directly under the same results_dir (same folder below `runs/`); a file there that
+passes the same checks is hard-linked (or, where the file system refuses, copied) into this
+study under a temporary name, checked again there and renamed into place: counted as `linked`.
+The other study's lock is not taken: its run files appear only by rename, so they are complete.
 """
 
 from __future__ import annotations
@@ -161,13 +167,15 @@ def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int 
     storage.write_run(path, df, meta)
     return {"run": run, "status": status, "parked": meta["parked"],
             "total_cost": storage.plain_json(meta["total_cost"]), "wall_time_s": wall,
-            "task_time_s": time.perf_counter() - t0, "error": error, "reused": False}
+            "task_time_s": time.perf_counter() - t0, "error": error, "reused": False,
+            "linked": False}
 
 
-def _summary_from_meta(meta: dict) -> dict:
+def _summary_from_meta(meta: dict, *, linked: bool = False) -> dict:
     return {"run": meta["run"], "status": meta["status"], "parked": meta["parked"],
             "total_cost": meta["total_cost"], "wall_time_s": meta["wall_time_s"],
-            "task_time_s": None, "error": meta["error"], "reused": True}
+            "task_time_s": None, "error": meta["error"], "reused": not linked,
+            "linked": linked}
 
 
 # ----------------------------------------------------------------------------- one experiment
@@ -193,7 +201,17 @@ class ExperimentResult:
 
     @property
     def reused(self) -> int:
-        return sum(r["reused"] for r in self.runs)
+        """Runs found in this study's own folder."""
+        return sum(bool(r["reused"]) for r in self.runs)
+
+    @property
+    def linked(self) -> int:
+        """Runs taken from another study under the same results_dir (`runner.share_runs`)."""
+        return sum(bool(r.get("linked")) for r in self.runs)
+
+    @property
+    def computed(self) -> int:
+        return len(self.runs) - self.reused - self.linked
 
     @property
     def mean_cost(self) -> float:
@@ -212,8 +230,8 @@ def summary_line(cfg: DictConfig, res: ExperimentResult) -> str:
     n = len(res.runs)
     line = (f"{describe(cfg)} config={res.config_hash}: parked {res.parked}/{n}, "
             f"mean cost {res.mean_cost:.6g}, diverged {res.count('diverged')}, "
-            f"failed {res.failed}, computed {n - res.reused}, reused {res.reused}, "
-            f"stale {res.stale}, wall {res.wall_time_s:.2f} s")
+            f"failed {res.failed}, computed {res.computed}, reused {res.reused}, "
+            f"linked {res.linked}, stale {res.stale}, wall {res.wall_time_s:.2f} s")
     if res.failed:
         first = next(r for r in res.runs if r["status"] == "failed")
         last_line = (first["error"] or "").strip().splitlines()[-1:] or [""]
@@ -255,6 +273,45 @@ def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
         else:
             reused.append(_summary_from_meta(meta))
     return exp_dir, h, todo, reused, stale
+
+
+def share(cfg: DictConfig, exp_dir: Path, h: str, todo: list[int]) -> tuple[list[int], list[dict]]:
+    """Take the runs of `todo` that another study under the same results_dir holds (see the
+    module docstring): (runs still to compute, summaries of the runs taken). Call with this
+    experiment's lock held."""
+    if not cfg.runner.share_runs or cfg.runner.overwrite or not todo:
+        return todo, []
+    root, version, engine = results_root(cfg), predrl.__version__, storage.engine_fingerprint()
+    left, taken = [], []
+    for j in todo:
+        final = exp_dir / storage.run_filename(j)
+        for src in storage.shared_candidates(root, cfg, j):
+            meta, reason = storage.reusable(src, config_hash=h, run=j, version=version,
+                                            engine=engine)
+            if meta is None:
+                log.info("run %d: not taken from %s: %s", j, src, reason)
+                continue
+            tmp = storage.temp_name(final)
+            try:
+                how = storage.link_or_copy(src, tmp)
+                # the bytes now at tmp, checked as the file they become (src may have been
+                # replaced since the first check)
+                meta, reason = storage.reusable(tmp, config_hash=h, run=j, version=version,
+                                                engine=engine, where=final)
+                if meta is None:
+                    tmp.unlink()
+                    log.info("run %d: not taken from %s: %s", j, src, reason)
+                    continue
+                os.replace(tmp, final)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+            log.info("run %d: %s from %s", j, how, src)
+            taken.append(_summary_from_meta(meta, linked=True))
+            break
+        else:
+            left.append(j)
+    return left, taken
 
 
 def _kill_workers(executor) -> None:
@@ -312,6 +369,9 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
                    dynamic_ncols=True)
         executor = None
         try:
+            todo, linked = share(cfg, exp_dir, h, todo)
+            result.runs += linked
+            bar.update(len(linked))
             if todo:
                 n = min(limits.effective_n_jobs(cfg.runner.n_jobs), len(todo))
                 executor = get_reusable_executor(max_workers=n, timeout=300)

@@ -293,10 +293,12 @@ def read_run(path: str | os.PathLike) -> tuple[pd.DataFrame, dict]:
 
 
 def reusable(path: Path, *, config_hash: str, run: int, version: str,
-             engine: str | None = None) -> tuple[dict | None, str]:
+             engine: str | None = None, where: Path | None = None) -> tuple[dict | None, str]:
     """Whether an existing file can stand for run `run` of the experiment with `config_hash`
     (and, if given, computed by the engine with fingerprint `engine`): (metadata, "") if so,
-    else (None, reason). Failed runs are not reused (they are retried)."""
+    else (None, reason). Failed runs are not reused (they are retried). `where` is the path
+    whose folder names give the partition values to check (default: `path` itself; a temporary
+    copy is checked against the name it will be renamed to)."""
     if not path.exists():
         return None, "missing"
     try:
@@ -310,7 +312,7 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str,
         if meta.get(key) != want:
             return None, f"stale: {key} {meta.get(key)!r} != {want!r}"
     try:
-        part = partition_values(path)
+        part = partition_values(where or path)
     except StorageError:
         part = None
     if part is not None:
@@ -359,6 +361,32 @@ def trajectory_disagreement(df: pd.DataFrame, meta: dict) -> str:
     if not math.isclose(t_last, (steps - 1) * dt, rel_tol=1e-9, abs_tol=1e-12):
         return f"last t {t_last!r} != (steps - 1) * sampling_time"
     return ""
+
+
+def shared_candidates(results_dir: str | os.PathLike, cfg, run: int) -> list[Path]:
+    """Run `run` of cfg's experiment in every other study directly under results_dir (same
+    path below `runs/`: agent, δ, s, N and config hash), existing files only, sorted."""
+    root = Path(results_dir)
+    own = experiment_dir(root, cfg)
+    rel = own.relative_to(study_dir(root, cfg.study)) / run_filename(run)
+    if not root.is_dir():
+        return []
+    return [p for p in sorted(d / rel for d in root.iterdir()
+                              if d.name != cfg.study and not d.name.startswith("."))
+            if p.is_file()]
+
+
+def link_or_copy(src: Path, tmp: Path) -> str:
+    """Put `src` at `tmp` as a hard link ("linked") or, where the file system refuses one
+    (another device, no hard links), as a byte copy ("copied")."""
+    import shutil
+
+    try:
+        os.link(src, tmp)
+        return "linked"
+    except OSError:
+        shutil.copyfile(src, tmp)
+        return "copied"
 
 
 def clean_temp_files(directory: str | os.PathLike) -> list[Path]:

@@ -298,7 +298,7 @@ def test_reuse_checks_the_summary_against_the_trajectory(tmp_path):
     storage.write_run(path, df.iloc[:-1], {**meta, "total_cost": df["cost"].iloc[-2]})
     third = run_experiment(cfg)
     assert third.stale == 1 and len(storage.read_run(path)[0]) == len(df)
-    assert "reused 2, stale 0," in summary_line(cfg, run_experiment(cfg))
+    assert "reused 2, linked 0, stale 0," in summary_line(cfg, run_experiment(cfg))
 
 
 def test_expected_rows_by_hand():
