@@ -130,7 +130,7 @@ def test_trajectories_skipped_then_recomputed(tiny, capsys):
     assert "## Warnings" not in (st / "REPORT.md").read_text()
     # only the runs of the trajectory figures: δ = 0.01 (the baseline), both agents, 2 runs
     made = sorted(p.relative_to(st).as_posix() for p in (st / "runs").rglob("*.parquet"))
-    assert made == sorted(k for k in raw if "sampling_time=0.01/" in k) and len(made) == 4
+    assert made == sorted(k for k in raw if "sampling_time-0.01/" in k) and len(made) == 4
     for k in made:  # the same runs: trajectories equal to the originals
         assert pq.read_table(st / k).equals(raw[k]), k
     for a in ("mpc", "rql"):
