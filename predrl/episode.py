@@ -32,7 +32,7 @@ def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
     agent = Agent(cfg)
     res = episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
     df = pd.DataFrame(np.array(res.log[:res.n_rows]), columns=COLUMNS)
-    dt = agent.dt
+
     st = res.stats
     solves = int(st.solves)
     ok = res.status == STATUS_OK

@@ -4,7 +4,6 @@ RK45, scipy's SLSQP, a numpy model of rcognita's buffer, the sampling rule writt
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -312,7 +311,7 @@ def rcognita_cells():
     from joblib import Parallel, delayed
     cells = sorted(RCOGNITA_CELLS, key=lambda c: c[0] == "mpc")  # slow ones first
     out = Parallel(n_jobs=2)(delayed(_rcognita_cell)(*c) for c in cells)
-    return dict(zip(cells, out))
+    return dict(zip(cells, out, strict=True))
 
 
 @pytest.mark.parametrize("cell", sorted(RCOGNITA_CELLS), ids=lambda c: f"{c[0]}-N{c[1]}-run{c[2]}")
@@ -361,3 +360,40 @@ def test_rcognita_profile_follows_rcognitas_own_trace(cell):
                                rtol=0, atol=1e-7)
     # actions to 1e-5 N, N m (3e-8 of their half-range)
     np.testing.assert_allclose(df[["F", "M"]].to_numpy()[:k], act, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("start", ["ones", "random", "at_bounds"])
+def test_compiled_differences_are_scipys(start):
+    """The compiled forward differences (critic and actor) equal scipy's approx_derivative as
+    SLSQP calls it (2-point, absolute step sqrt(eps), one-sided inside the bounds)."""
+    from predrl.engine import actor as A
+    from predrl.engine import objective as O
+    from predrl.engine.model import EULER
+    rng = np.random.default_rng(7)
+    P0, P1 = rng.normal(size=(25, NFEAT)), rng.normal(size=(25, NFEAT))
+    r0, tp = rng.uniform(0, 3, 25), rng.uniform(0, 2, NFEAT)
+    w = {"ones": np.ones(NFEAT), "random": rng.uniform(0, 1e3, NFEAT),
+         "at_bounds": np.r_[np.zeros(10), np.full(NFEAT - 10, 1e3)]}[start]
+    ref = approx_derivative(lambda v: V.td_cost(v, P0, P1, r0, tp, 1.0, np.empty(0)), w,
+                            method="2-point", abs_step=V.SLSQP_EPS,
+                            bounds=(np.zeros(NFEAT), np.full(NFEAT, 1e3)))
+    G = np.empty(NFEAT)
+    V.td_cost_fd(w, P0, P1, r0, tp, 1.0, 0.0, 1e3, V.SLSQP_EPS, G)
+    np.testing.assert_array_equal(G, ref)
+    N = 4
+    x = np.array([1.0, -2.0, 0.3, 0.5, -0.2])
+    P = np.empty((N, 7, 7))
+    O.stage_weights(O.MPC, np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)), 1.0, P)
+    c, r = np.zeros(2), np.array([300.0, 100.0])
+    lo, hi = np.tile(c - r, N), np.tile(c + r, N)
+    u = {"ones": np.tile([-30.0, -10.0], N), "random": rng.uniform(lo, hi),
+         "at_bounds": np.r_[hi[:2], lo[2:4], rng.uniform(lo[4:], hi[4:])]}[start]
+
+    def J(v):
+        W = ((v - np.tile(c, N)) / np.tile(r, N)).reshape(N, 2)
+        return O.objective_scaled(x, x, W, P, 0.02, 10.0, 1.0, EULER, c, r, np.empty((0, 0)))
+
+    ref = approx_derivative(J, u, method="2-point", abs_step=V.SLSQP_EPS, bounds=(lo, hi))
+    G = np.empty(2 * N)
+    A.objective_fd(u, x, x, P, 0.02, 10.0, 1.0, EULER, c, r, True, V.SLSQP_EPS, G)
+    np.testing.assert_array_equal(G, ref)

@@ -206,7 +206,8 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
             B = mats[0]
             Cv = mats[1]
-            exact = model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, B, Cv)
+            exact = model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center,
+                                  radius, B, Cv)
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
             for i in range(n):
@@ -274,7 +275,8 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
         for _ in range(40):
             for i in range(n):
                 wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, mass, inertia, method, center, radius, Gn)
+            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, mass, inertia, method, center,
+                                  radius, Gn)
             if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
                 accepted = True
                 break

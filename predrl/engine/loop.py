@@ -16,13 +16,38 @@ import numpy as np
 from numba import njit, objmode
 
 from predrl.engine.actor import MPC, PREDICT_FROM_STALE, actor_step
-from predrl.engine.critic import (NFEAT, critic_fit, critic_matrix, critic_state, critic_update,
-                                  features, psd_project)
-from predrl.engine.critic_variants import (DATA_LATEST, OPT_LSQ, OPT_SLSQP, PAIR_APPLIED,
-                                           PAIR_PREVIOUS_ACTION, critic_slsqp, history_rows)
-from predrl.engine.model import (CLOCK_EXACT, COST_INTEGRATOR, NU, NX, NZ, PLANT_EXACT,
-                                 STATUS_DIVERGED, STATUS_OK, dynamics, is_parked, plant_step,
-                                 runaway)
+from predrl.engine.critic import (
+    NFEAT,
+    critic_fit,
+    critic_matrix,
+    critic_state,
+    critic_update,
+    features,
+    psd_project,
+)
+from predrl.engine.critic_variants import (
+    DATA_LATEST,
+    OPT_LSQ,
+    OPT_SLSQP,
+    PAIR_APPLIED,
+    PAIR_PREVIOUS_ACTION,
+    critic_slsqp,
+    history_rows,
+)
+from predrl.engine.model import (
+    CLOCK_EXACT,
+    COST_INTEGRATOR,
+    NU,
+    NX,
+    NZ,
+    PLANT_EXACT,
+    STATUS_DIVERGED,
+    STATUS_OK,
+    dynamics,
+    is_parked,
+    plant_step,
+    runaway,
+)
 from predrl.engine.objective import stage_cost, stage_weights
 from predrl.engine.rk45 import rk45_step
 
