@@ -48,7 +48,8 @@ META_KEYS = (
     "status", "error", "steps", "t_end", "wall_time_s", "solver", "critic", "config",
 )
 # written by predrl since the engine fingerprint; files without them still read
-OPTIONAL_META_KEYS = ("engine",)
+# written by later versions: the engine fingerprint, ∫ρ dt and the two cost sums
+OPTIONAL_META_KEYS = ("engine", "cost_integral", "cost_control", "cost_integrator")
 SOLVER_KEYS = ("iterations_mean", "iterations_max", "not_converged", "failed", "solves")
 CRITIC_KEYS = ("updates", "failed")
 

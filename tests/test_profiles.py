@@ -307,10 +307,13 @@ def _rcognita_cell(agent, N, run):
 
 @pytest.fixture(scope="module")
 def rcognita_cells():
-    """The 12 cells under profile=rcognita, two at a time (scipy's SLSQP makes them slow)."""
-    from joblib import Parallel, delayed
+    """The 12 cells under profile=rcognita, two at a time (scipy's SLSQP makes them slow), in
+    fresh worker processes (independent of the runner's worker pool)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
     cells = sorted(RCOGNITA_CELLS, key=lambda c: c[0] == "mpc")  # slow ones first
-    out = Parallel(n_jobs=2)(delayed(_rcognita_cell)(*c) for c in cells)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
+        out = list(ex.map(_rcognita_cell, *zip(*cells, strict=True)))
     return dict(zip(cells, out, strict=True))
 
 
