@@ -50,7 +50,8 @@ paper: $(STAMP)
 # the ablation: each reproduction switch from profile=paper to rcognita's value and back from
 # profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
 paper-ablation: $(STAMP)
-	$(PY) -m predrl.ablation --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-sensitivity: $(STAMP)
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity

@@ -58,14 +58,14 @@ def evaluate(runs: pd.DataFrame) -> dict[str, list]:
 def flips(results: dict[str, list]) -> dict[int, dict[str, list[str]]]:
     """claim number -> {base: [switches whose one-at-a-time change flips the verdict]}."""
     out: dict[int, dict[str, list[str]]] = {}
-    for base, prefix in BASES.items():
+    for base in BASES:
         if base not in results:
             continue
         ref = {c.number: c.verdict for c in results[base]}
         for v, cl in results.items():
-            if not v.startswith(prefix):
+            if not (v.startswith(base + "-") or v.startswith(base + "+")):
                 continue
-            sw = v[len(prefix):]
+            sw = v[len(base) + 1:]
             for c in cl:
                 if c.verdict != ref.get(c.number):
                     out.setdefault(c.number, {}).setdefault(base, []).append(

@@ -9,8 +9,10 @@ s ∈ {2, …, 6} at δ = 0.01, N = 5. All runs go to one study, results/paper/a
 experiment per variant, agent and cell; the variant's name is the config key `variant`), then
 `python -m analysis` analyses it per variant and `analysis.ablation` tabulates the verdicts.
 
+    python -m predrl.ablation --side paper       # results/paper/ablation (10 runs x 60 s)
+    python -m predrl.ablation --side rcognita    # results/paper/ablation-rcognita (6 x 10 s)
     python -m predrl.ablation [--root results/paper] [--runs 10] [--t-final 120]
-                              [--variants a,b] [--quick] [overrides ...]
+                              [--variants a,b] [--cells horizon=3,...] [--quick] [overrides]
 """
 
 from __future__ import annotations
@@ -80,6 +82,23 @@ LINES = {  # the cells, as three lines through the baseline (δ = 0.01, s = 2, N
 }
 
 
+# The two sides as committed in results/paper: study, variants, runs, length, cells (None: all).
+# The rcognita side is smaller because its scipy SLSQP actor and critic take 3-8 ms a step
+# (predrl's loop 5-30 µs): README, "Results".
+SIDES = {
+    "paper": ("ablation", ["paper", *(f"paper+{n}" for n in SWITCHES if n != "actor"
+                                      and n != "critic_optimizer"), "paper+frozen_critic"],
+              10, 60.0, None),
+    "rcognita": ("ablation-rcognita",
+                 ["paper", "rcognita", "rcognita+frozen_critic", "rcognita-psd_projection",
+                  "rcognita-critic_optimizer", "rcognita-actor", "rcognita-cost_bookkeeping",
+                  "rcognita-critic_data"],
+                 6, 10.0, ["horizon=1", "horizon=2", "horizon=3", "horizon=5", "horizon=7",
+                           "horizon=10", "sampling_time=0.005", "sampling_time=0.02",
+                           "step_multiplier=6"]),
+}
+
+
 def cells() -> list[list[str]]:
     return [[c] for line in LINES.values() for c in line]
 
@@ -87,8 +106,11 @@ def cells() -> list[list[str]]:
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--root", default="results/paper")
-    p.add_argument("--runs", type=int, default=10)
-    p.add_argument("--t-final", type=float, default=120.0)
+    p.add_argument("--side", choices=sorted(SIDES),
+                   help="one committed side's study, variants, runs, length and cells "
+                        "(explicit options still win)")
+    p.add_argument("--runs", type=int)
+    p.add_argument("--t-final", type=float)
     p.add_argument("--variants", help="comma-separated variant names (default: all)")
     p.add_argument("--quick", action="store_true", help="2 runs x 2 s, into <root>/ablation-quick")
     p.add_argument("--n-jobs", type=int, default=2)
@@ -98,6 +120,15 @@ def parse_args(argv=None) -> argparse.Namespace:
                    "(default: all three lines)")
     p.add_argument("overrides", nargs="*")
     a = p.parse_args(argv)
+    side = SIDES.get(a.side)
+    if side is not None:
+        a.study = a.study or side[0]
+        a.variants = a.variants or ",".join(side[1])
+        a.runs = a.runs if a.runs is not None else side[2]
+        a.t_final = a.t_final if a.t_final is not None else side[3]
+        a.cells = a.cells or (",".join(side[4]) if side[4] else None)
+    a.runs = 10 if a.runs is None else a.runs
+    a.t_final = 120.0 if a.t_final is None else a.t_final
     known = variants()
     if a.variants:
         names = a.variants.split(",")
@@ -118,7 +149,7 @@ def main(argv=None) -> int:
     from predrl.runner import run_experiment
 
     a = parse_args(argv)
-    study = a.study or ("ablation-quick" if a.quick else "ablation")
+    study = (a.study or "ablation") + ("-quick" if a.quick else "")
     runs, t_final = (2, 2.0) if a.quick else (a.runs, a.t_final)
     table = variants()
     common = [f"results_dir={a.root}", f"study={study}", f"experiment.runs={runs}",

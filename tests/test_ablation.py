@@ -62,9 +62,11 @@ def test_flips_name_the_switches_that_change_a_verdict():
         "paper+plant": [_claim(1, "holds"), _claim(2, "does not hold")],
         "rcognita": [_claim(1, "does not hold"), _claim(2, "mixed")],
         "rcognita-actor": [_claim(1, "holds"), _claim(2, "mixed")],
+        "rcognita+frozen_critic": [_claim(1, "does not hold"), _claim(2, "holds")],
     }
     fl = AB.flips(res)
-    assert fl == {2: {"paper": ["clock (does not hold → mixed)"]},
+    assert fl == {2: {"paper": ["clock (does not hold → mixed)"],
+                      "rcognita": ["frozen_critic (mixed → holds)"]},
                   1: {"rcognita": ["actor (does not hold → holds)"]}}
     md = AB.markdown(res, fl)
     assert "| paper+clock | holds | mixed |" in md
