@@ -309,7 +309,8 @@ def episode(x0, plant, actor, critic, run):
             continue
         # --- plant over [kδ, (k+1)δ) under the exact clock
         if exact_plant:
-            x_stale[:] = x
+            if stale:
+                x_stale[:] = x
             plant_step(x, u, dt, mass, inertia, xn)
             integral += rho * dt
             stats[STAT_INTEGRATOR_STEPS] += 1
