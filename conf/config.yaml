@@ -2,6 +2,7 @@
 # The schema (types, defaults, meaning) is predrl/config.py; README lists every key.
 defaults:
   - predrl_schema
+  - system: endi       # endi | kinematic | pendulum | your own (conf/system/)
   - agent: mpc
   - profile: paper     # paper | rcognita: the reproduction switches (conf/profile/)
   - _self_

@@ -15,9 +15,11 @@ from predrl.engine import actor as A
 from predrl.engine import critic as C
 from predrl.engine import critic_variants as V
 from predrl.engine import model as M
-from predrl.engine import objective as O
 from predrl.engine.loop import RunSettings
-from predrl.engine.model import NU, NX, NZ, PlantSettings
+from predrl.systems import from_config
+
+# The settings records (PlantSettings, ActorSettings, CriticSettings, RunSettings) and codes are
+# those of predrl.engine for every system: each system's compiled engine takes the same ones.
 
 _KINDS = {"mpc": A.MPC, "rql": A.RQL, "sql": A.SQL}
 _SOLVERS = {"fast": A.FAST, "slsqp": A.SLSQP}
@@ -35,21 +37,27 @@ _CODES = {
 _NOGRAD = np.empty((0, 0))
 
 
-def _state(state) -> np.ndarray:
-    """The state as a contiguous float array of shape (5,); ValueError naming it otherwise."""
+def _state(state, names) -> np.ndarray:
+    """The state as a contiguous float array of the system's size; ValueError naming it
+    otherwise."""
     x = np.ascontiguousarray(state, dtype=float)
-    if x.shape != (NX,) or not np.all(np.isfinite(x)):
-        raise ValueError(f"state must be {NX} finite numbers (x, y, alpha, v, omega), got "
+    if x.shape != (len(names),) or not np.all(np.isfinite(x)):
+        raise ValueError(f"state must be {len(names)} finite numbers ({', '.join(names)}), got "
                          f"{np.asarray(state).tolist()!r}")
     return x
 
 
 class Agent:
-    """A predictive agent. `plan(state)` optimizes the N × 2 action sequence of the actor
-    objective with the current critic weights; `weights` are those critic weights (RQL, SQL)."""
+    """A predictive agent on the config's system. `plan(state)` optimizes the N × NU action
+    sequence of the actor objective with the current critic weights; `weights` are those critic
+    weights (RQL, SQL)."""
 
     def __init__(self, cfg: DictConfig):
         a = cfg.agent
+        self.system = from_config(cfg)
+        eng = self.system.engine
+        self._C, self._O, self._A, self._loop = eng.critic, eng.objective, eng.actor, eng.loop
+        self.nx, self.nu = len(self.system.state_names), len(self.system.action_names)
         self.name = a.name
         self.kind = _KINDS[a.name]
         self.solver = _SOLVERS[a.solver]
@@ -58,10 +66,9 @@ class Agent:
         self.horizon = int(cfg.horizon)
         self.dt = float(cfg.sampling_time)
         self.pred_step = float(cfg.step_multiplier) * self.dt  # predictor step s·δ
-        self.mass = float(cfg.system.mass)
-        self.inertia = float(cfg.system.inertia)
-        self.lo = np.array([cfg.system.force_bounds[0], cfg.system.torque_bounds[0]], float)
-        self.hi = np.array([cfg.system.force_bounds[1], cfg.system.torque_bounds[1]], float)
+        self.params = self.system.params
+        self.lo = self.system.lo
+        self.hi = self.system.hi
         self.center = 0.5 * (self.hi + self.lo)
         self.radius = 0.5 * (self.hi - self.lo)
         self.initial_action = np.array(a.initial_action, float)
@@ -95,7 +102,7 @@ class Agent:
         """Forget the previous plan and restore the initial critic weights."""
         w0 = self._scale(self.initial_action)
         self._plan = np.tile(w0, (self.horizon, 1))
-        self._theta = np.full(C.NFEAT, self.initial_weight)
+        self._theta = np.full(self._C.NFEAT, self.initial_weight)
         self._refresh_weights()
 
     @property
@@ -109,16 +116,18 @@ class Agent:
         if not self.uses_critic:
             raise AttributeError("MPC has no critic weights")
         v = np.asarray(value, float)
-        if v.shape != (C.NFEAT,):
-            raise ValueError(f"critic weights must have shape ({C.NFEAT},), got {v.shape}")
+        nf = self._C.NFEAT
+        if v.shape != (nf,):
+            raise ValueError(f"critic weights must have shape ({nf},), got {v.shape}")
         self._theta = v.copy()
         self._refresh_weights()
 
     def _refresh_weights(self) -> None:
-        PQ = np.zeros((NZ, NZ))
-        C.critic_matrix(self._theta, PQ)
-        self._P = np.empty((self.horizon, NZ, NZ))
-        O.stage_weights(self.kind, self.R, PQ, self.gamma, self._P)
+        nz = self.nx + self.nu
+        PQ = np.zeros((nz, nz))
+        self._C.critic_matrix(self._theta, PQ)
+        self._P = np.empty((self.horizon, nz, nz))
+        self._O.stage_weights(self.kind, self.R, PQ, self.gamma, self._P)
 
     # ------------------------------------------------------------------ math
     def _scale(self, actions):
@@ -126,31 +135,32 @@ class Agent:
 
     def _actions(self, actions) -> np.ndarray:
         U = np.ascontiguousarray(actions, dtype=float)
-        if U.shape != (self.horizon, NU):
-            raise ValueError(f"actions must have shape ({self.horizon}, {NU}), got {U.shape}")
+        if U.shape != (self.horizon, self.nu):
+            raise ValueError(f"actions must have shape ({self.horizon}, {self.nu}), got "
+                             f"{U.shape}")
         return U
 
     def objective(self, state, actions) -> float:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
-        x = _state(state)
-        return float(O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass,
-                                 self.inertia, self.method, _NOGRAD))
+        x = _state(state, self.system.state_names)
+        return float(self._O.objective(x, x, self._actions(actions), self._P, self.pred_step,
+                                       self.params, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
-        """∂J/∂u (N × 2) by the adjoint of the prediction."""
-        x = _state(state)
-        G = np.empty((self.horizon, NU))
-        O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.mass, self.inertia,
-                    self.method, G)
+        """∂J/∂u (N × NU) by the adjoint of the prediction."""
+        x = _state(state, self.system.state_names)
+        G = np.empty((self.horizon, self.nu))
+        self._O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.params,
+                          self.method, G)
         return G
 
     def plan(self, state) -> np.ndarray:
-        """Solve the actor problem at `state`; returns the optimized actions (N × 2).
-        Statistics of the solve are in `last_solve`. A state that is not 5 finite numbers
+        """Solve the actor problem at `state`; returns the optimized actions (N × NU).
+        Statistics of the solve are in `last_solve`. A state that is not NX finite numbers
         raises ValueError."""
-        x = _state(state)
-        it, conv, failed, J = A.actor_step(
-            x, x, self._plan, self._P, self.pred_step, self.mass, self.inertia, self.method,
+        x = _state(state, self.system.state_names)
+        it, conv, failed, J = self._A.actor_step(
+            x, x, self._plan, self._P, self.pred_step, self.params, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
             self.solver, self.max_iter, self.tol, self.fallback, self.slsqp_ftol,
             self.slsqp_numerical, self.slsqp_physical)
@@ -167,8 +177,8 @@ class Agent:
         interval = float(cfg.log.interval)
         log_every = max(1, int(round(interval / self.dt))) if interval > 0 else 1
         p = cfg.plant
-        plant = PlantSettings(
-            dt=self.dt, mass=self.mass, inertia=self.inertia,
+        plant = M.PlantSettings(
+            dt=self.dt, params=self.params,
             integrator=_CODES["integrator"][p.integrator], rtol=float(p.rtol),
             atol=float(p.atol), max_step=float(p.max_step) * self.dt,
             first_step=float(p.first_step), clock=_CODES["clock"][p.clock],
@@ -180,19 +190,18 @@ class Agent:
             pred_step=self.pred_step, predictor_start=self.predictor_start,
             fallback=self.fallback, slsqp_ftol=self.slsqp_ftol,
             slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical)
-        run = RunSettings(n_steps=n_steps, t_final=float(e.t_final), log_every=log_every,
-                          park_radius=float(e.park_radius),
-                          park_angle=float(np.deg2rad(e.park_angle_deg)),
-                          max_state_norm=float(e.max_state_norm))
+        run = RunSettings(n_steps=n_steps, t_final=float(e.t_final),
+                                     log_every=log_every, goal=self.system.goal,
+                                     max_state_norm=float(e.max_state_norm))
         return plant, actor, self.critic_settings, run
 
     def critic_replay(self, states, actions) -> np.ndarray:
         """The critic updates of a closed loop replayed on its applied pairs (rows of states,
-        N × 5, and actions, N × 2) without the actor; returns the final weights (RQL, SQL)."""
+        K × NX, and actions, K × NU) without the actor; returns the final weights (RQL, SQL)."""
         if not self.uses_critic:
             raise AttributeError("MPC has no critic")
         c = self.critic_settings
-        return C.critic_replay(
+        return self._C.critic_replay(
             np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
             self.R, c.initial_weight, self.gamma, c.buffer_size, c.period, c.ridge,
             c.weight_min, c.weight_max, c.psd_projection, c.eigenvalue_max)

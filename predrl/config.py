@@ -110,15 +110,18 @@ class AgentConfig:
 
 @dataclass
 class SystemConfig:
-    mass: float = 10.0  # m [kg]
-    inertia: float = 1.0  # I [kg m^2]
-    force_bounds: list[float] = field(default_factory=lambda: [-300.0, 300.0])  # F [N]
-    torque_bounds: list[float] = field(default_factory=lambda: [-100.0, 100.0])  # M [N m]
+    """The controlled system (conf/system/<name>.yaml; README, "Other systems")."""
+    name: str = "endi"  # endi | kinematic | pendulum | your own
+    module: str = "predrl.systems.endi"  # the compiled model: a module path or a .py file
+    params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS
+    action_bounds: list[list[float]] = field(default_factory=list)  # [lo, hi] per action
+    start: dict[str, float] = field(default_factory=dict)  # the module's START settings
+    goal: dict[str, float] = field(default_factory=dict)  # the module's GOAL settings
 
 
 @dataclass
 class CostConfig:
-    # diagonal of R over chi = [x, y, alpha, v, omega, F, M]
+    # diagonal of R over chi = [state | action] (ENDI: x, y, alpha, v, omega, F, M)
     R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -140,11 +143,8 @@ class PlantConfig:
 class ExperimentConfig:
     runs: int = 30
     t_final: float = 600.0  # [s]
-    radius: float = 5.0  # start circle [m]
     seed: int = 0
-    park_radius: float = 0.5  # [m]
-    park_angle_deg: float = 5.0  # [deg]
-    max_state_norm: float = 1e4  # runaway threshold on |(x, y, v, omega)|
+    max_state_norm: float = 1e4  # runaway threshold (the system's: ENDI |(x, y, v, omega)|)
 
 
 @dataclass
@@ -275,29 +275,11 @@ def validate(cfg: DictConfig) -> None:
     if p.first_step > p.max_step * cfg.sampling_time:
         _fail("plant.first_step", p.first_step,
               f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
-    s = cfg.system
-    for key, v in [("system.mass", s.mass), ("system.inertia", s.inertia)]:
-        if not (math.isfinite(v) and v > 0):
-            _fail(key, v, "must be a finite number > 0")
-    for key in ("force_bounds", "torque_bounds"):
-        b = list(s[key])
-        if len(b) != 2 or not all(math.isfinite(x) for x in b) or not b[0] < b[1]:
-            _fail(f"system.{key}", b, "must be [lo, hi] with finite lo < hi")
-    lo = [s.force_bounds[0], s.torque_bounds[0]]
-    hi = [s.force_bounds[1], s.torque_bounds[1]]
-    ia = list(a.initial_action)
-    if len(ia) != 2 or not all(lo[i] <= ia[i] <= hi[i] for i in range(2)):
-        _fail("agent.initial_action", ia, f"must be [F, M] within the action bounds {lo}..{hi}")
-    R = list(cfg.cost.R)
-    if len(R) != 7 or not all(math.isfinite(r) and r >= 0 for r in R):
-        _fail("cost.R", R, "must be 7 finite non-negative entries (x, y, alpha, v, omega, F, M)")
-    for key, v in [("experiment.radius", e.radius), ("experiment.park_radius", e.park_radius),
-                   ("experiment.park_angle_deg", e.park_angle_deg),
-                   ("experiment.max_state_norm", e.max_state_norm)]:
-        if not (math.isfinite(v) and v > 0):
-            _fail(key, v, "must be a finite number > 0")
-    if e.park_angle_deg > 180:
-        _fail("experiment.park_angle_deg", e.park_angle_deg, "must be <= 180")
+    from predrl.systems import check as check_system
+
+    check_system(cfg, _fail)
+    if not (math.isfinite(e.max_state_norm) and e.max_state_norm > 0):
+        _fail("experiment.max_state_norm", e.max_state_norm, "must be a finite number > 0")
     if not (math.isfinite(cfg.log.interval) and cfg.log.interval >= 0):
         _fail("log.interval", cfg.log.interval, "must be a finite number >= 0 (0: every step)")
     if cfg.runner.n_jobs == 0:

@@ -1,4 +1,4 @@
-"""One closed-loop parking run: start state, compiled loop, trajectory table and summary."""
+"""One closed-loop run: start state, compiled loop, trajectory table and summary."""
 
 from __future__ import annotations
 
@@ -9,10 +9,15 @@ import pandas as pd
 from omegaconf import DictConfig
 
 from predrl.agents import Agent
-from predrl.engine.loop import episode
 from predrl.engine.model import STATUS_OK
 
-COLUMNS = ["t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost"]
+
+def columns(state_names, action_names) -> list[str]:
+    """The trajectory table's columns: t, the state, the action, ρ, the cost so far."""
+    return ["t", *state_names, *action_names, "stage_cost", "cost"]
+
+
+COLUMNS = columns(("x", "y", "alpha", "v", "omega"), ("F", "M"))  # ENDI's
 
 
 def start_angle(seed: int, run: int) -> float:
@@ -23,15 +28,17 @@ def start_angle(seed: int, run: int) -> float:
 
 
 def start_state(radius: float, theta: float) -> np.ndarray:
-    """On the circle of `radius` at polar angle θ, heading away from the origin, at rest."""
+    """ENDI's start: on the circle of `radius` at polar angle θ, heading away, at rest."""
     return np.array([radius * math.cos(theta), radius * math.sin(theta), theta, 0.0, 0.0])
 
 
 def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
     """Run the closed loop of cfg from state x0; returns (trajectory, summary)."""
     agent = Agent(cfg)
-    res = episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
-    df = pd.DataFrame(np.array(res.log[:res.n_rows]), columns=COLUMNS)
+    sysm = agent.system
+    res = sysm.engine.loop.episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
+    df = pd.DataFrame(np.array(res.log[:res.n_rows]),
+                      columns=columns(sysm.state_names, sysm.action_names))
 
     st = res.stats
     solves = int(st.solves)
@@ -63,7 +70,10 @@ def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
 
 
 def run_episode(cfg: DictConfig, run: int) -> tuple[pd.DataFrame, dict]:
-    """Run `run` of the experiment cfg: start angle from (experiment.seed, run)."""
+    """Run `run` of the experiment cfg: the system's start state of the draw
+    `start_angle(experiment.seed, run)`."""
+    from predrl.systems import from_config
+
     theta0 = start_angle(cfg.experiment.seed, run)
-    df, summary = simulate(cfg, start_state(cfg.experiment.radius, theta0))
+    df, summary = simulate(cfg, from_config(cfg).start_state(theta0))
     return df, {"run": int(run), "theta0": theta0, **summary}

@@ -7,10 +7,11 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
-from predrl.engine.critic_variants import SLSQP_EPS, fd_step
-from predrl.engine.linalg import box_qp
-from predrl.engine.model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
-from predrl.engine.objective import MPC, RQL, SQL, _adjoint_step, objective_scaled  # noqa: F401
+from .critic_variants import SLSQP_EPS, fd_step
+from .linalg import box_qp
+from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
+from .system import HAS_CURVATURE, euler_curvature
+from .objective import MPC, RQL, SQL, _adjoint_step, objective_scaled  # noqa: F401
 
 FAST, SLSQP = 0, 1  # the actor's solvers
 
@@ -28,7 +29,7 @@ PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
 
 
 @njit(cache=True)
-def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, Hout, Cout):
+def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout, Cout):
     """Hessian of the scaled objective for the solver's quadratic model, in two parts.
 
     Hout (2N × 2N) receives the Gauss–Newton part Σ_i S_iᵀ (2 P_i) S_i, with the forward
@@ -36,8 +37,8 @@ def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radiu
     when every P_i is (stage costs; a critic after `psd_project`). If Cout is 2N × 2N and the
     predictor is Euler, Cout receives the curvature of Φ itself,
     Σ_i Σ_m λ_{i+1,m} ∂²Φ_m/∂z_i² contracted with S_i (λ the adjoint of the prediction, as in
-    `objective`): Hout + Cout is the exact Hessian, which may be indefinite. Euler's
-    Φ = x + pred_step f is curved only through v cos α and v sin α. Returns whether Cout was set."""
+    `objective`; the system's `euler_curvature`, if it has one): Hout + Cout is the exact
+    Hessian, which may be indefinite. Returns whether Cout was set."""
     N = W.shape[0]
     n = N * NU
     U = np.empty((N, NU))
@@ -92,7 +93,7 @@ def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radiu
                         Hout[r, c] += sk * PS[k, c]
         if i < N - 1:
             xi = xp0 if i == 0 else X[i]
-            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
+            predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
             D = Ds[i]
             Sn = Sall[i + 1]
             for r in range(NX):
@@ -103,30 +104,17 @@ def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radiu
                             Sn[r, c] += dk * S[k, c]
                 for a in range(NU):
                     Sn[r, NU * i + a] += D[r, NX + a] * radius[a]
-    curvature = Cout.shape[0] == n and method == EULER
+    curvature = HAS_CURVATURE and Cout.shape[0] == n and method == EULER
     if curvature:
         Cout[:, :] = 0.0
         for a in range(NX):
             lam[a] = 0.0
         for i in range(N - 1, -1, -1):
             if i < N - 1:
-                # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) in (α_i, v_i)
+                # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) (the system's)
                 xi = xp0 if i == 0 else X[i]
-                ca = math.cos(xi[2])
-                sa = math.sin(xi[2])
-                v = xi[3]
-                taa = -pred_step * v * (lam[0] * ca + lam[1] * sa)
-                tav = pred_step * (lam[1] * ca - lam[0] * sa)
-                S = Sall[i]
-                m = NU * (i + 1)
-                for r in range(m):
-                    sar = S[2, r]
-                    svr = S[3, r]
-                    pa = taa * sar + tav * svr
-                    pv = tav * sar
-                    if pa != 0.0 or pv != 0.0:
-                        for c in range(r, m):
-                            Cout[r, c] += pa * S[2, c] + pv * S[3, c]
+                euler_curvature(xi, U[i], params, lam, pred_step, Sall[i], NU * i, radius,
+                                NU * (i + 1), Cout)
             _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, gz[:0])
     for r in range(n):
         for c in range(r):
@@ -137,7 +125,7 @@ def model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center, radiu
 
 
 @njit(cache=True)
-def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, max_iter, tol, G):
+def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, tol, G):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
     the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
@@ -160,7 +148,7 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
-    J = objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, G)
+    J = objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G)
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
@@ -206,7 +194,7 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
             B = mats[0]
             Cv = mats[1]
-            exact = model_hessian(x0, xp0, W, P, pred_step, mass, inertia, method, center,
+            exact = model_hessian(x0, xp0, W, P, pred_step, params, method, center,
                                   radius, B, Cv)
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
@@ -275,7 +263,7 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
         for _ in range(40):
             for i in range(n):
                 wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, mass, inertia, method, center,
+            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, params, method, center,
                                   radius, Gn)
             if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
                 accepted = True
@@ -316,7 +304,7 @@ def solve_fast(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, 
 
 
 @njit(cache=True)
-def objective_fd(v, x0, xp0, P, pred_step, mass, inertia, method, center, radius, physical,
+def objective_fd(v, x0, xp0, P, pred_step, params, method, center, radius, physical,
                  eps, G):
     """∂J/∂v by the forward differences scipy's SLSQP computes when it is given no gradient
     (absolute step eps, one-sided within the bounds), over the flat variables v: the physical
@@ -330,7 +318,7 @@ def objective_fd(v, x0, xp0, P, pred_step, mass, inertia, method, center, radius
         for i in range(N):
             for a in range(NU):
                 W[i, a] = (vv[i * NU + a] - center[a]) / radius[a] if physical else vv[i * NU + a]
-        return objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center,
+        return objective_scaled(x0, xp0, W, P, pred_step, params, method, center,
                                 radius, nog)
 
     f0 = J(v)
@@ -346,7 +334,7 @@ def objective_fd(v, x0, xp0, P, pred_step, mass, inertia, method, center, radius
         v1[i] = v[i]
 
 
-def solve_slsqp(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, max_iter,
+def solve_slsqp(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter,
                 ftol, numerical, physical):
     """scipy SLSQP on the same objective, in place on W (scaled actions). By default on the
     scaled objective with the analytic adjoint gradient; `numerical`: scipy's finite
@@ -372,9 +360,9 @@ def solve_slsqp(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius,
         def fun(uflat):
             Wv = ((uflat - c_t) / r_t).reshape(shape)
             if numerical:
-                return objective_scaled(x0, xp0, Wv, P, pred_step, mass, inertia, method,
+                return objective_scaled(x0, xp0, Wv, P, pred_step, params, method,
                                         center, radius, nog)
-            J = objective_scaled(x0, xp0, Wv, P, pred_step, mass, inertia, method, center,
+            J = objective_scaled(x0, xp0, Wv, P, pred_step, params, method, center,
                                  radius, G)
             return J, (G / rg).reshape(-1)
 
@@ -386,9 +374,9 @@ def solve_slsqp(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius,
 
         def fun(wflat):
             if numerical:
-                return objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, mass,
-                                        inertia, method, center, radius, nog)
-            J = objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, mass, inertia,
+                return objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, params,
+                                        method, center, radius, nog)
+            J = objective_scaled(x0, xp0, wflat.reshape(shape), P, pred_step, params,
                                  method, center, radius, G)
             return J, G.reshape(-1).copy()
 
@@ -400,14 +388,14 @@ def solve_slsqp(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius,
 
         def jac(v):
             objective_fd(np.ascontiguousarray(v, dtype=np.float64), x0, xp0, P, pred_step,
-                         mass, inertia, method, center, radius, physical, SLSQP_EPS, Gv)
+                         params, method, center, radius, physical, SLSQP_EPS, Gv)
             return Gv.copy()
     else:
         jac = True
     res = minimize(fun, v0, jac=jac, method="SLSQP", bounds=bounds,
                    options={"maxiter": int(max_iter), "ftol": float(ftol)})
     W[:, :] = to_w(res.x)
-    J = objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, nog)
+    J = objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, nog)
     return int(res.nit), bool(res.status == 0), float(J)
 
 
@@ -429,7 +417,7 @@ def fill_flat_tail(plan, G):
 
 
 @njit(cache=True)
-def actor_step(x, xp, plan, P, pred_step, mass, inertia, method, center, radius, w_init,
+def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init,
                warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
                slsqp_physical):
     """One actor update at the state x (prediction from xp, see `objective`), in place on plan
@@ -452,25 +440,25 @@ def actor_step(x, xp, plan, P, pred_step, mass, inertia, method, center, radius,
         for i in range(N):
             W[i, :] = w_init
     if solver == FAST:
-        it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, mass, inertia, method, center,
+        it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, params, method, center,
                                           radius, max_iter, tol, G)
     else:
-        J_start = objective_scaled(x, xp, W, P, pred_step, mass, inertia, method, center,
+        J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center,
                                    radius, G[:0])
         with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, mass, inertia, method, center,
+            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
                                       radius, max_iter, slsqp_ftol, slsqp_numerical,
                                       slsqp_physical)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
     if worse and (fallback or not math.isfinite(J)):
         plan[:, :] = shifted
-        J = objective_scaled(x, xp, plan, P, pred_step, mass, inertia, method, center, radius,
+        J = objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G[:0])
     else:
         plan[:, :] = W
         if solver != FAST or worse:
-            objective_scaled(x, xp, plan, P, pred_step, mass, inertia, method, center, radius,
+            objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G)
         fill_flat_tail(plan, G)
     return it, conv, failed, J

@@ -8,9 +8,9 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from predrl.engine.linalg import _cholesky, box_qp
-from predrl.engine.model import NX, NZ
-from predrl.engine.objective import stage_cost
+from .linalg import _cholesky, box_qp
+from .model import NX, NZ
+from .objective import stage_cost
 
 NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 

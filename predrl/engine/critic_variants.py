@@ -17,7 +17,7 @@ History: the pairs pushed so far, q_0 … q_{n-1} (features φ and stage costs �
 import numpy as np
 from numba import njit
 
-from predrl.engine.critic import NFEAT
+from .critic import NFEAT
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1

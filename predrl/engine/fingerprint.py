@@ -10,15 +10,17 @@ import tempfile
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent  # predrl/
-# besides every file of predrl/engine/, the modules whose code makes a run's numbers
+# besides every file of predrl/engine/ and predrl/systems/, the modules whose code makes a
+# run's numbers
 OTHER_FILES = ("agents.py", "episode.py")
 CACHE_ENV = "PREDRL_NUMBA_CACHE"
 
 
 def engine_files(package: Path = PACKAGE) -> list[Path]:
-    """The files hashed: every Python file of package/engine/ and OTHER_FILES, in a fixed
-    order."""
-    return sorted((package / "engine").glob("*.py")) + [package / n for n in OTHER_FILES]
+    """The files hashed: every Python file of package/engine/ and of the built-in systems
+    (package/systems/), and OTHER_FILES, in a fixed order."""
+    return (sorted((package / "engine").glob("*.py")) + sorted((package / "systems").glob("*.py"))
+            + [package / n for n in OTHER_FILES])
 
 
 def fingerprint(package: Path = PACKAGE) -> str:

@@ -15,8 +15,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
-from predrl.engine.actor import MPC, PREDICT_FROM_STALE, actor_step
-from predrl.engine.critic import (
+from .actor import MPC, PREDICT_FROM_STALE, actor_step
+from .critic import (
     NFEAT,
     critic_fit,
     critic_matrix,
@@ -25,7 +25,7 @@ from predrl.engine.critic import (
     features,
     psd_project,
 )
-from predrl.engine.critic_variants import (
+from .critic_variants import (
     DATA_LATEST,
     OPT_LSQ,
     OPT_SLSQP,
@@ -34,7 +34,7 @@ from predrl.engine.critic_variants import (
     critic_slsqp,
     history_rows,
 )
-from predrl.engine.model import (
+from .model import (
     CLOCK_EXACT,
     COST_INTEGRATOR,
     NU,
@@ -44,18 +44,18 @@ from predrl.engine.model import (
     STATUS_DIVERGED,
     STATUS_OK,
     dynamics,
-    is_parked,
+    goal,
     plant_step,
     runaway,
 )
-from predrl.engine.objective import stage_cost, stage_weights
-from predrl.engine.rk45 import rk45_step
+from .objective import stage_cost, stage_weights
+from .rk45 import rk45_step
 
 # The run's settings: control steps of the exact clock (int) and the run's length t_final [s]
-# (float, rcognita's clock), log every log_every-th sample (int), the goal test (park_radius
-# [m], park_angle [rad]) and the runaway bound max_state_norm (floats).
+# (float, rcognita's clock), log every log_every-th sample (int), the goal test's
+# parameters (float array, the system's `goal_params`) and the runaway bound max_state_norm.
 RunSettings = namedtuple("RunSettings", [
-    "n_steps", "t_final", "log_every", "park_radius", "park_angle", "max_state_norm"])
+    "n_steps", "t_final", "log_every", "goal", "max_state_norm"])
 
 # The solver and critic statistics of a run (ints).
 EpisodeStats = namedtuple("EpisodeStats", [
@@ -65,18 +65,18 @@ EpisodeStats = namedtuple("EpisodeStats", [
 (STAT_SOLVES, STAT_ITERATIONS_SUM, STAT_ITERATIONS_MAX, STAT_NOT_CONVERGED, STAT_FAILED,
  STAT_CRITIC_UPDATES, STAT_CRITIC_FAILED, STAT_INTEGRATOR_STEPS) = range(8)
 
-# What `episode` returns: the logged rows (n_rows × 10: t, x, y, α, v, ω, F, M, ρ, cost so
+# What `episode` returns: the logged rows (n_rows × LOG_WIDTH: t, the state, the action, ρ, cost so
 # far), n_rows, status (STATUS_OK, STATUS_DIVERGED), control steps done (samples), the total
 # cost (the sum `plant.cost` selects), the cost integral ∫ρ dt (left rule on the plant's grid:
 # ρ(x, u) at the start of each integrator step, or sample-and-hold interval, times its
 # length), both sums (cost_control: Σ_k ρ(x_k, u_k) δ per sample; cost_integrator: ρ δ after
-# every integrator step, rcognita's), the first parked sample (-1 if none)
-# and its time [s] (-1 if none), parked at the last sample, the time at the end [s], the
+# every integrator step, rcognita's), the first sample at the goal (-1 if none)
+# and its time [s] (-1 if none), at the goal at the last sample, the time at the end [s], the
 # stats (EpisodeStats), the final critic weights.
 EpisodeResult = namedtuple("EpisodeResult", [
     "log", "n_rows", "status", "steps", "total_cost", "cost_integral", "cost_control",
     "cost_integrator", "k_park", "t_park", "parked_at_end", "t_end", "stats", "weights"])
-LOG_WIDTH = 10
+LOG_WIDTH = NZ + 3
 
 
 @njit(cache=True)
@@ -125,7 +125,7 @@ def episode(x0, plant, actor, critic, run):
     [0, eigenvalue_max]); solve the actor (warm-started from the previous plan shifted by one
     step, or from init_action); apply u_k = u_{1|k} until the next sample through the plant.
     Returns an `EpisodeResult`."""
-    dt, mass, inertia = plant.dt, plant.mass, plant.inertia
+    dt, params = plant.dt, plant.params
     kind, solver, method = actor.kind, actor.solver, actor.method
     warm_start, init_action, lo, hi = actor.warm_start, actor.init_action, actor.lo, actor.hi
     R, gamma, max_iter, tol = actor.R, actor.gamma, actor.max_iter, actor.tol
@@ -137,7 +137,7 @@ def episode(x0, plant, actor, critic, run):
     wmin, wmax, initial_weight = critic.weight_min, critic.weight_max, critic.initial_weight
     psd, emax = critic.psd_projection, critic.eigenvalue_max
     n_steps, log_every, max_norm = run.n_steps, run.log_every, run.max_state_norm
-    park_radius, park_angle = run.park_radius, run.park_angle
+    goal_params = run.goal
     exact_clock = plant.clock == CLOCK_EXACT
     exact_plant = plant.integrator == PLANT_EXACT
     cost_per_substep = plant.cost == COST_INTEGRATOR
@@ -200,7 +200,7 @@ def episode(x0, plant, actor, critic, run):
     f = np.empty(NX)
     fn = np.empty(NX)
     Kst = np.empty((7, NX))
-    dynamics(x, u, mass, inertia, f)
+    dynamics(x, u, params, f)
     last_row = np.zeros(LOG_WIDTH)  # the last sample's row (rcognita's clock)
     logged_last = False
     k = 0
@@ -215,12 +215,12 @@ def episode(x0, plant, actor, critic, run):
                 break
             if exact_plant:
                 hs = min(h_int, max_step, run.t_final - t)
-                plant_step(x, u, hs, mass, inertia, xn)
+                plant_step(x, u, hs, params, xn)
                 t_new = t + hs
                 h_int = min(10.0 * h_int, max_step)
                 okstep = True
             else:
-                t_new, h_int, okstep = rk45_step(t, x, f, h_int, u, mass, inertia, max_step,
+                t_new, h_int, okstep = rk45_step(t, x, f, h_int, u, params, max_step,
                                                  plant.rtol, plant.atol, run.t_final, Kst, xn,
                                                  fn)
                 f[:] = fn
@@ -265,7 +265,7 @@ def episode(x0, plant, actor, critic, run):
                 stage_weights(kind, R, PQ, gamma, P)
         # --- actor
         xp = x_stale if stale else x
-        it, conv, failed, _ = actor_step(x, xp, plan, P, pred_step, mass, inertia, method,
+        it, conv, failed, _ = actor_step(x, xp, plan, P, pred_step, params, method,
                                          center, radius, w_init, warm_start, solver, max_iter,
                                          tol, fallback, ftol, numer, phys)
         stats[STAT_SOLVES] += 1
@@ -280,7 +280,7 @@ def episode(x0, plant, actor, critic, run):
         # --- bookkeeping for sample k
         rho = stage_cost(x, u, R)
         cost_ctl += rho * dt
-        parked_now = is_parked(x, park_radius, park_angle)
+        parked_now = goal(x, goal_params)
         if parked_now and k_park < 0:
             k_park = k
             t_park = k * dt if exact_clock else t
@@ -297,10 +297,10 @@ def episode(x0, plant, actor, critic, run):
         if not exact_clock:
             cost_int += rho * dt
             last_row[0] = t_sample
-            last_row[1:6] = x
-            last_row[6:8] = u
-            last_row[8] = rho
-            last_row[9] = cost_int if cost_per_substep else cost_ctl
+            last_row[1:1 + NX] = x
+            last_row[1 + NX:1 + NZ] = u
+            last_row[1 + NZ] = rho
+            last_row[2 + NZ] = cost_int if cost_per_substep else cost_ctl
             logged_last = k % log_every == 0
             if logged_last:
                 log[n_rows, :] = last_row
@@ -311,7 +311,7 @@ def episode(x0, plant, actor, critic, run):
         if exact_plant:
             if stale:
                 x_stale[:] = x
-            plant_step(x, u, dt, mass, inertia, xn)
+            plant_step(x, u, dt, params, xn)
             integral += rho * dt
             stats[STAT_INTEGRATOR_STEPS] += 1
             cost_int += stage_cost(xn, u, R) * dt
@@ -322,7 +322,7 @@ def episode(x0, plant, actor, critic, run):
             okstep = True
             while ts < t_bound:
                 x_stale[:] = xn
-                t_new, h_int, okstep = rk45_step(ts, x_stale, f, h_int, u, mass, inertia,
+                t_new, h_int, okstep = rk45_step(ts, x_stale, f, h_int, u, params,
                                                  max_step, plant.rtol, plant.atol, t_bound,
                                                  Kst, xn, fn)
                 f[:] = fn
@@ -339,10 +339,10 @@ def episode(x0, plant, actor, critic, run):
         if k % log_every == 0 or last or bad:
             row = log[n_rows]
             row[0] = t_sample
-            row[1:6] = x
-            row[6:8] = u
-            row[8] = rho
-            row[9] = cost_int if cost_per_substep else cost_ctl
+            row[1:1 + NX] = x
+            row[1 + NX:1 + NZ] = u
+            row[1 + NZ] = rho
+            row[2 + NZ] = cost_int if cost_per_substep else cost_ctl
             n_rows += 1
         if bad:
             status = STATUS_DIVERGED

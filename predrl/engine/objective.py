@@ -10,7 +10,7 @@ matrix P_i: γ^{i-1}·diag(R) for a stage cost, the critic matrix for a Q-term (
 import numpy as np
 from numba import njit
 
-from predrl.engine.model import NU, NX, NZ, predict_step
+from .model import NU, NX, NZ, predict_step
 
 MPC, RQL, SQL = 0, 1, 2  # the agents' kinds (actor objectives)
 
@@ -90,7 +90,7 @@ def _adjoint_step(Pi, xi, ui, Di, has_next, lam, z, gz, newlam, gu):
 
 
 @njit(cache=True, inline="always")
-def objective(x0, xp0, U, P, pred_step, mass, inertia, method, G):
+def objective(x0, xp0, U, P, pred_step, params, method, G):
     """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
     x̂_2 = Φ(pred_step, xp0, u_1), x̂_{i+1} = Φ(pred_step, x̂_i, u_i); actions U (N × 2). The
     prediction starts from xp0: the current state x0 itself (`agent.predictor_start=current`)
@@ -114,9 +114,9 @@ def objective(x0, xp0, U, P, pred_step, mass, inertia, method, G):
     for i in range(N - 1):
         xi = xp0 if i == 0 else X[i]
         if want:
-            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], Ds[i], work)
+            predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
         else:
-            predict_step(xi, U[i], pred_step, mass, inertia, method, X[i + 1], nojac, work)
+            predict_step(xi, U[i], pred_step, params, method, X[i + 1], nojac, work)
     J = 0.0
     for i in range(N - 1, -1, -1):
         if want:
@@ -127,7 +127,7 @@ def objective(x0, xp0, U, P, pred_step, mass, inertia, method, G):
 
 
 @njit(cache=True, inline="always")
-def objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, radius, G):
+def objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G):
     """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
     gradient in W (if G has shape (N, 2))."""
     N = W.shape[0]
@@ -135,7 +135,7 @@ def objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, ra
     for i in range(N):
         for a in range(NU):
             U[i, a] = center[a] + radius[a] * W[i, a]
-    J = objective(x0, xp0, U, P, pred_step, mass, inertia, method, G)
+    J = objective(x0, xp0, U, P, pred_step, params, method, G)
     if G.shape[0] == N and G.ndim == 2:
         for i in range(N):
             for a in range(NU):
@@ -144,39 +144,39 @@ def objective_scaled(x0, xp0, W, P, pred_step, mass, inertia, method, center, ra
 
 
 @njit(cache=True)
-def _agent_objective(kind, x0, U, R, PQ, gamma, pred_step, mass, inertia, method):
+def _agent_objective(kind, x0, U, R, PQ, gamma, pred_step, params, method):
     P = np.empty((U.shape[0], NZ, NZ))
     stage_weights(kind, R, PQ, gamma, P)
-    return objective(x0, x0, U, P, pred_step, mass, inertia, method, U[:0])
+    return objective(x0, x0, U, P, pred_step, params, method, U[:0])
 
 
 @njit(cache=True)
-def mpc_objective(x0, U, R, gamma, pred_step, mass, inertia, method):
+def mpc_objective(x0, U, R, gamma, pred_step, params, method):
     """MPC's actor objective over the actions U = (u_1 .. u_N) (N × 2):
 
         J_MPC = Σ_{i=1..N} γ^{i-1} ρ(x̂_i, u_i),
 
     x̂_1 = x0, x̂_{i+1} = Φ(pred_step, x̂_i, u_i), ρ the stage cost of weights R."""
     PQ = np.zeros((NZ, NZ))
-    return _agent_objective(MPC, x0, U, R, PQ, gamma, pred_step, mass, inertia, method)
+    return _agent_objective(MPC, x0, U, R, PQ, gamma, pred_step, params, method)
 
 
 @njit(cache=True)
-def rql_objective(x0, U, R, PQ, gamma, pred_step, mass, inertia, method):
+def rql_objective(x0, U, R, PQ, gamma, pred_step, params, method):
     """Roll-out Q-learning's actor objective:
 
         J_RQL = Σ_{i=1..N-1} γ^{i-1} ρ(x̂_i, u_i) + Q̂(x̂_N, u_N),
 
     Q̂(z) = ϑ·φ(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
-    return _agent_objective(RQL, x0, U, R, PQ, gamma, pred_step, mass, inertia, method)
+    return _agent_objective(RQL, x0, U, R, PQ, gamma, pred_step, params, method)
 
 
 @njit(cache=True)
-def sql_objective(x0, U, PQ, pred_step, mass, inertia, method):
+def sql_objective(x0, U, PQ, pred_step, params, method):
     """Stacked Q-learning's actor objective:
 
         J_SQL = Σ_{i=1..N} Q̂(x̂_i, u_i),
 
     Q̂(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
     R = np.zeros(NZ)
-    return _agent_objective(SQL, x0, U, R, PQ, 1.0, pred_step, mass, inertia, method)
+    return _agent_objective(SQL, x0, U, R, PQ, 1.0, pred_step, params, method)

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate import RK45 as _RK45
 
-from predrl.engine.model import NX, dynamics
+from .model import NX, dynamics
 
 RK_A = np.ascontiguousarray(_RK45.A, dtype=np.float64)
 RK_B = np.ascontiguousarray(_RK45.B, dtype=np.float64)
@@ -31,7 +31,7 @@ _ERR_EXP = -1.0 / 5.0
 
 
 @njit(cache=True)
-def rk45_step(t, y, f, h_abs, u, mass, inertia, max_step, rtol, atol, t_bound, K, y_new,
+def rk45_step(t, y, f, h_abs, u, params, max_step, rtol, atol, t_bound, K, y_new,
               f_new):
     """One accepted step of the adaptive RK45 from (t, y) with the stored derivative f (the
     FSAL stage), under the held action u, into y_new and f_new (= f(t_new, y_new), computed
@@ -60,13 +60,13 @@ def rk45_step(t, y, f, h_abs, u, mass, inertia, max_step, rtol, atol, t_bound, K
                 for j in range(s):
                     acc += K[j, i] * RK_A[s, j]
                 ys[i] = y[i] + acc * h
-            dynamics(ys, u, mass, inertia, K[s])
+            dynamics(ys, u, params, K[s])
         for i in range(NX):
             acc = 0.0
             for j in range(RK_STAGES):
                 acc += K[j, i] * RK_B[j]
             y_new[i] = y[i] + h * acc
-        dynamics(y_new, u, mass, inertia, f_new)
+        dynamics(y_new, u, params, f_new)
         for i in range(NX):
             K[RK_STAGES, i] = f_new[i]
         ss = 0.0
