@@ -83,10 +83,17 @@ def _stem(g: pd.DataFrame, with_hash: bool) -> str:
 
 
 def _exp(study: Study, h: str, key: str, default: float) -> float:
-    try:
-        return float(study.configs[h]["experiment"][key])
-    except (KeyError, TypeError, ValueError):
-        return default
+    """A start or goal setting of config h: system.start.radius / system.goal.radius, or
+    experiment.radius / experiment.park_radius in configs written before systems were
+    plugins."""
+    c = study.configs.get(h) or {}
+    where = {"radius": ("start", "radius"), "park_radius": ("goal", "radius")}[key]
+    for get in (lambda: c["system"][where[0]][where[1]], lambda: c["experiment"][key]):
+        try:
+            return float(get())
+        except (KeyError, TypeError, ValueError):
+            continue
+    return default
 
 
 def _log_interval(study: Study, h: str) -> float:

@@ -43,7 +43,7 @@ def test_one_tidy_row_per_run_from_metadata(tmp_path):
     failed = runs.iloc[2]
     assert failed.status == "failed" and math.isnan(failed.total_cost)
     assert failed.error.startswith("RuntimeError")
-    assert study.configs["a380007a58"]["experiment"]["radius"] == 5.0
+    assert study.configs["a380007a58"]["system"]["name"] == "endi"
 
 
 def test_failed_run_with_empty_trajectory_is_read(tmp_path):

@@ -7,6 +7,7 @@ import pytest
 
 import predrl
 from predrl.engine import model
+from predrl.systems import endi
 from predrl.episode import COLUMNS, simulate, start_angle, start_state
 from tests.conftest import make_cfg
 
@@ -37,7 +38,7 @@ def test_start_state_on_circle_heading_away_and_seeded_per_run():
 @pytest.mark.parametrize("a", [0.0, 1.0, -1.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi,
                                7.5, -7.5, 2 * math.pi, 1e3])
 def test_wrap_angle_into_minus_pi_pi(a):
-    w = model.wrap_angle(a)
+    w = endi.wrap_angle(a)
     assert -math.pi < w <= math.pi
     assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-12)
     assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-12)
@@ -45,7 +46,7 @@ def test_wrap_angle_into_minus_pi_pi(a):
 
 def test_parking_rule_on_constructed_states():
     tol = math.radians(5.0)
-    park = lambda x, y, a: model.is_parked(np.array([x, y, a, 0.0, 0.0]), 0.5, tol)  # noqa: E731
+    park = lambda x, y, a: endi.goal(np.array([x, y, a, 0.0, 0.0]), np.array([0.5, tol]))  # noqa: E731
     assert park(0.3, 0.3, 0.0)
     assert not park(0.36, 0.36, 0.0)  # 0.509 m
     assert park(0.0, 0.49, math.radians(4.9))
@@ -99,7 +100,7 @@ def test_runaway_ends_with_diverged_and_keeps_cost():
     # the state after the last logged step is beyond the threshold, the ones before are not
     last = df[["x", "y", "alpha", "v", "omega"]].to_numpy()[-1]
     nxt = np.empty(5)
-    model.plant_step(last, np.array([-30.0, -10.0]), 0.01, 10.0, 1.0, nxt)
+    model.plant_step(last, np.array([-30.0, -10.0]), 0.01, np.array([10.0, 1.0]), nxt)
     norm = lambda z: math.hypot(z[0], z[1], z[3], z[4])  # noqa: E731
     assert norm(last) <= 50.0 < norm(nxt)
     np.testing.assert_allclose(df.F, -30.0)

@@ -120,7 +120,7 @@ def test_model_hessian_against_finite_differences(name, method, N):
         W = rng.uniform(-1.0, 1.0, (N, 2))
         H = np.empty((n, n))
         C = np.empty((n, n))
-        exact = actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.mass, ag.inertia, ag.method,
+        exact = actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.params, ag.method,
                                     ag.center, ag.radius, H, C)
         assert exact == (method == "euler")
 
@@ -131,8 +131,8 @@ def test_model_hessian_against_finite_differences(name, method, N):
 
         def grad(wf, x=x):
             G = np.empty((N, 2))
-            objective.objective_scaled(x, x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.mass,
-                                       ag.inertia, ag.method, ag.center, ag.radius, G)
+            objective.objective_scaled(x, x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.params,
+                                       ag.method, ag.center, ag.radius, G)
             return G.ravel()
 
         S = np.empty((N, 7, n))
@@ -194,9 +194,9 @@ def test_named_agent_objectives_match_a_numpy_euler_rollout(N, seed):
     want_rql = (sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N - 1))
                 + q_hand(theta, X[N - 1], U[N - 1]))
     want_sql = sum(q_hand(theta, X[i], U[i]) for i in range(N))
-    got_mpc = objective.mpc_objective(x, U, R, gamma, h, 10.0, 1.0, EULER)
-    got_rql = objective.rql_objective(x, U, R, PQ, gamma, h, 10.0, 1.0, EULER)
-    got_sql = objective.sql_objective(x, U, PQ, h, 10.0, 1.0, EULER)
+    got_mpc = objective.mpc_objective(x, U, R, gamma, h, np.array([10.0, 1.0]), EULER)
+    got_rql = objective.rql_objective(x, U, R, PQ, gamma, h, np.array([10.0, 1.0]), EULER)
+    got_sql = objective.sql_objective(x, U, PQ, h, np.array([10.0, 1.0]), EULER)
     np.testing.assert_allclose(got_mpc, want_mpc, rtol=1e-12)
     np.testing.assert_allclose(got_rql, want_rql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
     np.testing.assert_allclose(got_sql, want_sql, rtol=1e-10, atol=1e-9 * abs(want_mpc))

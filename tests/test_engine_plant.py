@@ -9,6 +9,7 @@ from predrl.episode import simulate, start_state
 from tests.conftest import make_cfg
 
 M_, I_ = 10.0, 1.0
+PAR = np.array([M_, I_])  # ENDI's parameters (mass, inertia)
 
 
 def rhs(t, x, u):
@@ -47,7 +48,7 @@ def test_plant_fast_rotation_bang_bang_matches_dop853():
     ours = [x]
     out = np.empty(5)
     for u in actions:
-        model.plant_step(ours[-1], u, dt, M_, I_, out)
+        model.plant_step(ours[-1], u, dt, PAR, out)
         ours.append(out.copy())
     ref = reference_propagation(x, actions, dt)
     assert np.max(np.abs(np.array(ours) - ref)) < 1e-8
@@ -58,7 +59,7 @@ def test_plant_is_exact_for_velocity_heading_polynomials():
     u = np.array([120.0, -35.0])
     out = np.empty(5)
     t = 0.37
-    model.plant_step(x, u, t, M_, I_, out)
+    model.plant_step(x, u, t, PAR, out)
     assert out[3] == pytest.approx(1.5 + 12.0 * t, abs=1e-15)
     assert out[4] == pytest.approx(-0.7 - 35.0 * t, abs=1e-15)
     assert out[2] == pytest.approx(0.2 - 0.7 * t - 17.5 * t * t, abs=1e-15)
@@ -88,7 +89,7 @@ def test_predictor_step_and_jacobian(method, hand):
         h = rng.uniform(0.001, 0.1)
         out = np.empty(5)
         D = np.empty((5, 7))
-        model.predict_step(x, u, h, M_, I_, method, out, D, work)
+        model.predict_step(x, u, h, PAR, method, out, D, work)
         np.testing.assert_allclose(out, hand(x, u, h), rtol=1e-13, atol=1e-13)
         # Jacobian vs central differences of the hand-written step
         z = np.concatenate([x, u])

@@ -97,7 +97,7 @@ def test_rk45_matches_scipy_step_by_step_with_its_fsal_stage():
         if n % 3 == 1:
             act[:] = rng.uniform([-300, -100], [300, 100])
         ref.step()
-        t, h, ok = rk45_step(t, y, f, h, act.copy(), m, inertia, 0.005, 1e-3, 1e-5, 3.0, K, yn,
+        t, h, ok = rk45_step(t, y, f, h, act.copy(), np.array([m, inertia]), 0.005, 1e-3, 1e-5, 3.0, K, yn,
                              fn)
         y, f = yn.copy(), fn.copy()
         assert ok and t == pytest.approx(ref.t, abs=1e-14)
@@ -173,7 +173,7 @@ def test_stale_prediction_start_enters_only_the_predictor():
     ref = sum(float(np.concatenate([X[i], U[i]]) @ (R * np.concatenate([X[i], U[i]])))
               for i in range(4))
     G = np.empty((4, 2))
-    got = O.objective(x, xs, U, P, h, 10.0, 1.0, EULER, G)
+    got = O.objective(x, xs, U, P, h, np.array([10.0, 1.0]), EULER, G)
     assert got == pytest.approx(ref, rel=1e-13)
     fd = np.empty((4, 2))
     for i in range(4):
@@ -182,8 +182,8 @@ def test_stale_prediction_start_enters_only_the_predictor():
             Up, Um = U.copy(), U.copy()
             Up[i, a] += e
             Um[i, a] -= e
-            fd[i, a] = (O.objective(x, xs, Up, P, h, 10.0, 1.0, EULER, np.empty((0, 0)))
-                        - O.objective(x, xs, Um, P, h, 10.0, 1.0, EULER,
+            fd[i, a] = (O.objective(x, xs, Up, P, h, np.array([10.0, 1.0]), EULER, np.empty((0, 0)))
+                        - O.objective(x, xs, Um, P, h, np.array([10.0, 1.0]), EULER,
                                       np.empty((0, 0)))) / (2 * e)
     np.testing.assert_allclose(G, fd, rtol=1e-5, atol=1e-9)
 
@@ -394,9 +394,9 @@ def test_compiled_differences_are_scipys(start):
 
     def J(v):
         W = ((v - np.tile(c, N)) / np.tile(r, N)).reshape(N, 2)
-        return O.objective_scaled(x, x, W, P, 0.02, 10.0, 1.0, EULER, c, r, np.empty((0, 0)))
+        return O.objective_scaled(x, x, W, P, 0.02, np.array([10.0, 1.0]), EULER, c, r, np.empty((0, 0)))
 
     ref = approx_derivative(J, u, method="2-point", abs_step=V.SLSQP_EPS, bounds=(lo, hi))
     G = np.empty(2 * N)
-    A.objective_fd(u, x, x, P, 0.02, 10.0, 1.0, EULER, c, r, True, V.SLSQP_EPS, G)
+    A.objective_fd(u, x, x, P, 0.02, np.array([10.0, 1.0]), EULER, c, r, True, V.SLSQP_EPS, G)
     np.testing.assert_array_equal(G, ref)

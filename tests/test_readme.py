@@ -1,6 +1,8 @@
 """The README's configuration reference lists every key of the schema with its default."""
 
 import re
+
+import yaml
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 
@@ -22,11 +24,20 @@ def schema_defaults(cls, prefix=""):
 
 
 def test_configuration_reference_matches_the_schema():
+    from omegaconf import OmegaConf
+
+    from predrl.config import load_config
+
+    composed = load_config([])
     rows = dict(re.findall(r"^\| `([A-Za-z_.]+)` \| `([^`]*)` \|", README.read_text(), re.M))
     for key, default in schema_defaults(Config):
         assert key in rows, f"README configuration reference lacks {key}"
         shown = rows[key]
-        if default is None:
+        if isinstance(default, dict) or default == []:
+            # filled by conf/system/endi.yaml: the README shows the composed default
+            value = OmegaConf.to_container(OmegaConf.select(composed, key))
+            assert yaml.safe_load(shown) == value, f"{key}: README {shown}, config {value}"
+        elif default is None:
             assert shown == "null", key
         elif isinstance(default, bool):
             assert shown == str(default).lower(), key

@@ -15,6 +15,8 @@ system:
     angle_deg: 5.0          # upright: |wrap(theta)| <= 5 deg ...
     rate: 0.1               # ... and |omega| <= 0.1 rad/s
 cost:
-  R: [10.0, 1.0, 0.01]                      # over [theta, omega, u]
+  R: [10.0, 1.0, 0.001]                     # over [theta, omega, u]: a small torque weight
+  #                                           (0.01 leaves MPC holding u = m g l sin theta off
+  #                                           upright, a local minimum of its 0.1 s horizon)
 agent:
   initial_action: [0.0]
