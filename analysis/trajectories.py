@@ -124,9 +124,12 @@ def decimation(t, dt: float) -> int:
 
 def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
                       with_hash: bool = False, formats=("png", "pdf")) -> list[Path]:
-    """One figure for the runs in `group` (one agent, one configuration)."""
+    """One figure for the runs in `group` (one agent, one configuration): ENDI's x–y paths and
+    time series, or, for another system, `series_figure`."""
     sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
     first = group.iloc[0]
+    if not _endi_like(study, first.config_hash):
+        return series_figure(study, group, out_dir, run, with_hash, formats)
     h = first.config_hash
     radius = _exp(study, h, "radius", _DEFAULT_RADIUS)
     park_r = _exp(study, h, "park_radius", _DEFAULT_PARK_RADIUS)
@@ -233,6 +236,70 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
     cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
     axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
     return save(fig, out_dir, _stem(group, with_hash), formats)
+
+
+def _endi_like(study: Study, h: str) -> bool:
+    """Whether config h's system is ENDI (configs written before systems were plugins are)."""
+    c = study.configs.get(h) or {}
+    return str((c.get("system") or {}).get("name", "endi")) == "endi"
+
+
+def series_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
+                  with_hash: bool = False, formats=("png", "pdf")) -> list[Path]:
+    """Any system: one panel per trajectory column (state, action, accumulated cost) over
+    time, every run of `group` drawn thin and run `run` (default: the first) thick; the
+    actions as held steps."""
+    first = group.iloc[0]
+    col = agent_color(first.agent)
+    trajs = {}
+    for r in group.itertuples():
+        try:
+            trajs[r.run] = (r, read_trajectory(study.path / r.file))
+        except Exception as exc:
+            raise AnalysisError(f"cannot read trajectory {study.path / r.file}: {exc}") from None
+    nonempty = [j for j, (_, t) in trajs.items() if len(t)]
+    if run is None:
+        run = nonempty[0] if nonempty else int(group["run"].iloc[0])
+    if run not in trajs:
+        raise AnalysisError(f"run {run} is not among the runs of this configuration "
+                            f"({', '.join(map(str, trajs))})")
+    cfg = study.configs.get(first.config_hash) or {}
+    sysname = str((cfg.get("system") or {}).get("name", "?"))
+    cols = [c for c in (trajs[nonempty[0]][1].columns if nonempty else [])
+            if c not in ("t", "stage_cost")]
+    n = max(1, len(cols))
+    fig, axes = plt.subplots(n, 1, figsize=(9, 1.6 * n + 1.2), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    dt = float(first.sampling_time)
+    nx_cols = len(cols) - 1  # the cost is last
+    action_cols = set(cols[nx_cols - len(_actions(cfg)):nx_cols]) if _actions(cfg) else set()
+    for j in nonempty:
+        r, t = trajs[j]
+        lw, alpha = (1.4, 1.0) if j == run else (0.6, 0.35)
+        for a, c in zip(axes, cols, strict=False):
+            if c in action_cols:
+                ts, us = action_steps(t["t"], t[c], dt)
+                a.step(ts, us, where="post", color=col, linewidth=lw, alpha=alpha)
+            else:
+                a.plot(t["t"], t[c], color=col, linewidth=lw, alpha=alpha)
+        if j == run and np.isfinite(r.t_park):
+            for a in axes:
+                a.axvline(r.t_park, color="tab:green", linewidth=0.8, linestyle=":")
+    for a, c in zip(axes, cols, strict=False):
+        a.set_ylabel(c, fontsize=8)
+        a.tick_params(labelsize=7)
+    axes[-1].set_xlabel("time t [s]")
+    parked = int(group["parked"].sum())
+    axes[0].set_title(f"{sysname}: {agent_label(first.agent)}, δ = {first.sampling_time:g} s, "
+                      f"s = {first.step_multiplier:g}, N = {int(first.horizon)}; "
+                      f"{len(group)} runs, {parked} at the goal; run {run} thick",
+                      fontsize=9)
+    return save(fig, out_dir, _stem(group, with_hash), formats)
+
+
+def _actions(cfg: dict) -> list:
+    """The action bounds of a stored config (one pair per action), [] if absent."""
+    return list((cfg.get("system") or {}).get("action_bounds") or [])
 
 
 def default_groups(runs: pd.DataFrame) -> list[pd.DataFrame]:

@@ -8,7 +8,11 @@ The studies share <root>, so an experiment they have in common (the baseline δ 
 N = 5 of each agent) is computed by the first and linked into the others (`runner.share_runs`).
 
     python -m predrl.paper [--root results/paper] [--studies sampling step horizon]
-                           [--quick] [overrides ...]
+                           [--system endi] [--quick] [overrides ...]
+
+`--system kinematic` (or pendulum, or any conf/system/ name) runs the studies on that system
+into <root>/<system>/ (default root results/paper), at the size its module's STUDY_SIZE gives
+(runs, t_final), then its own combined report <root>/<system>/REPORT.md.
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--studies", nargs="+", default=list(STUDIES[:3]), metavar="STUDY",
                    help=f"any of {', '.join(STUDIES)} (default: the first three)")
     p.add_argument("--quick", action="store_true", help="2 runs x 2 s per experiment")
+    p.add_argument("--system", default="endi",
+                   help="the system (conf/system/<name>.yaml); other than endi: into "
+                        "<root>/<system>/ at the size of the system's STUDY_SIZE")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every study")
     args = p.parse_args(argv)
     args.overrides = [*args.overrides, *(a for a in args.studies if "=" in a)]
@@ -46,9 +53,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def _study_size(system: str) -> dict:
+    """The committed studies' size of a system: its module's STUDY_SIZE."""
+    from predrl.config import load_config
+    from predrl.systems import module_of, option
+
+    return option(module_of(load_config([f"system={system}"]).system), "STUDY_SIZE")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     root = Path(args.root)
+    if args.system != "endi":
+        root = root / args.system
+        size = _study_size(args.system)
+        sized = [f"experiment.runs={size['runs']}", f"experiment.t_final={size['t_final']}"]
+        args.overrides = [f"system={args.system}", *([] if args.quick else sized),
+                          *args.overrides]
     root.mkdir(parents=True, exist_ok=True)
     tfile = root / "timings.json"
     timings = json.loads(tfile.read_text()) if tfile.is_file() else {}

@@ -24,7 +24,7 @@ GOAL = ("radius", "angle_deg")  # parked: |(x, y)| <= radius [m], |wrap(α)| <= 
 POSITIVE = ("start.radius", "goal.radius", "goal.angle_deg")
 HAS_CURVATURE = True
 # the committed studies of this system (predrl.paper --system kinematic)
-STUDY_SIZE = {"runs": 10, "t_final": 30.0}
+STUDY_SIZE = {"runs": 30, "t_final": 60.0}
 
 
 def start_state(draw: float, start: dict) -> np.ndarray:

@@ -25,7 +25,7 @@ START = ()
 GOAL = ("angle_deg", "rate")  # |wrap θ| <= angle_deg, |ω| <= rate [rad/s]
 POSITIVE = ("params.mass", "params.gravity", "params.length", "goal.angle_deg", "goal.rate")
 HAS_CURVATURE = True
-STUDY_SIZE = {"runs": 10, "t_final": 20.0}
+STUDY_SIZE = {"runs": 30, "t_final": 30.0}
 PLANT_MAX_STEP = 1e-3  # [s]
 PLANT_MAX_TURN = 0.01  # [rad] of rotation per sub-step
 
