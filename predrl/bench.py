@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from predrl import bench_casadi
 from predrl.agents import Agent
 from predrl.config import load_config
 from predrl.engine.loop import episode
@@ -69,6 +70,59 @@ def _time_critic(overrides: list[str], repeats: int) -> float:
     return best / len(states) * 1e6
 
 
+def _time_casadi(overrides: list[str], repeats: int) -> dict:
+    """The CasADi + IPOPT anchor over the closed loop of `overrides` (run 0): µs per control
+    step of the whole loop (best of `repeats`), of IPOPT's calls alone, IPOPT's iterations
+    per step (mean, max) and its unsuccessful steps by return status (of the best repeat)."""
+    cfg = load_config(overrides)
+    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    n_steps = int(round(cfg.experiment.t_final / cfg.sampling_time))
+    mpc = bench_casadi.CasadiMPC(cfg)  # the NLP is built once, outside the timing
+    mpc.loop(x0, 2)  # first calls outside the timing
+    best = None
+    for _ in range(repeats):
+        res = mpc.loop(x0, n_steps)
+        if best is None or res["us_per_step"] < best["us_per_step"]:
+            best = res
+    return best
+
+
+def _anchor_rows(args, base: list[str], fast: dict) -> list[dict]:
+    """The anchor table: predrl's MPC (fast) against CasADi + IPOPT per horizon, over the same
+    window of run 0; "not installed" without casadi."""
+    rows = []
+    for N in args.horizons:
+        row = {"N": N, "fast_us": fast[N]["us"], "fast_iters": fast[N]["iters"],
+               "casadi_us": "not installed", "casadi/fast": None, "ipopt_us": None,
+               "eval_us": None, "ipopt_iters": None, "ipopt_iters_max": None, "ipopt_failed": None}
+        if bench_casadi.available():
+            res = _time_casadi(base + ["agent=mpc", f"horizon={N}",
+                                       f"experiment.t_final={args.window}"], repeats=3)
+            failed = sum(res["failures"].values())
+            row.update({
+                "casadi_us": round(res["us_per_step"], 1),
+                "casadi/fast": round(res["us_per_step"] / fast[N]["us"], 1),
+                "ipopt_us": round(res["solver_us_per_step"], 1),
+                "eval_us": round(res["eval_us_per_step"], 1),
+                "ipopt_iters": round(float(res["iters"].mean()), 2),
+                "ipopt_iters_max": int(res["iters"].max()),
+                "ipopt_failed": f"{failed}/{len(res['iters'])}" + (
+                    " (" + ", ".join(f"{k}: {v}" for k, v in res["failures"].items()) + ")"
+                    if failed else "")})
+        rows.append(row)
+        print(rows[-1], flush=True)
+    return rows
+
+
+def _markdown(df: pd.DataFrame) -> str:
+    def cell(v) -> str:
+        return "–" if v is None or v != v else str(v)  # not applicable (MPC: no critic)
+
+    return "\n".join(["| " + " | ".join(df.columns) + " |", "|" + "---|" * len(df.columns)]
+                     + ["| " + " | ".join(cell(v) for v in r) + " |"
+                        for r in df.itertuples(index=False)])
+
+
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -91,11 +145,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     base = ["sampling_time=0.01", "step_multiplier=2", "log.interval=1"]
     rows = []
+    fast_mpc = {}
     for agent in args.agents:
         for N in args.horizons:
             common = base + [f"agent={agent}", f"horizon={N}"]
             window = common + [f"experiment.t_final={args.window}"]
-            fast_us, setup_ms, _ = _time_loop(window + ["agent.solver=fast"], repeats=10)
+            fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
+            if agent == "mpc":
+                fast_mpc[N] = {"us": round(fast_us, 2),
+                               "iters": round(fs["solver"]["iterations_mean"], 2)}
             slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
             full_us, _, s = _time_loop(common + ["agent.solver=fast",
                                                  f"experiment.t_final={args.long}"], repeats=1)
@@ -127,20 +185,27 @@ def main(argv: list[str] | None = None) -> int:
             f"slsqp/fast: the ratio without it; setup_ms: per-run setup outside the loop "
             f"(config to arrays, trajectory table)")
 
-    def cell(v) -> str:
-        return "–" if v is None or v != v else str(v)  # no critic: MPC
-
-    table = "\n".join(["| " + " | ".join(df.columns) + " |",
-                       "|" + "---|" * len(df.columns)]
-                      + ["| " + " | ".join(cell(v) for v in r) + " |"
-                         for r in df.itertuples(index=False)])
-    print()
-    print(head)
-    print(table)
+    table = _markdown(df)
+    text = head + "\n\n" + table + "\n"
     out = Path(args.out)
+    anchor = None
+    if "mpc" in args.agents:
+        anchor = pd.DataFrame(_anchor_rows(args, base, fast_mpc))
+        text += ("\nThe anchor: MPC as a CasADi + IPOPT NLP (`predrl.bench_casadi`: single "
+                 "shooting, exact Hessian, warm start from the previous solution and bound "
+                 "multipliers shifted by one step, mu_init 1e-4, tol 1e-8) in the same closed "
+                 f"loop on predrl's plant over the same first {args.window:g} s of run 0 (best "
+                 "of 3); casadi_us: the whole step, ipopt_us: inside the solver call, eval_us: of that, CasADi's evaluations of J, "
+                 "gradient and Hessian; "
+                 "ipopt_failed: steps not ending in IPOPT's success; fast_iters: the fast "
+                 "solver's iterations per step\n\n" + _markdown(anchor) + "\n")
+    print()
+    print(text, end="")
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "bench.csv", index=False)
-    (out / "bench.md").write_text(head + "\n\n" + table + "\n")
+    if anchor is not None:
+        anchor.to_csv(out / "casadi.csv", index=False)
+    (out / "bench.md").write_text(text)
     return 0
 
 

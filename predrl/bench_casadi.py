@@ -73,7 +73,7 @@ class CasadiMPC:
                 x = x + h * ca.vertcat(x[3] * ca.cos(x[2]), x[3] * ca.sin(x[2]), x[4],
                                        u[0] / m, u[1] / inertia)
         self.objective = ca.Function("J", [x0, w], [J])  # J(x0, w), for the tests
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+        opts = {"print_time": False, "record_time": True, "ipopt.print_level": 0, "ipopt.sb": "yes",
                 "ipopt.tol": tol, "ipopt.max_iter": max_iter,
                 "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": mu_init}
         self.solver = ca.nlpsol("mpc", "ipopt", {"x": w, "p": x0, "f": J}, opts)
@@ -94,14 +94,18 @@ class CasadiMPC:
         self.lam = np.asarray(r["lam_x"], float).ravel()
         st = self.solver.stats()
         stats = {"success": bool(st["success"]), "return_status": st["return_status"],
-                 "iter_count": int(st["iter_count"])}
+                 "iter_count": int(st["iter_count"]), "t_wall": float(st["t_wall_total"]),
+                 "t_eval": sum(float(st[k]) for k in ("t_wall_nlp_f", "t_wall_nlp_grad_f",
+                                                      "t_wall_nlp_hess_l"))}
         return self.center + self.radius * self.plan.reshape(self.N, NU), stats
 
     def loop(self, x0, n_steps: int) -> dict:
         """The closed loop from x0 over n_steps samples: IPOPT at each sample, u_1 held over δ
         through predrl's exact plant. Returns states (n_steps × 5, at the samples), actions
         (n_steps × 2), the physical plans, IPOPT's per-step iterations and failures (steps whose
-        solve did not end in IPOPT's success), and the loop's µs per step (wall clock)."""
+        solve did not end in IPOPT's success, by IPOPT's return status), the loop's µs per step
+        (wall clock), the part of it inside the solver call (CasADi's t_wall_total) and, of
+        that, in CasADi's evaluations of J, its gradient and Hessian."""
         self.reset()
         x = np.ascontiguousarray(x0, dtype=float).copy()
         xn = np.empty(NX)
@@ -110,6 +114,7 @@ class CasadiMPC:
         actions = np.empty((n_steps, NU))
         plans = np.empty((n_steps, self.N, NU))
         iters = np.empty(n_steps, dtype=np.int64)
+        ipopt_s = eval_s = 0.0
         failures: dict[str, int] = {}
         t0 = time.perf_counter()
         for k in range(n_steps):
@@ -117,6 +122,8 @@ class CasadiMPC:
             plan, st = self.solve(x)
             plans[k] = plan
             iters[k] = st["iter_count"]
+            ipopt_s += st["t_wall"]
+            eval_s += st["t_eval"]
             if not st["success"]:
                 failures[st["return_status"]] = failures.get(st["return_status"], 0) + 1
             u[:] = plan[0]
@@ -125,4 +132,6 @@ class CasadiMPC:
             x[:] = xn
         elapsed = time.perf_counter() - t0
         return {"states": states, "actions": actions, "plans": plans, "iters": iters,
-                "failures": failures, "us_per_step": elapsed / max(n_steps, 1) * 1e6}
+                "failures": failures, "us_per_step": elapsed / max(n_steps, 1) * 1e6,
+                "solver_us_per_step": ipopt_s / max(n_steps, 1) * 1e6,
+                "eval_us_per_step": eval_s / max(n_steps, 1) * 1e6}

@@ -23,3 +23,32 @@ def test_bench_writes_its_table(tmp_path):
     assert list(df["status_long"]) == ["ok", "ok"]
     md = (out / "bench.md").read_text()
     assert "| mpc | 2 |" in md and "| rql | 2 |" in md and "| – |" in md
+
+
+def test_bench_anchor_column(tmp_path, monkeypatch):
+    """The CasADi anchor's table: with casadi, IPOPT's times and the ratio to the fast loop;
+    without it, the column says "not installed" and the rest is empty."""
+    from predrl import bench_casadi
+
+    out = tmp_path / "with"
+    if bench_casadi.available():
+        assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "3",
+                           "--agents", "mpc", "--out", str(out)]) == 0
+        a = pd.read_csv(out / "casadi.csv")
+        assert list(a["N"]) == [3]
+        row = a.iloc[0]
+        casadi_us = float(row["casadi_us"])
+        # IPOPT's share is inside the whole step, and the evaluations inside IPOPT's share
+        assert 0 < row["eval_us"] < row["ipopt_us"] < casadi_us
+        assert abs(casadi_us / row["fast_us"] - row["casadi/fast"]) <= 0.05 + 1e-3 * casadi_us
+        assert row["ipopt_iters"] >= 1 and row["ipopt_iters_max"] >= row["ipopt_iters"]
+        assert row["ipopt_failed"].endswith("/20")
+        assert "| 3 |" in (out / "bench.md").read_text().split("The anchor")[1]
+    monkeypatch.setattr(bench_casadi, "available", lambda: False)
+    out = tmp_path / "without"
+    assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "3",
+                       "--agents", "mpc", "--out", str(out)]) == 0
+    a = pd.read_csv(out / "casadi.csv")
+    assert a.iloc[0]["casadi_us"] == "not installed"
+    assert a[["casadi/fast", "ipopt_us", "ipopt_iters", "ipopt_failed"]].isna().all().all()
+    assert "| not installed | – |" in (out / "bench.md").read_text()
