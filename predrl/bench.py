@@ -195,8 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                  "shooting, exact Hessian, warm start from the previous solution and bound "
                  "multipliers shifted by one step, mu_init 1e-4, tol 1e-8) in the same closed "
                  f"loop on predrl's plant over the same first {args.window:g} s of run 0 (best "
-                 "of 3); casadi_us: the whole step, ipopt_us: inside the solver call, eval_us: of that, CasADi's evaluations of J, "
-                 "gradient and Hessian; "
+                 "of 3); casadi_us: the whole step, ipopt_us: inside the solver call, "
+                 "eval_us: of that, CasADi's evaluations of J, gradient and Hessian; "
                  "ipopt_failed: steps not ending in IPOPT's success; fast_iters: the fast "
                  "solver's iterations per step\n\n" + _markdown(anchor) + "\n")
     print()
