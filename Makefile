@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench lint clean install sweeps figures paper-figures paper paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: test bench bench-quick lint clean install sweeps figures paper-figures paper paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -28,8 +28,15 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# bench: the per-step table with the CasADi anchor (needs `.[bench]` or `.[dev]`; the column
+# says "not installed" otherwise), then the whole-paper projection from run 0 of every cell;
+# bench-quick: the projection alone from the first 3 s of every cell (~15 s)
 bench: $(STAMP)
 	$(PY) -m predrl.bench
+	$(PY) -m predrl.projection --window full
+
+bench-quick: $(STAMP)
+	$(PY) -m predrl.projection --window 3
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check predrl analysis tests
