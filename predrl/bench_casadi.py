@@ -30,7 +30,8 @@ def available() -> bool:
 
 def _supported(cfg: DictConfig) -> None:
     """The anchor models the paper profile's MPC only; anything else is refused by name."""
-    checks = [("agent", cfg.agent.name, "mpc"), ("agent.predictor", cfg.agent.predictor, "euler"),
+    checks = [("system", cfg.system.name, "endi"), ("agent", cfg.agent.name, "mpc"),
+              ("agent.predictor", cfg.agent.predictor, "euler"),
               ("agent.predictor_start", cfg.agent.predictor_start, "current"),
               ("plant.integrator", cfg.plant.integrator, "exact"),
               ("plant.clock", cfg.plant.clock, "exact")]
@@ -52,10 +53,10 @@ class CasadiMPC:
         self.N = N = int(cfg.horizon)
         self.dt = float(cfg.sampling_time)
         self.pred_step = h = float(cfg.step_multiplier) * self.dt
-        self.mass = m = float(cfg.system.mass)
-        self.inertia = inertia = float(cfg.system.inertia)
-        lo = np.array([cfg.system.force_bounds[0], cfg.system.torque_bounds[0]], float)
-        hi = np.array([cfg.system.force_bounds[1], cfg.system.torque_bounds[1]], float)
+        self.params = np.array([float(cfg.system.params.mass), float(cfg.system.params.inertia)])
+        m, inertia = self.params
+        lo = np.array([b[0] for b in cfg.system.action_bounds], float)
+        hi = np.array([b[1] for b in cfg.system.action_bounds], float)
         self.center, self.radius = 0.5 * (hi + lo), 0.5 * (hi - lo)
         self.R = R = np.array(cfg.cost.R, float)
         gamma = float(cfg.agent.gamma)
@@ -128,7 +129,7 @@ class CasadiMPC:
                 failures[st["return_status"]] = failures.get(st["return_status"], 0) + 1
             u[:] = plan[0]
             actions[k] = u
-            plant_step(x, u, self.dt, self.mass, self.inertia, xn)
+            plant_step(x, u, self.dt, self.params, xn)
             x[:] = xn
         elapsed = time.perf_counter() - t0
         return {"states": states, "actions": actions, "plans": plans, "iters": iters,

@@ -32,7 +32,8 @@ from omegaconf import DictConfig, OmegaConf
 from predrl.agents import Agent
 from predrl.config import CONF_DIR, SWEEPS_DIR, validate
 from predrl.engine.loop import episode
-from predrl.episode import simulate, start_angle, start_state
+from predrl.episode import simulate, start_angle
+from predrl.systems import from_config
 from predrl.limits import effective_n_jobs
 
 STUDIES = ("sampling", "step", "horizon")
@@ -80,7 +81,7 @@ def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3) -> dict:
     short = cfg if window is None else OmegaConf.merge(
         cfg, {"experiment": {"t_final": min(window, t_final)}})
     one = OmegaConf.merge(cfg, {"experiment": {"t_final": 1.5 * float(cfg.sampling_time)}})
-    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
     simulate(one, x0)
     loop = setup = float("inf")
     for _ in range(repeats):

@@ -26,7 +26,7 @@ def _cfg(N, *extra):
 @pytest.mark.parametrize("N,extra", [(3, ()), (5, ()), (10, ()),
                                      (4, ("step_multiplier=5", "agent.gamma=0.9",
                                           "cost.R=[1,10,1,0.5,0.2,0.01,0.03]",
-                                          "system.mass=7", "system.inertia=2.5"))])
+                                          "system.params.mass=7", "system.params.inertia=2.5"))])
 def test_objective_equals_the_engine(N, extra):
     cfg = _cfg(N, *extra)
     c = CasadiMPC(cfg)
@@ -35,9 +35,9 @@ def test_objective_equals_the_engine(N, extra):
         x = rng.normal(scale=[3, 3, 2, 1, 1])
         W = rng.uniform(-1, 1, (N, 2))
         U = np.ascontiguousarray(c.center + c.radius * W)
+        params = np.array([float(cfg.system.params.mass), float(cfg.system.params.inertia)])
         ref = mpc_objective(x, U, np.array(cfg.cost.R, float), float(cfg.agent.gamma),
-                            float(cfg.step_multiplier) * 0.01, float(cfg.system.mass),
-                            float(cfg.system.inertia), EULER)
+                            float(cfg.step_multiplier) * 0.01, params, EULER)
         got = float(c.objective(x, W.ravel()))
         assert abs(got - ref) <= 1e-10 * abs(ref)
 
@@ -61,7 +61,7 @@ def test_closed_loop_plans_match_the_fast_solver(N, run):
     (nonconvex J), so the comparison stops at N = 5."""
     cfg = _cfg(N, "agent.tol=1e-8", "experiment.t_final=1")
     c = CasadiMPC(cfg, tol=1e-10)
-    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, run))
+    x0 = start_state(5.0, start_angle(cfg.experiment.seed, run))
     res = c.loop(x0, 100)
     assert res["failures"] == {} and (res["iters"] >= 1).all()
     agent = Agent(cfg)

@@ -99,7 +99,7 @@ def test_projection_arithmetic(tmp_path, monkeypatch):
 def test_time_cell_times_the_run():
     cfg = projection.study_cells("horizon", ["experiment.t_final=0.5"])[2]  # MPC, N = 3
     t = projection.time_cell(cfg, None, repeats=1)
-    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    x0 = start_state(5.0, start_angle(cfg.experiment.seed, 0))
     _, s = simulate(cfg, x0)
     assert t["iters"] == pytest.approx(s["solver"]["iterations_mean"], abs=1e-12)
     assert 0 < t["us_step"] < 1e5 and t["setup_ms"] > 0
