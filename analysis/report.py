@@ -600,6 +600,52 @@ def _timings_section(path: Path, mi: dict, studies: list[str]) -> list[str]:
             ""]
 
 
+def _overall_verdicts(cols: list[tuple[str, dict]]) -> dict[int, str]:
+    """Each claim's overall verdict over the (name, variant) columns of a combined report."""
+    out = {}
+    for i in C.CLAIM_TEXTS:
+        found = [c for _, v in cols for c in v["claims"] if c["number"] == i]
+        out[i] = C.overall_verdict(found)
+    return out
+
+
+PAPER_STUDIES = ("sampling", "step", "horizon")
+
+
+def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
+    """The claims per system: this report's overall verdicts (its system) beside those of each
+    sub-folder holding the paper's studies run on another system (`predrl.paper --system`)."""
+    systems = []
+    for d in sorted(p for p in paper_dir.iterdir() if p.is_dir()):
+        docs = []
+        for st in PAPER_STUDIES:
+            f = d / st / "claims.json"
+            if f.is_file():
+                try:
+                    docs.append((st, json.loads(f.read_text())))
+                except (OSError, json.JSONDecodeError) as exc:
+                    raise AnalysisError(f"cannot read {f}: {exc}") from None
+        if docs:
+            systems.append((d.name, docs))
+    if not systems:
+        return []
+    per = {name: _overall_verdicts([(st, v) for st, doc in docs for v in doc["variants"]])
+           for name, docs in systems}
+    header = ["#", "claim (paper)", "this report", *[f"[{n}]({n}/REPORT.md)" for n, _ in systems]]
+    rows = [[str(i), text, overall[i], *[per[n][i] for n, _ in systems]]
+            for i, text in C.CLAIM_TEXTS.items()]
+    sizes = []
+    for n, docs in systems:
+        d = docs[0][1]
+        sizes.append(f"{n}: {', '.join(st for st, _ in docs)}, {d.get('runs', 0)} runs in "
+                     f"{docs[0][0]}")
+    return ["## Claims per system", "",
+            "The overall verdicts of the paper's studies run on other systems (sub-folders, "
+            "`python -m predrl.paper --system <name>`; README, \"Other systems\"), beside this "
+            "report's. Studies: " + "; ".join(sizes) + ".", "",
+            md_table(rows, header, "rl" + "l" * (len(systems) + 1)), ""]
+
+
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
             trajectories: bool = True, options: FigureOptions | None = None) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
@@ -657,14 +703,13 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             for s, d in docs for v in d["variants"]]
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
     rows = []
+    overall = _overall_verdicts(cols)
     for i, text in C.CLAIM_TEXTS.items():
-        verdicts, found = [], []
+        verdicts = []
         for _, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             verdicts.append(c["verdict"] if c else C.NA)
-            if c:
-                found.append(c)
-        rows.append([str(i), text, *verdicts, f"**{C.overall_verdict(found)}**"])
+        rows.append([str(i), text, *verdicts, f"**{overall[i]}**"])
     warn = [w for _, d in docs for w in d.get("warnings", [])]
     if warn:
         lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
@@ -686,6 +731,7 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                           + f" — {c['summary']}", ""]
                 lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
         lines.append("")
+    lines += _systems_section(paper_dir, overall)
     lines += ["## Figures", ""]
     for s, _ in docs:
         fd = s / "figures"
