@@ -25,21 +25,22 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from analysis.curves import cost_curve, paired_curve, parking_bars  # noqa: E402
 from analysis.curves import spans_decades as spans_decades  # noqa: E402
 from analysis.design import AXIS_LABELS, NAMES, describe_levels, fmt_value  # noqa: E402
-from analysis.load import AGENT_ORDER, agents_in  # noqa: E402
+from analysis.load import agents_in  # noqa: E402
 from analysis.options import FigureOptions  # noqa: E402
+from predrl.baseline import AGENTS  # noqa: E402
 
 DEFAULT = FigureOptions()
 
 DPI = 200
 _PALETTE = sns.color_palette("colorblind", 10)
-AGENT_COLORS = {a: _PALETTE[i] for i, a in enumerate(AGENT_ORDER)}
+AGENT_COLORS = {a: _PALETTE[i] for i, a in enumerate(AGENTS)}
 AGENT_MARKERS = {"mpc": "o", "rql": "s", "sql": "^"}
 
 
 def agent_color(agent: str):
     if agent in AGENT_COLORS:
         return AGENT_COLORS[agent]
-    return _PALETTE[(len(AGENT_ORDER) + sum(map(ord, agent))) % len(_PALETTE)]
+    return _PALETTE[(len(AGENTS) + sum(map(ord, agent))) % len(_PALETTE)]
 
 
 def agent_label(agent: str) -> str:

@@ -2,9 +2,10 @@
 when the raw runs/ folder is absent, from the study's `runs.parquet` (one row per run, written by
 the analysis; the resolved configs ride along in its `predrl_configs` metadata key).
 
-Layout (written by the sweep pipeline)::
+The layout, columns, metadata keys and their checks are predrl's run-file contract,
+`predrl.runformat` (standard library only: the analysis does not load the engine)::
 
-    <study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<h>/run=<jj>.parquet
+    <study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<hash>/run=<jj>.parquet
 
 (or the earlier `agent=<a>/sampling_time=<δ>/...`, read the same way).
 
@@ -16,43 +17,37 @@ Hidden files (name starting with '.', e.g. a writer's temporary file) are not ru
 Which source is used (`Study.source`): the raw runs when runs/ holds run files, except when they
 are a strict subset of the rows of runs.parquet and agree with them (e.g. only the runs of the
 trajectory figures were recomputed): then the tables come from runs.parquet. `Study.note` says
-which, in one line.
+which, in one line. A runs.parquet written before a column was renamed (`theta0`, now
+`start_angle`: `predrl.runformat.LEGACY_NAMES`) reads under the current name.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
 
-SCHEMA_VERSION = 1
-SUPPORTED_SCHEMA_VERSIONS = (1,)
-METADATA_KEY = b"predrl"
+from predrl import runformat
+from predrl.baseline import AGENTS, HP_KEYS
+from predrl.runformat import (  # noqa: F401  (re-exported: the analysis names them)
+    LEGACY_NAMES,
+    RUNS_DIR,
+    SCHEMA_VERSION,
+    STATUSES,
+    TRAJECTORY_COLUMNS,
+)
+
 CONFIGS_KEY = b"predrl_configs"  # runs.parquet: {config hash: resolved config}
 SUMMARY_FILE = "runs.parquet"
-
-HP_KEYS = ("sampling_time", "step_multiplier", "horizon")
-BASELINE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
-AGENT_ORDER = ("mpc", "rql", "sql")
-STATUSES = ("ok", "diverged", "failed")
-
-TRAJECTORY_COLUMNS = ("t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost")
-
-_RUN_NAME_RE = re.compile(r"^run=(\d+)\.parquet$")
-# folder names `key-value` (predrl's layout) or `key=value` (its earlier, hive-style layout)
-_PART_RE = re.compile(r"^(agent|sampling_time|step_multiplier|horizon|config)[-=](.+)$")
-_REQUIRED = ("schema_version", "agent", "sampling_time", "step_multiplier", "horizon", "run",
-             "status")
 
 # Tidy columns of one run, in order.
 RUN_COLUMNS = (
     "agent", "sampling_time", "step_multiplier", "horizon", "config_hash", "run", "seed",
-    "theta0", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
+    "start_angle", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
     "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
     "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
     "predrl_version", "schema_version", "file",
@@ -98,47 +93,25 @@ def _float(v) -> float:
     return float(v)
 
 
-def _partitions(path: Path, runs_dir: Path) -> dict[str, str]:
-    parts = {}
-    for p in path.relative_to(runs_dir).parts[:-1]:
-        m = _PART_RE.match(p)
-        if m:
-            parts[m.group(1)] = m.group(2)
-    return parts
-
-
 def read_metadata(path: Path) -> dict:
-    """The decoded `predrl` metadata of one run file; raises AnalysisError (one line) if bad."""
+    """The decoded, checked `predrl` metadata of one run file (`predrl.runformat.decode_meta`);
+    raises AnalysisError (one line) if bad."""
     try:
-        meta = pq.read_schema(path).metadata or {}
+        footer = pq.read_schema(path).metadata
     except Exception as exc:  # any pyarrow/OS error: the file is not readable Parquet
         raise AnalysisError(f"not a readable Parquet file ({type(exc).__name__}: "
                             f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
-    if METADATA_KEY not in meta:
-        raise AnalysisError("no 'predrl' metadata key")
     try:
-        d = json.loads(meta[METADATA_KEY].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AnalysisError(f"'predrl' metadata is not JSON ({exc})") from None
-    if not isinstance(d, dict):
-        raise AnalysisError("'predrl' metadata is not a JSON object")
-    missing = [k for k in _REQUIRED if k not in d]
-    if missing:
-        raise AnalysisError(f"'predrl' metadata lacks {', '.join(missing)}")
-    if d["schema_version"] not in SUPPORTED_SCHEMA_VERSIONS:
-        known = ", ".join(map(str, SUPPORTED_SCHEMA_VERSIONS))
-        raise AnalysisError(f"unknown schema_version {d['schema_version']!r} "
-                            f"(this analysis reads {known})")
-    if d["status"] not in STATUSES:
-        raise AnalysisError(f"unknown status {d['status']!r}")
-    return d
+        return runformat.decode_meta(footer)
+    except runformat.FormatError as exc:
+        raise AnalysisError(str(exc)) from None
 
 
 def _check_path(d: dict, path: Path, parts: dict[str, str]) -> None:
     """The partition values in the path must be those in the metadata."""
-    m = _RUN_NAME_RE.match(path.name)
-    if int(m.group(1)) != int(d["run"]):
-        raise AnalysisError(f"file name says run {int(m.group(1))}, metadata says {d['run']}")
+    j = runformat.run_index(path.name)
+    if j != int(d["run"]):
+        raise AnalysisError(f"file name says run {j}, metadata says {d['run']}")
     if "agent" in parts and parts["agent"] != d["agent"]:
         raise AnalysisError(f"path says agent={parts['agent']}, metadata says {d['agent']!r}")
     for k in HP_KEYS:
@@ -149,9 +122,9 @@ def _check_path(d: dict, path: Path, parts: dict[str, str]) -> None:
                 raise AnalysisError(f"path value {k}={parts[k]!r} is not a number") from None
             if not math.isclose(pv, float(d[k]), rel_tol=1e-9, abs_tol=0.0):
                 raise AnalysisError(f"path says {k}={parts[k]}, metadata says {d[k]!r}")
-    h = d.get("config_hash")
-    if "config" in parts and h is not None and parts["config"] != h:
-        raise AnalysisError(f"path says config={parts['config']}, metadata says {h!r}")
+    cfg_hash = d.get("config_hash")
+    if "config" in parts and cfg_hash is not None and parts["config"] != cfg_hash:
+        raise AnalysisError(f"path says config={parts['config']}, metadata says {cfg_hash!r}")
 
 
 def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
@@ -171,7 +144,7 @@ def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
         "config_hash": str(d.get("config_hash") or parts.get("config", "")),
         "run": int(d["run"]),
         "seed": d.get("seed"),
-        "theta0": _float(d.get("theta0")),
+        "start_angle": _float(d.get("start_angle")),
         "status": d["status"],
         "total_cost": _float(d.get("total_cost")),
         "parked": bool(d.get("parked") or False),
@@ -196,7 +169,7 @@ def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
 
 def run_files(study_dir: Path) -> list[Path]:
     """Every run file candidate under <study>/runs/ (sorted; hidden files excluded)."""
-    runs_dir = study_dir / "runs"
+    runs_dir = study_dir / RUNS_DIR
     return sorted(p for p in runs_dir.rglob("*.parquet")
                   if not p.name.startswith(".") and p.is_file())
 
@@ -211,7 +184,7 @@ def load_study(study_dir: str | Path) -> Study:
     study_dir = Path(study_dir)
     if not study_dir.is_dir():
         raise AnalysisError(f"study folder {study_dir} does not exist")
-    runs_dir = study_dir / "runs"
+    runs_dir = study_dir / RUNS_DIR
     table = study_dir / SUMMARY_FILE
     files = run_files(study_dir) if runs_dir.is_dir() else []
     if not files:
@@ -238,14 +211,13 @@ def load_study(study_dir: str | Path) -> Study:
 
 
 def _load_run_files(study_dir: Path, files: list[Path]) -> Study:
-    runs_dir = study_dir / "runs"
     rows, bad, configs = [], [], {}
     for path in files:
         rel = path.relative_to(study_dir).as_posix()
-        if not _RUN_NAME_RE.match(path.name):
+        if runformat.run_index(path.name) is None:
             bad.append(BadFile(path, "file name is not run=<jj>.parquet"))
             continue
-        parts = _partitions(path, runs_dir)
+        parts = runformat.path_parts(path.relative_to(study_dir / RUNS_DIR))
         try:
             d = read_metadata(path)
             _check_path(d, path, parts)
@@ -276,7 +248,7 @@ def _typed(runs: pd.DataFrame) -> pd.DataFrame:
 # columns that a recomputed run must reproduce (not wall time, file or version)
 _KEY_COLUMNS = ("agent", *HP_KEYS, "config_hash", "run")
 _RESULT_COLUMNS = ("status", "total_cost", "parked", "t_park", "parked_at_end", "steps",
-                   "t_end", "theta0")
+                   "t_end", "start_angle")
 
 
 def _strict_agreeing_subset(raw: pd.DataFrame, table: pd.DataFrame) -> bool:
@@ -304,6 +276,10 @@ def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]
     except Exception as exc:  # any pyarrow/OS error
         raise AnalysisError(f"{path} is not a readable Parquet file ({type(exc).__name__})") \
             from None
+    legacy = {old: new for old, new in LEGACY_NAMES.items()
+              if old in table.column_names and new not in table.column_names}
+    if legacy:
+        table = table.rename_columns([legacy.get(c, c) for c in table.column_names])
     missing = [c for c in RUN_COLUMNS if c not in table.column_names]
     if missing:
         raise AnalysisError(f"{path} lacks the run columns {', '.join(missing)} "
@@ -341,7 +317,7 @@ def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str 
 
 
 def agent_sort_key(agent: str) -> tuple[int, str]:
-    return (AGENT_ORDER.index(agent) if agent in AGENT_ORDER else len(AGENT_ORDER), agent)
+    return (AGENTS.index(agent) if agent in AGENTS else len(AGENTS), agent)
 
 
 def agents_in(df: pd.DataFrame) -> list[str]:
@@ -356,8 +332,11 @@ def sort_runs(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def read_trajectory(path: str | Path) -> pd.DataFrame:
-    """The trajectory columns of one run file (may have 0 rows for a failed run)."""
-    return pq.ParquetFile(path).read().to_pandas()
+    """The trajectory columns of one run file, without its identity columns (may have 0 rows
+    for a failed run)."""
+    table = pq.ParquetFile(path).read()
+    ident = [c for c in runformat.ID_COLUMNS if c in table.column_names]
+    return table.drop_columns(ident).replace_schema_metadata(None).to_pandas()
 
 
 # ---------------------------------------------------------------------------- variants

@@ -22,14 +22,13 @@ import pandas as pd
 
 from analysis.figures import agent_color, agent_label, plt, save, sns
 from analysis.load import (
-    BASELINE,
-    HP_KEYS,
     AnalysisError,
     Study,
     agents_in,
     load_study,
     read_trajectory,
 )
+from predrl.baseline import BASELINE, HP_KEYS
 
 _DEFAULT_RADIUS = 5.0
 _DEFAULT_PARK_RADIUS = 0.5
@@ -222,7 +221,8 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         a.tick_params(labelbottom=False)
     axes[-1].set_xlabel("time t [s]")
     tp = f"parked at t = {r.t_park:.3g} s" if np.isfinite(r.t_park) else "never parked"
-    th0 = f"θ₀ = {math.degrees(r.theta0):.0f}°, " if np.isfinite(r.theta0) else ""
+    th0 = (f"θ₀ = {math.degrees(r.start_angle):.0f}°, " if np.isfinite(r.start_angle)
+           else "")
     cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
     axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
     return save(fig, out_dir, _stem(group, with_hash), formats)

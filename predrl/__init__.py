@@ -1,11 +1,19 @@
 """predrl: effects of sampling time, prediction step and horizon in predictive RL."""
 
-from predrl.config import ConfigError, load_config
-
 __version__ = "0.1.0"
 
 __all__ = ["ConfigError", "load_config", "make_agent", "read_runs", "read_trajectories",
            "run_episode", "__version__"]
+
+
+def __getattr__(name):
+    # predrl.ConfigError and predrl.load_config load Hydra on first use, so that importing a
+    # standard-library module of the package (predrl.runformat, predrl.baseline) does not
+    if name in ("ConfigError", "load_config"):
+        from predrl import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'predrl' has no attribute {name!r}")
 
 
 def make_agent(cfg):
@@ -30,6 +38,6 @@ def read_runs(study_dir, **filters):
 def read_trajectories(study_dir, columns=None, **filters):
     """The trajectory rows of a study's runs, typed (see `predrl.results.read_trajectories`)."""
     from predrl.results import read_trajectories as _read
-    from predrl.storage import COLUMNS
+    from predrl.runformat import TRAJECTORY_COLUMNS
 
-    return _read(study_dir, COLUMNS if columns is None else columns, **filters)
+    return _read(study_dir, TRAJECTORY_COLUMNS if columns is None else columns, **filters)

@@ -22,6 +22,7 @@ import subprocess
 import sys
 import time
 
+from predrl.baseline import AGENTS
 from predrl.config import load_config
 
 # Each reproduction switch as the overrides that give rcognita's behaviour (README,
@@ -74,7 +75,6 @@ def variants() -> dict[str, list[str]]:
     return out
 
 
-AGENTS = ("mpc", "rql", "sql")
 LINES = {  # the cells, as three lines through the baseline (δ = 0.01, s = 2, N = 5)
     "horizon": [f"horizon={n}" for n in range(1, 11)],
     "sampling_time": [f"sampling_time={d}" for d in (0.001, 0.005, 0.015, 0.02)],

@@ -24,9 +24,11 @@ import numpy as np
 import pandas as pd
 
 from predrl.agents import Agent
+from predrl.baseline import AGENTS, BASELINE
 from predrl.config import load_config
 from predrl.engine.loop import episode
 from predrl.episode import simulate, start_angle, start_state
+from predrl.runformat import format_value
 
 
 def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
@@ -86,10 +88,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long", type=float, default=600.0,
                    help="seconds of the whole run timed for fast (default 600)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10])
-    p.add_argument("--agents", nargs="+", default=["mpc", "rql", "sql"])
+    p.add_argument("--agents", nargs="+", default=list(AGENTS))
     p.add_argument("--out", default="results/bench")
     args = p.parse_args(argv)
-    base = ["sampling_time=0.01", "step_multiplier=2", "log.interval=1"]
+    base = [f"{k}={format_value(BASELINE[k])}" for k in ("sampling_time", "step_multiplier")]
+    base.append("log.interval=1")
     rows = []
     for agent in args.agents:
         for N in args.horizons:

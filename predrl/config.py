@@ -17,6 +17,8 @@ from pathlib import Path
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from predrl.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
+
 
 def data_dir(name: str) -> Path:
     """A folder of YAML files shipped with predrl: `predrl/<name>` in an installed package
@@ -31,8 +33,6 @@ def data_dir(name: str) -> Path:
 CONF_DIR = data_dir("conf")  # the Hydra app's configs
 SWEEPS_DIR = data_dir("sweeps")  # the paper's studies (`--config-name sampling` finds them)
 
-AGENTS = ("mpc", "rql", "sql")
-SOLVERS = ("fast", "slsqp")
 PREDICTORS = ("euler", "rk4")
 PROFILES = ("paper", "rcognita")
 # the reproduction switches (README, "Reproduction choices"): allowed values, ours first
@@ -166,9 +166,10 @@ class RunnerConfig:
 @dataclass
 class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
-    sampling_time: float = 0.01  # delta [s]
-    step_multiplier: float = 2.0  # s: the predictor step is s * delta
-    horizon: int = 5  # N
+    # the baseline (predrl.baseline.BASELINE)
+    sampling_time: float = BASELINE["sampling_time"]  # delta [s]
+    step_multiplier: float = BASELINE["step_multiplier"]  # s: the predictor step is s * delta
+    horizon: int = BASELINE["horizon"]  # N
     profile: str = "paper"  # the reproduction profile the switches were set from (conf/profile/)
     variant: str = ""  # a name for this configuration (the ablation's variants); the analysis
     #                    names config variants by it
@@ -330,8 +331,6 @@ def to_plain(cfg: DictConfig) -> dict:
 
 # Keys that say where and how results are produced, not what is computed.
 _NON_EXPERIMENT_KEYS = ("runner", "study", "results_dir")
-# Keys that are partition columns of the results layout (not part of the config hash).
-PARTITION_KEYS = ("agent", "sampling_time", "step_multiplier", "horizon")
 
 
 def config_hash(cfg: DictConfig) -> str:
@@ -341,18 +340,8 @@ def config_hash(cfg: DictConfig) -> str:
     for k in _NON_EXPERIMENT_KEYS:
         d.pop(k, None)
     d["agent"] = {k: v for k, v in d["agent"].items() if k != "name"}
-    d.pop("sampling_time")
-    d.pop("step_multiplier")
-    d.pop("horizon")
+    for k in HP_KEYS:
+        d.pop(k)
     d["experiment"] = {k: v for k, v in d["experiment"].items() if k != "runs"}
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]
-
-
-def format_value(v) -> str:
-    """Canonical text of a hyper-parameter value in paths: 0.01 -> '0.01', 2.0 -> '2'."""
-    if isinstance(v, bool):
-        return str(v).lower()
-    if isinstance(v, int):
-        return str(v)
-    return f"{float(v):.12g}"

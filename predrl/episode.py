@@ -11,8 +11,7 @@ from omegaconf import DictConfig
 from predrl.agents import Agent
 from predrl.engine.loop import episode
 from predrl.engine.model import STATUS_OK
-
-COLUMNS = ["t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost"]
+from predrl.runformat import TRAJECTORY_COLUMNS as COLUMNS
 
 
 def start_angle(seed: int, run: int) -> float:

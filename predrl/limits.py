@@ -16,10 +16,10 @@ import os
 from omegaconf import DictConfig
 
 from predrl.config import ConfigError
+from predrl.runformat import TRAJECTORY_COLUMNS
 
 WORKER_BASE_BYTES = 400 * 2**20  # one worker process with the engine loaded
 TRAJECTORY_COPIES = 4
-TRAJECTORY_COLUMNS = 10
 NFEAT = 28  # critic features
 GB = 2**30
 
@@ -79,7 +79,7 @@ def trajectory_rows(cfg: DictConfig) -> int:
 
 def run_bytes(cfg: DictConfig) -> int:
     """Upper bound of the memory one run needs in its worker (the interpreter excluded)."""
-    traj = trajectory_rows(cfg) * TRAJECTORY_COLUMNS * 8 * TRAJECTORY_COPIES
+    traj = trajectory_rows(cfg) * len(TRAJECTORY_COLUMNS) * 8 * TRAJECTORY_COPIES
     n = 2 * int(cfg.horizon)
     actor = 40 * n * n * 8 + 200 * n * 8
     critic = 0

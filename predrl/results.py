@@ -14,7 +14,7 @@ import pandas as pd
 from predrl import storage
 
 RUN_COLUMNS = (
-    "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed", "theta0",
+    "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed", "start_angle",
     "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
     "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
     "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
@@ -50,7 +50,7 @@ def _row(meta: dict, path: Path) -> dict:
                                     "run", "seed", "status", "parked", "parked_at_end",
                                     "steps", "error", "predrl_version")}
     row["config"] = meta.get("config_hash")
-    for k in ("theta0", "total_cost", "t_park", "t_end", "wall_time_s"):
+    for k in ("start_angle", "total_cost", "t_park", "t_end", "wall_time_s"):
         row[k] = _number(meta.get(k))
     for k in ("iterations_mean", "iterations_max", "not_converged", "failed", "solves"):
         row[f"solver_{k}"] = _number(solver.get(k))

@@ -37,8 +37,9 @@ from omegaconf import DictConfig, OmegaConf
 
 import predrl
 from predrl import limits, storage
-from predrl.config import Config, ConfigError, config_hash, format_value, to_plain, validate
+from predrl.config import Config, ConfigError, config_hash, to_plain, validate
 from predrl.lock import ExperimentLock, LockHeld
+from predrl.runformat import format_value
 
 log = logging.getLogger(__name__)
 
@@ -68,8 +69,8 @@ def install_signal_handlers() -> dict:
 
 
 def restore_signal_handlers(previous: dict) -> None:
-    for s, h in previous.items():
-        signal.signal(s, h)
+    for s, handler in previous.items():
+        signal.signal(s, handler)
 
 
 # ----------------------------------------------------------------------------- one run
@@ -117,7 +118,8 @@ def build_meta(cfg: DictConfig, run: int, info: dict | None, *, status: str,
         "run": int(run),
         "seed": int(info.get("seed", cfg.experiment.seed)),
         "config_hash": cfg_hash,
-        "theta0": info.get("theta0"),
+        # the episode's start angle (predrl.episode still calls it theta0)
+        "start_angle": info.get("start_angle", info.get("theta0")),
         "total_cost": info.get("total_cost"),
         "cost_integral": info.get("cost_integral"),
         "cost_control": info.get("cost_control"),
@@ -253,18 +255,19 @@ def results_root(cfg: DictConfig) -> Path:
     return p.absolute()
 
 
-def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
-    """(experiment directory, config hash, runs to compute, summaries of reusable runs,
+def pending_runs(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
+    """(experiment directory, config hash, runs still to compute, summaries of reusable runs,
     number of stored runs found stale or corrupt)."""
     exp_dir = storage.experiment_dir(results_root(cfg), cfg)
-    h = config_hash(cfg)
+    cfg_hash = config_hash(cfg)
     todo, reused, stale = [], [], 0
     for j in range(cfg.experiment.runs):
         path = exp_dir / storage.run_filename(j)
         if cfg.runner.overwrite:
             todo.append(j)
             continue
-        meta, reason = storage.reusable(path, config_hash=h, run=j, version=predrl.__version__,
+        meta, reason = storage.reusable(path, config_hash=cfg_hash, run=j,
+                                        version=predrl.__version__,
                                         engine=storage.engine_fingerprint())
         if meta is None:
             if reason.startswith(("stale", "corrupt")):
@@ -275,10 +278,11 @@ def plan(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
             todo.append(j)
         else:
             reused.append(_summary_from_meta(meta))
-    return exp_dir, h, todo, reused, stale
+    return exp_dir, cfg_hash, todo, reused, stale
 
 
-def share(cfg: DictConfig, exp_dir: Path, h: str, todo: list[int]) -> tuple[list[int], list[dict]]:
+def share(cfg: DictConfig, exp_dir: Path, cfg_hash: str,
+          todo: list[int]) -> tuple[list[int], list[dict]]:
     """Take the runs of `todo` that another study under the same results_dir holds (see the
     module docstring): (runs still to compute, summaries of the runs taken). Call with this
     experiment's lock held."""
@@ -289,7 +293,7 @@ def share(cfg: DictConfig, exp_dir: Path, h: str, todo: list[int]) -> tuple[list
     for j in todo:
         final = exp_dir / storage.run_filename(j)
         for src in storage.shared_candidates(root, cfg, j):
-            meta, reason = storage.reusable(src, config_hash=h, run=j, version=version,
+            meta, reason = storage.reusable(src, config_hash=cfg_hash, run=j, version=version,
                                             engine=engine)
             if meta is None:
                 log.info("run %d: not taken from %s: %s", j, src, reason)
@@ -299,7 +303,7 @@ def share(cfg: DictConfig, exp_dir: Path, h: str, todo: list[int]) -> tuple[list
                 how = storage.link_or_copy(src, tmp)
                 # the bytes now at tmp, checked as the file they become (src may have been
                 # replaced since the first check)
-                meta, reason = storage.reusable(tmp, config_hash=h, run=j, version=version,
+                meta, reason = storage.reusable(tmp, config_hash=cfg_hash, run=j, version=version,
                                                 engine=engine, where=final)
                 if meta is None:
                     tmp.unlink()
@@ -342,7 +346,7 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     The runs always execute in worker processes (loky, `runner.n_jobs` of them, capped to the
     CPUs), also for n_jobs=1, so that an interrupt stops them at once: the main process kills
     the workers, removes their temporaries and releases the experiment's lock. The lock
-    (`predrl.lock`) is held from planning to the last write.
+    (`predrl.lock`) is held from listing the pending runs to the last write.
 
     `episode(cfg, run) -> (DataFrame, dict)` replaces predrl.run_episode (for tests; it must
     be importable by the worker processes)."""
@@ -359,11 +363,11 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
         moved = storage.migrate_legacy(results_root(cfg), cfg)
         if moved:
             log.info("moved %d run file(s) of the earlier layout into %s", moved, exp_dir)
-        exp_dir, h, todo, reused, stale = plan(cfg)
+        exp_dir, cfg_hash, todo, reused, stale = pending_runs(cfg)
         removed = storage.clean_temp_files(exp_dir)
         if removed:
             log.info("removed %d leftover temporary file(s) in %s", len(removed), exp_dir)
-        result = ExperimentResult(directory=exp_dir, config_hash=h, runs=list(reused),
+        result = ExperimentResult(directory=exp_dir, config_hash=cfg_hash, runs=list(reused),
                                   stale=stale)
         cfg_json = json.dumps(to_plain(cfg), sort_keys=True)
         episode = episode or _episode
@@ -372,7 +376,7 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
                    dynamic_ncols=True)
         executor = None
         try:
-            todo, linked = share(cfg, exp_dir, h, todo)
+            todo, linked = share(cfg, exp_dir, cfg_hash, todo)
             result.runs += linked
             bar.update(len(linked))
             if todo:
@@ -416,7 +420,7 @@ def count_failed(cfgs: list[DictConfig]) -> tuple[int, int]:
     bad = total = 0
     for cfg in cfgs:
         exp_dir = storage.experiment_dir(results_root(cfg), cfg)
-        h = config_hash(cfg)
+        cfg_hash = config_hash(cfg)
         for j in range(cfg.experiment.runs):
             total += 1
             path = exp_dir / storage.run_filename(j)
@@ -425,6 +429,6 @@ def count_failed(cfgs: list[DictConfig]) -> tuple[int, int]:
             except storage.StorageError:
                 bad += 1
                 continue
-            if meta["status"] == "failed" or meta["config_hash"] != h:
+            if meta["status"] == "failed" or meta["config_hash"] != cfg_hash:
                 bad += 1
     return bad, total

@@ -1,7 +1,9 @@
-"""Synthetic study data for the analysis tests, in the exact layout the sweep pipeline writes:
+"""Synthetic study data for the analysis tests, written by predrl's own writer in the layout of
+the run-file contract (`predrl.runformat`):
 
-<study>/runs/agent=<a>/sampling_time=<δ>/step_multiplier=<s>/horizon=<N>/config=<h>/run=<jj>.parquet
-with float64 trajectory columns and the run summary as JSON under the metadata key `predrl`.
+<study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<hash>/run=<jj>.parquet
+with the identity and float64 trajectory columns and the run summary as JSON under the metadata
+key `predrl`. The metadata is not checked here, so that tests can write bad files on purpose.
 """
 
 from __future__ import annotations
@@ -13,27 +15,26 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from predrl import runformat
 from predrl.config import Config
+from predrl.storage import run_table
 
-COLUMNS = ("t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost")
 HASH = "a380007a58"
 
 
-def fmt(v) -> str:
-    return str(v) if isinstance(v, int) else f"{float(v):.12g}"
-
-
-def run_path(study: Path, agent, dt, s, n, run, config_hash=HASH) -> Path:
-    return (study / "runs" / f"agent={agent}" / f"sampling_time={fmt(float(dt))}"
-            / f"step_multiplier={fmt(float(s))}" / f"horizon={int(n)}"
-            / f"config={config_hash}" / f"run={run:02d}.parquet")
+def run_path(study: Path, agent, dt, s, n, run, config_hash=HASH, sep: str = "-") -> Path:
+    values = {"agent": agent, "sampling_time": float(dt), "step_multiplier": float(s),
+              "horizon": int(n), "config": config_hash}
+    return study.joinpath(runformat.RUNS_DIR, *runformat.experiment_parts(values, sep),
+                          runformat.run_filename(run))
 
 
 def summary_dict(agent, dt, s, n, run, total_cost, parked=True, parked_at_end=None,
-                 status="ok", t_park=None, config_hash=HASH, theta0=None, schema_version=1,
+                 status="ok", t_park=None, config_hash=HASH, start_angle=None, schema_version=1,
                  solver=None, runs=30, t_final=600.0, wall_time_s=0.5, **config_overrides):
     cfg = dataclasses.asdict(Config())
     cfg["agent"]["name"] = agent
@@ -43,8 +44,8 @@ def summary_dict(agent, dt, s, n, run, total_cost, parked=True, parked_at_end=No
     for k, v in config_overrides.items():
         sect, key = k.split("__")
         cfg[sect][key] = v
-    if theta0 is None:
-        theta0 = 2 * math.pi * run / runs
+    if start_angle is None:
+        start_angle = 2 * math.pi * run / runs
     if parked_at_end is None:
         parked_at_end = parked
     if parked and t_park is None:
@@ -53,7 +54,7 @@ def summary_dict(agent, dt, s, n, run, total_cost, parked=True, parked_at_end=No
     return {
         "schema_version": schema_version, "predrl_version": "0.1.0", "agent": agent,
         "sampling_time": float(dt), "step_multiplier": float(s), "horizon": int(n),
-        "run": int(run), "seed": 0, "config_hash": config_hash, "theta0": theta0,
+        "run": int(run), "seed": 0, "config_hash": config_hash, "start_angle": start_angle,
         "total_cost": None if status == "failed" else total_cost,
         "parked": bool(parked), "t_park": t_park if parked else None,
         "parked_at_end": bool(parked_at_end), "status": status,
@@ -69,9 +70,9 @@ def summary_dict(agent, dt, s, n, run, total_cost, parked=True, parked_at_end=No
 def trajectory(meta: dict, rows: int = 40) -> dict:
     """A plausible path from the start circle towards the origin (or not, if unparked)."""
     if meta["status"] == "failed":
-        return {c: np.zeros(0) for c in COLUMNS}
+        return {c: np.zeros(0) for c in runformat.TRAJECTORY_COLUMNS}
     t = np.linspace(0.0, meta["t_end"], rows)
-    th = meta["theta0"]
+    th = meta["start_angle"]
     r_end = 0.2 if meta["parked_at_end"] else 3.0
     r = r_end + (5.0 - r_end) * np.exp(-t / 60.0)
     x, y = r * np.cos(th), r * np.sin(th)
@@ -88,10 +89,7 @@ def write_run(study: Path, meta: dict, rows: int = 40, path: Path | None = None)
                             meta["step_multiplier"], meta["horizon"], meta["run"],
                             meta["config_hash"])
     path.parent.mkdir(parents=True, exist_ok=True)
-    cols = trajectory(meta, rows)
-    table = pa.table({c: pa.array(cols[c], type=pa.float64()) for c in COLUMNS})
-    table = table.replace_schema_metadata({b"predrl": json.dumps(meta).encode()})
-    pq.write_table(table, path)
+    pq.write_table(run_table(pd.DataFrame(trajectory(meta, rows)), meta), path)
     return path
 
 
@@ -123,14 +121,22 @@ def noisy(base: dict, sd: float = 0.05, seed: int = 0):
 
 
 def test_synthetic_layout_matches_the_contract(tmp_path):
-    """The helper writes the documented path and metadata (guards the other tests' inputs)."""
+    """The helper writes the documented path, columns and metadata (guards the other tests'
+    inputs), and predrl's own reader accepts the file."""
+    from predrl import storage
+
     meta = summary_dict("sql", 0.005, 3.0, 7, 7, 12.5)
     p = write_run(tmp_path / "st", meta)
     rel = p.relative_to(tmp_path / "st").as_posix()
-    assert rel == ("runs/agent=sql/sampling_time=0.005/step_multiplier=3/horizon=7/"
-                   f"config={HASH}/run=07.parquet")
+    assert rel == ("runs/agent-sql/sampling_time-0.005/step_multiplier-3/horizon-7/"
+                   f"config-{HASH}/run=07.parquet")
     f = pq.ParquetFile(p)
-    assert [fld.name for fld in f.schema_arrow] == list(COLUMNS)
-    assert all(fld.type == pa.float64() for fld in f.schema_arrow)
+    names = ["agent", "sampling_time", "step_multiplier", "horizon", "config", "run",
+             "t", "x", "y", "alpha", "v", "omega", "F", "M", "stage_cost", "cost"]
+    assert [fld.name for fld in f.schema_arrow] == names
+    assert all(fld.type == pa.float64() for fld in f.schema_arrow if fld.name not in
+               ("agent", "config", "horizon", "run"))
     back = json.loads(f.schema_arrow.metadata[b"predrl"])
     assert back["run"] == 7 and back["config"]["agent"]["name"] == "sql"
+    df, read = storage.read_run(p)
+    assert read == back and len(df) == 40

@@ -157,7 +157,7 @@ def test_worker_pids_show_the_parallel_layer(tmp_path):
     for n in (1, 2):
         cfg = tiny(tmp_path / str(n), f"runner.n_jobs={n}", "experiment.runs=4")
         run_experiment(cfg, episode=pid_episode)
-        seen[n] = {int(storage.read_run(p)[1]["theta0"])
+        seen[n] = {int(storage.read_run(p)[1]["start_angle"])
                    for p in storage.list_runs(tmp_path / str(n) / "t")}
     assert len(seen[1]) == 1 and os.getpid() not in seen[1]
     assert os.getpid() not in seen[2] and 1 <= len(seen[2]) <= 2

@@ -93,7 +93,7 @@ def test_non_finite_numbers_are_stored_as_null(cfg, tmp_path):
     text = pq.read_schema(p).metadata[b"predrl"].decode()
     assert "Infinity" not in text and "NaN" not in text
     meta = storage.read_meta(p)
-    assert meta["total_cost"] is None and meta["theta0"] == 1.0 and meta["status"] == "diverged"
+    assert meta["total_cost"] is None and meta["start_angle"] == 1.0 and meta["status"] == "diverged"
 
 
 def test_interrupted_write_leaves_no_file(cfg, tmp_path, monkeypatch):
@@ -213,7 +213,7 @@ def test_failed_run_file_has_empty_trajectory_and_null_numbers(cfg, tmp_path):
     assert len(df) == 0 and list(df.columns) == list(storage.COLUMNS)
     assert (df.dtypes == np.float64).all()
     assert meta["status"] == "failed" and meta["error"] == "ValueError: bad"
-    for k in ("theta0", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end"):
+    for k in ("start_angle", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end"):
         assert meta[k] is None, k
     assert set(meta["solver"]) == set(storage.SOLVER_KEYS)
     assert all(v is None for v in meta["solver"].values())
