@@ -278,8 +278,9 @@ def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]
             from None
     legacy = {old: new for old, new in LEGACY_NAMES.items()
               if old in table.column_names and new not in table.column_names}
-    if legacy:
-        table = table.rename_columns([legacy.get(c, c) for c in table.column_names])
+    if legacy:  # (renaming drops the schema metadata: keep it)
+        table = table.rename_columns([legacy.get(c, c) for c in table.column_names]) \
+            .replace_schema_metadata(table.schema.metadata)
     missing = [c for c in RUN_COLUMNS if c not in table.column_names]
     if missing:
         raise AnalysisError(f"{path} lacks the run columns {', '.join(missing)} "

@@ -72,7 +72,7 @@ def trajectory(meta: dict, rows: int = 40) -> dict:
     if meta["status"] == "failed":
         return {c: np.zeros(0) for c in runformat.TRAJECTORY_COLUMNS}
     t = np.linspace(0.0, meta["t_end"], rows)
-    th = meta["start_angle"]
+    th = runformat.upgrade_meta(meta)["start_angle"]
     r_end = 0.2 if meta["parked_at_end"] else 3.0
     r = r_end + (5.0 - r_end) * np.exp(-t / 60.0)
     x, y = r * np.cos(th), r * np.sin(th)

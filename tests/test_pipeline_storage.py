@@ -93,7 +93,8 @@ def test_non_finite_numbers_are_stored_as_null(cfg, tmp_path):
     text = pq.read_schema(p).metadata[b"predrl"].decode()
     assert "Infinity" not in text and "NaN" not in text
     meta = storage.read_meta(p)
-    assert meta["total_cost"] is None and meta["start_angle"] == 1.0 and meta["status"] == "diverged"
+    assert meta["total_cost"] is None and meta["start_angle"] == 1.0
+    assert meta["status"] == "diverged"
 
 
 def test_interrupted_write_leaves_no_file(cfg, tmp_path, monkeypatch):
