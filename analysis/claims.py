@@ -134,8 +134,8 @@ def _c(x) -> str:
     return f"{x:.4g}"
 
 
-def _ci(m: float, h: float) -> str:
-    return f"{_c(m)} ± {_c(h)}" if np.isfinite(h) else f"{_c(m)} (no CI)"
+def _ci(m: float, half_width: float) -> str:
+    return f"{_c(m)} ± {_c(half_width)}" if np.isfinite(half_width) else f"{_c(m)} (no CI)"
 
 
 def _p(p) -> str:
@@ -180,11 +180,12 @@ def _points(curve: pd.DataFrame, key: str, col: str = "cost") -> str:
     return "; ".join(out)
 
 
-def _separated(m1, h1, m2, h2) -> bool | None:
-    """m1 > m2 with non-overlapping 95 % CIs (None if a CI is undefined)."""
-    if not (np.isfinite(h1) and np.isfinite(h2)):
+def _separated(m1, half1, m2, half2) -> bool | None:
+    """m1 > m2 with non-overlapping 95 % CIs of half-widths half1, half2 (None if a CI is
+    undefined)."""
+    if not (np.isfinite(half1) and np.isfinite(half2)):
         return None
-    return bool(m1 - m2 > h1 + h2)
+    return bool(m1 - m2 > half1 + half2)
 
 
 def _table(ctx: Context, key: str, agent: str, col: str = "total_cost") -> pd.DataFrame:
@@ -566,11 +567,11 @@ def _c4a(ctx: Context, stat: str):
             what = f"Page L = {_c(L)}, p = {_p(p)}"
         else:
             c = _curve(ctx, key, a)
-            m0, h0, m1, h1 = (c["mean_cost"].iloc[0], c["ci_half"].iloc[0],
-                              c["mean_cost"].iloc[-1], c["ci_half"].iloc[-1])
-            sep = _separated(m0, h0, m1, h1)
+            m0, half0, m1, half1 = (c["mean_cost"].iloc[0], c["ci_half"].iloc[0],
+                                    c["mean_cost"].iloc[-1], c["ci_half"].iloc[-1])
+            sep = _separated(m0, half0, m1, half1)
             res[a] = None if sep is None else bool(sep and p1 >= p0)
-            what = f"mean {_ci(m0, h0)} → {_ci(m1, h1)}"
+            what = f"mean {_ci(m0, half0)} → {_ci(m1, half1)}"
         ev.append(f"(a) {_agent(a)}: N = {n0} → {n1}: {what}; parked {p0} → {p1}")
     return verdict_from(res.values()), _count_line(res, "clear improvement"), ev
 

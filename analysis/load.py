@@ -311,7 +311,8 @@ def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str 
     import pyarrow as pa
 
     table = pa.Table.from_pandas(runs, preserve_index=False)
-    used = {h: configs[h] for h in sorted(set(runs["config_hash"])) if h in configs}
+    used = {cfg_hash: configs[cfg_hash] for cfg_hash in sorted(set(runs["config_hash"]))
+            if cfg_hash in configs}
     meta = dict(table.schema.metadata or {})
     meta[CONFIGS_KEY] = json.dumps(used).encode("utf-8")
     pq.write_table(table.replace_schema_metadata(meta), path)
@@ -369,20 +370,21 @@ def variant_labels(configs: dict[str, dict], hashes) -> dict[str, str]:
     (e.g. 'agent.solver=slsqp'); the hash itself when the configs are unknown or equal."""
     hashes = sorted(set(hashes))
     if len(hashes) <= 1:
-        return {h: "" for h in hashes}
-    named = {h: str((configs.get(h) or {}).get("variant") or "") for h in hashes}
+        return {cfg_hash: "" for cfg_hash in hashes}
+    named = {cfg_hash: str((configs.get(cfg_hash) or {}).get("variant") or "")
+             for cfg_hash in hashes}
     if all(named.values()) and len(set(named.values())) == len(hashes):
         return named  # the configs' own names (e.g. the ablation's variants)
-    flat = {h: {k: v for k, v in flatten_config(configs.get(h, {})).items()
-                if k not in _NON_VARIANT_KEYS and not k.startswith("runner.")}
-            for h in hashes}
+    flat = {cfg_hash: {k: v for k, v in flatten_config(configs.get(cfg_hash, {})).items()
+                       if k not in _NON_VARIANT_KEYS and not k.startswith("runner.")}
+            for cfg_hash in hashes}
     keys = sorted(set().union(*(f.keys() for f in flat.values())))
     differing = [k for k in keys if len({json.dumps(f.get(k), sort_keys=True)
                                           for f in flat.values()}) > 1]
     labels = {}
-    for h in hashes:
-        if not configs.get(h) or not differing:
-            labels[h] = f"config={h}"
+    for cfg_hash in hashes:
+        if not configs.get(cfg_hash) or not differing:
+            labels[cfg_hash] = f"config={cfg_hash}"
         else:
-            labels[h] = ", ".join(f"{k}={_text(flat[h].get(k))}" for k in differing)
+            labels[cfg_hash] = ", ".join(f"{k}={_text(flat[cfg_hash].get(k))}" for k in differing)
     return labels

@@ -65,10 +65,10 @@ def parse_formats(text: str) -> tuple[str, ...]:
 
 def parse_figsize(text: str) -> tuple[float, float]:
     try:
-        w, h = (float(x) for x in text.split(","))
+        width, height = (float(x) for x in text.split(","))
     except ValueError:
         raise OptionError(f"--figsize {text}: give width,height in inches, e.g. 3.4,2.6") \
             from None
-    if not (0.5 <= w <= 50 and 0.5 <= h <= 50):
+    if not (0.5 <= width <= 50 and 0.5 <= height <= 50):
         raise OptionError(f"--figsize {text}: width and height must lie in [0.5, 50] inches")
-    return (w, h)
+    return (width, height)

@@ -55,9 +55,9 @@ def experiment_config(study: Study, agent: str, values: dict, config_hash: str, 
         raise AnalysisError(f"{study.path}: the stored config {config_hash} does not fit this "
                             f"predrl's schema ({msg})") from None
     validate(cfg)
-    h = hash_of(cfg)
-    if h != config_hash:
-        raise AnalysisError(f"{study.path}: the stored config {config_hash} hashes to {h} "
+    now = hash_of(cfg)
+    if now != config_hash:
+        raise AnalysisError(f"{study.path}: the stored config {config_hash} hashes to {now} "
                             f"under this predrl (its settings changed): recompute the whole "
                             f"study instead")
     return cfg
@@ -70,9 +70,9 @@ def recompute(study: Study, rows: pd.DataFrame, log=print) -> int:
 
     differ = 0
     keys = ["agent", *HP_KEYS, "config_hash"]
-    for (agent, *vals, h), g in rows.groupby(keys, sort=False):
+    for (agent, *vals, cfg_hash), g in rows.groupby(keys, sort=False):
         values = dict(zip(HP_KEYS, vals, strict=True))
-        cfg = experiment_config(study, agent, values, h, int(g["run"].max()) + 1)
+        cfg = experiment_config(study, agent, values, cfg_hash, int(g["run"].max()) + 1)
         res = run_experiment(cfg)
         got = {r["run"]: r for r in res.runs}
         for r in g.itertuples():

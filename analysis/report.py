@@ -228,10 +228,10 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
         written.append(out / SUMMARY_FILE)
 
     variants = []
-    for h in sorted(runs["config_hash"].unique()):
-        vr = runs[runs["config_hash"] == h].reset_index(drop=True)
-        v = Variant(h, labels[h], vr, summarize(vr), paired_comparisons(vr))
-        ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == h])
+    for cfg_hash in sorted(runs["config_hash"].unique()):
+        vr = runs[runs["config_hash"] == cfg_hash].reset_index(drop=True)
+        v = Variant(cfg_hash, labels[cfg_hash], vr, summarize(vr), paired_comparisons(vr))
+        ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == cfg_hash])
         v.claims = C.evaluate_claims(ctx)
         v.adjusted = ctx.adjusted
         note = _variant_title(v)
@@ -415,15 +415,15 @@ def _config_markdown(study: Study, runs: pd.DataFrame) -> list[str]:
     lines += ["Values in this study:", ""]
     lines += [f"- {k}: {v}" for k, v in values.items()]
     lines.append("")
-    for h in sorted(runs["config_hash"].unique()):
-        cfg = study.configs.get(h)
+    for cfg_hash in sorted(runs["config_hash"].unique()):
+        cfg = study.configs.get(cfg_hash)
         if not cfg:
-            lines += [f"Config {h}: no resolved config in the metadata.", ""]
+            lines += [f"Config {cfg_hash}: no resolved config in the metadata.", ""]
             continue
         flat = flatten_config(cfg)
         skip = {"agent.name", *HP_KEYS, "study", "results_dir"}
         rows = [[f"`{k}`", f"`{json.dumps(v)}`"] for k, v in flat.items() if k not in skip]
-        lines += [f"<details><summary>Resolved config {h} (all other settings, as in the "
+        lines += [f"<details><summary>Resolved config {cfg_hash} (all other settings, as in the "
                   f"run files)</summary>", "", md_table(rows, ["key", "value"]), "",
                   "</details>", ""]
     return lines

@@ -81,16 +81,16 @@ def _stem(g: pd.DataFrame, with_hash: bool) -> str:
     return s + (f"_{r.config_hash}" if with_hash else "")
 
 
-def _exp(study: Study, h: str, key: str, default: float) -> float:
+def _exp(study: Study, cfg_hash: str, key: str, default: float) -> float:
     try:
-        return float(study.configs[h]["experiment"][key])
+        return float(study.configs[cfg_hash]["experiment"][key])
     except (KeyError, TypeError, ValueError):
         return default
 
 
-def _log_interval(study: Study, h: str) -> float:
+def _log_interval(study: Study, cfg_hash: str) -> float:
     try:
-        return float(study.configs[h]["log"]["interval"])
+        return float(study.configs[cfg_hash]["log"]["interval"])
     except (KeyError, TypeError, ValueError):
         return math.nan
 
@@ -119,9 +119,9 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
     """One figure for the runs in `group` (one agent, one configuration)."""
     sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
     first = group.iloc[0]
-    h = first.config_hash
-    radius = _exp(study, h, "radius", _DEFAULT_RADIUS)
-    park_r = _exp(study, h, "park_radius", _DEFAULT_PARK_RADIUS)
+    cfg_hash = first.config_hash
+    radius = _exp(study, cfg_hash, "radius", _DEFAULT_RADIUS)
+    park_r = _exp(study, cfg_hash, "park_radius", _DEFAULT_PARK_RADIUS)
     col = agent_color(first.agent)
     trajs = {}
     for r in group.itertuples():
@@ -196,7 +196,7 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         for a, name in ((axes[2], "F"), (axes[3], "M")):
             ts, us = action_steps(tt, t[name], dt)
             a.step(ts, us, where="post", color=col, linewidth=0.8)
-        li = _log_interval(study, h)
+        li = _log_interval(study, cfg_hash)
         if every > 1:
             step_note = (f"logged every {li if math.isfinite(li) else every * dt:g} s: 1 of "
                          f"{every} actions (δ = {dt:g} s) shown, held to the next row")
@@ -231,8 +231,8 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
 def default_groups(runs: pd.DataFrame) -> list[pd.DataFrame]:
     """The run groups of the default trajectory figures: per config hash, one per agent at the
     baseline configuration (see `select`)."""
-    return [g for h in sorted(runs["config_hash"].unique())
-            for g in select(runs[runs["config_hash"] == h])]
+    return [g for cfg_hash in sorted(runs["config_hash"].unique())
+            for g in select(runs[runs["config_hash"] == cfg_hash])]
 
 
 def missing_files(study: Study, groups: list[pd.DataFrame]) -> pd.DataFrame:

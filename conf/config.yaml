@@ -6,9 +6,9 @@ defaults:
   - profile: paper     # paper | rcognita: the reproduction switches (conf/profile/)
   - _self_
 
-sampling_time: 0.01     # delta [s]: the action is held on [k delta, (k+1) delta)
-step_multiplier: 2      # s: the predictor steps by s * delta
-horizon: 5              # N: actions optimized per control step
+# sampling_time (delta [s]: the action is held on [k delta, (k+1) delta)), step_multiplier
+# (s: the predictor steps by s * delta) and horizon (N: actions optimized per control step)
+# default to the paper's baseline, set in one place: BASELINE in predrl/baseline.py.
 
 study: default          # results go to <results_dir>/<study>/
 results_dir: results

@@ -8,8 +8,7 @@ defaults:
   - _self_
 
 study: horizon
-sampling_time: 0.01    # delta [s]
-step_multiplier: 2     # s
+# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
 experiment:
   runs: 30
   t_final: 600.0       # [s]

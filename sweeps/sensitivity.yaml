@@ -7,8 +7,7 @@ defaults:
   - _self_
 
 study: sensitivity
-sampling_time: 0.01    # delta [s]
-step_multiplier: 2     # s
+# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
 experiment:
   runs: 5
   t_final: 30.0        # [s]

@@ -8,8 +8,7 @@ defaults:
   - _self_
 
 study: step
-sampling_time: 0.01    # delta [s]
-horizon: 5             # N
+# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
 experiment:
   runs: 30
   t_final: 600.0       # [s]

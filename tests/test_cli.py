@@ -139,9 +139,9 @@ def test_quick_sampling_study_two_agents(tmp_path):
     assert len(files) == 2 * 5 * 2
     hashes = {f.split("/")[5] for f in files}
     assert len(hashes) == 1  # one config apart from the swept keys
-    h = hashes.pop()
+    config_folder = hashes.pop()
     assert files == sorted(f"runs/agent-{a}/sampling_time-{d}/step_multiplier-2/horizon-5/"
-                           f"{h}/run={j:02d}.parquet"
+                           f"{config_folder}/run={j:02d}.parquet"
                            for a in ("mpc", "rql") for d in deltas for j in range(2))
     summaries = [ln for ln in p.stdout.splitlines() if "parked" in ln and "mean cost" in ln]
     assert len(summaries) == 10
