@@ -58,7 +58,7 @@ def test_parking_rule_on_constructed_states():
 def test_trajectory_table_semantics_every_step():
     cfg = make_cfg("experiment.t_final=3", "log.interval=0")
     df, s = simulate(cfg, start_state(5.0, 1.0))
-    assert list(df.columns) == COLUMNS and len(df) == 300 and s["steps"] == 300
+    assert list(df.columns) == list(COLUMNS) and len(df) == 300 and s["steps"] == 300
     np.testing.assert_allclose(df.t, np.arange(300) * 0.01)
     R = np.array([1, 10, 1, 0, 0, 0, 0.0])
     chi = df[["x", "y", "alpha", "v", "omega", "F", "M"]].to_numpy()
