@@ -10,14 +10,8 @@ from omegaconf import DictConfig
 
 from predrl.agents import Agent
 from predrl.engine.model import STATUS_OK
-
-
-def columns(state_names, action_names) -> list[str]:
-    """The trajectory table's columns: t, the state, the action, ρ, the cost so far."""
-    return ["t", *state_names, *action_names, "stage_cost", "cost"]
-
-
-COLUMNS = columns(("x", "y", "alpha", "v", "omega"), ("F", "M"))  # ENDI's
+from predrl.runformat import TRAJECTORY_COLUMNS as COLUMNS  # noqa: F401  (ENDI's)
+from predrl.runformat import trajectory_columns
 
 
 def start_angle(seed: int, run: int) -> float:
@@ -38,7 +32,7 @@ def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
     sysm = agent.system
     res = sysm.engine.loop.episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
     df = pd.DataFrame(np.array(res.log[:res.n_rows]),
-                      columns=columns(sysm.state_names, sysm.action_names))
+                      columns=list(trajectory_columns(sysm.state_names, sysm.action_names)))
 
     st = res.stats
     solves = int(st.solves)
@@ -74,6 +68,6 @@ def run_episode(cfg: DictConfig, run: int) -> tuple[pd.DataFrame, dict]:
     `start_angle(experiment.seed, run)`."""
     from predrl.systems import from_config
 
-    theta0 = start_angle(cfg.experiment.seed, run)
-    df, summary = simulate(cfg, from_config(cfg).start_state(theta0))
-    return df, {"run": int(run), "theta0": theta0, **summary}
+    draw = start_angle(cfg.experiment.seed, run)
+    df, summary = simulate(cfg, from_config(cfg).start_state(draw))
+    return df, {"run": int(run), "start_angle": draw, **summary}

@@ -32,7 +32,7 @@ def test_start_state_on_circle_heading_away_and_seeded_per_run():
     assert np.dot([math.cos(x[2]), math.sin(x[2])], x[:2] / 5.0) == pytest.approx(1.0)
     assert x[3] == x[4] == 0.0
     df, s = predrl.run_episode(make_cfg("experiment.t_final=0.05"), 3)
-    assert s["theta0"] == th[3] and df.iloc[0].x == pytest.approx(5.0 * math.cos(th[3]))
+    assert s["start_angle"] == th[3] and df.iloc[0].x == pytest.approx(5.0 * math.cos(th[3]))
 
 
 @pytest.mark.parametrize("a", [0.0, 1.0, -1.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi,
@@ -59,7 +59,7 @@ def test_parking_rule_on_constructed_states():
 def test_trajectory_table_semantics_every_step():
     cfg = make_cfg("experiment.t_final=3", "log.interval=0")
     df, s = simulate(cfg, start_state(5.0, 1.0))
-    assert list(df.columns) == COLUMNS and len(df) == 300 and s["steps"] == 300
+    assert list(df.columns) == list(COLUMNS) and len(df) == 300 and s["steps"] == 300
     np.testing.assert_allclose(df.t, np.arange(300) * 0.01)
     R = np.array([1, 10, 1, 0, 0, 0, 0.0])
     chi = df[["x", "y", "alpha", "v", "omega", "F", "M"]].to_numpy()
