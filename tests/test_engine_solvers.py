@@ -155,6 +155,27 @@ def test_box_qp_against_lsq_linear_on_random_problems():
         np.testing.assert_allclose(x, ref, atol=1e-9)
 
 
+def test_cholesky_lower_against_numpy_and_its_pivot_test():
+    rng = np.random.default_rng(21)
+    for n in (1, 3, 7, 28):
+        B = rng.normal(size=(n + 2, n))
+        A = np.zeros((n + 3, n + 3))  # A[:n, :n] is read, the rest ignored
+        A[:n, :n] = B.T @ B
+        L, ok = linalg._cholesky_lower(A, n, 1e-14)
+        assert ok
+        np.testing.assert_allclose(L, np.linalg.cholesky(A[:n, :n]), rtol=1e-12, atol=1e-12)
+        b = rng.normal(size=n + 3)
+        x, A0 = b.copy(), A.copy()
+        assert linalg._cholesky_solve(A, x, n)
+        np.testing.assert_allclose(x[:n], np.linalg.solve(A0[:n, :n], b[:n]), rtol=1e-8)
+        assert np.array_equal(A, A0) and np.array_equal(x[n:], b[n:])  # A left as it is
+    S = np.diag([4.0, 1.0, -1e-3])  # indefinite
+    assert not linalg._cholesky_lower(S, 3, 0.0)[1]
+    S = np.diag([4.0, 1.0, 1e-20])  # positive-definite, a pivot below 1e-14 · max(1, |A_jj|)
+    assert linalg._cholesky_lower(S, 3, 0.0)[1] and not linalg._cholesky_lower(S, 3, 1e-14)[1]
+    assert not linalg._cholesky_solve(S, np.ones(3), 3)
+
+
 def test_psd_projection_clips_the_critic_spectrum():
     rng = np.random.default_rng(5)
     a, b = np.triu_indices(7)

@@ -8,7 +8,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from predrl.engine.linalg import _cholesky, box_qp
+from predrl.engine.linalg import _cholesky_lower, box_qp
 from predrl.engine.model import NX, NZ
 from predrl.engine.objective import stage_cost
 
@@ -64,10 +64,13 @@ def critic_accumulate(H, C, d, phi_prev, phi_next, rho_prev, sign):
         if pi == 0.0:
             continue
         d[i] += pi * rho_prev
-        for j in range(i, nf):
-            H[i, j] += pi * phi_prev[j]
+        Hi = H[i, i:]  # row slices from 0: the loops compile to vector instructions
+        pv = phi_prev[i:]
+        for j in range(Hi.shape[0]):
+            Hi[j] += pi * pv[j]
+        Ci = C[i]
         for j in range(nf):
-            C[i, j] += pi * phi_next[j]
+            Ci[j] += pi * phi_next[j]
 
 
 @njit(cache=True)
@@ -167,8 +170,15 @@ def critic_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, out):
             b = fixed[f]
             qi -= (H[i, b] if i <= b else H[b, i]) * out[b]
         inv = 1.0 / D[a]
-        for c in range(a, k):
-            Hs[a, c] = H[i, idx[c]] * inv / D[c]
+        if nfix == 0:  # idx is the identity: row slices from 0 (vector instructions)
+            Hr = H[i, a:k]
+            Hsr = Hs[a, a:k]
+            Dr = D[a:k]
+            for c in range(Hr.shape[0]):
+                Hsr[c] = Hr[c] * inv / Dr[c]
+        else:
+            for c in range(a, k):
+                Hs[a, c] = H[i, idx[c]] * inv / D[c]
         Hs[a, a] += ridge
         qs[a] = qi * inv + ridge * D[a] * theta_prev[i]
         los[a] = wmin * D[a]
@@ -206,8 +216,9 @@ def _inside_spectrum_box(P, emax):
     both positive-definite (their Cholesky factorizations exist). Clipping then changes
     nothing."""
     n = P.shape[0]
-    A = np.empty((2, n, n))
-    M = A[0]
+    if not _cholesky_lower(P, n, 0.0)[1]:
+        return False
+    M = np.empty((n, n))
     for i in range(n):
         for j in range(i, n):
             M[i, j] = -P[i, j]
@@ -215,7 +226,7 @@ def _inside_spectrum_box(P, emax):
     for i in range(n):
         for j in range(i):
             M[i, j] = M[j, i]
-    return _cholesky(P, n, A[1], 0.0) and _cholesky(M, n, M, 0.0)
+    return _cholesky_lower(M, n, 0.0)[1]
 
 
 @njit(cache=True)

@@ -5,18 +5,29 @@ from numba import njit
 
 
 @njit(cache=True)
-def _cholesky(A, n, U, rel):
-    """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] into U[:n,:n] (upper
-    triangle written; U may be A itself), by LAPACK (numpy's cholesky). False if A is not
-    positive-definite, or if a pivot U_jj² is not above rel·max(1, |A_jj|)."""
+def _cholesky_lower(A, n, rel):
+    """Lower Cholesky factor L (A = LLᵀ, a new array) of the symmetric A[:n,:n] by LAPACK
+    (numpy's cholesky), and whether it exists: False if A is not positive-definite (or not
+    finite), or if a pivot L_kk² is not above rel·max(1, |A_kk|)."""
     try:
         L = np.linalg.cholesky(A[:n, :n])
     except Exception:  # not positive-definite (or not finite)
-        return False
+        return np.empty((0, 0)), False
     if rel > 0.0:
         for k in range(n):
             if not L[k, k] * L[k, k] > rel * max(1.0, abs(A[k, k])):
-                return False
+                return L, False
+    return L, True
+
+
+@njit(cache=True)
+def _cholesky(A, n, U, rel):
+    """Upper Cholesky factor (A = UᵀU) of the symmetric A[:n,:n] into U[:n,:n] (upper
+    triangle written; U may be A itself), by LAPACK (`_cholesky_lower`). False if A is not
+    positive-definite, or if a pivot U_jj² is not above rel·max(1, |A_jj|)."""
+    L, ok = _cholesky_lower(A, n, rel)
+    if not ok:
+        return False
     for i in range(n):
         for j in range(i, n):
             U[i, j] = L[j, i]
@@ -25,20 +36,21 @@ def _cholesky(A, n, U, rel):
 
 @njit(cache=True, inline="always")
 def _cholesky_solve(A, b, n):
-    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky, overwriting A's upper triangle with
-    the factor; False if A is not numerically positive-definite."""
-    if not _cholesky(A, n, A, 1e-14):
+    """Solve A[:n,:n] x = b[:n] in place on b by Cholesky (A = LLᵀ, `_cholesky_lower`; A is
+    left as it is); False if A is not numerically positive-definite."""
+    L, ok = _cholesky_lower(A, n, 1e-14)
+    if not ok:
         return False
-    for i in range(n):  # Uᵀ y = b
-        yi = b[i] / A[i, i]
+    for i in range(n):  # L y = b, column by column
+        yi = b[i] / L[i, i]
         b[i] = yi
         for j in range(i + 1, n):
-            b[j] -= A[i, j] * yi
-    for i in range(n - 1, -1, -1):  # U x = y
+            b[j] -= L[j, i] * yi
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
         t = b[i]
         for j in range(i + 1, n):
-            t -= A[i, j] * b[j]
-        b[i] = t / A[i, i]
+            t -= L[j, i] * b[j]
+        b[i] = t / L[i, i]
     return True
 
 
@@ -68,22 +80,23 @@ def box_qp(H, q, lo, hi, x):
             if state[i] == 0:
                 idx[nf] = i
                 nf += 1
-        for a in range(nf):
-            i = idx[a]
-            r = q[i]
-            if nf < n:
+        if nf == n:  # all free: H itself
+            for i in range(n):
+                rhs[i] = q[i]
+            if not _cholesky_solve(H, rhs, n):
+                return it + 1, False
+        else:
+            for a in range(nf):
+                i = idx[a]
+                r = q[i]
                 for j in range(n):
                     if state[j] != 0:
                         r -= H[i, j] * x[j]
-            rhs[a] = r
-            if nf == n:
-                for c in range(n):
-                    Hf[a, c] = H[i, c]
-            else:
+                rhs[a] = r
                 for c in range(nf):
                     Hf[a, c] = H[i, idx[c]]
-        if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
-            return it + 1, False
+            if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
+                return it + 1, False
         # step from x towards the free-set minimizer, stopping at the first bound
         alpha = 1.0
         block = -1
