@@ -64,9 +64,8 @@ def box_qp(H, q, lo, hi, x):
     state = ibuf[:n]  # 0 free, -1 at lower bound, +1 at upper bound
     state[:] = 0
     idx = ibuf[n:]
-    fbuf = np.empty(n * n + n)
-    Hf = fbuf[:n * n].reshape((n, n))
-    rhs = fbuf[n * n:]
+    rhs = np.empty(n)
+    Hf = np.empty((0, 0))  # the free-set matrix, allocated when first needed
     for i in range(n):
         if x[i] <= lo[i]:
             x[i] = lo[i]
@@ -93,6 +92,10 @@ def box_qp(H, q, lo, hi, x):
                     if state[j] != 0:
                         r -= H[i, j] * x[j]
                 rhs[a] = r
+            if Hf.shape[0] == 0:
+                Hf = np.empty((n, n))
+            for a in range(nf):
+                i = idx[a]
                 for c in range(nf):
                     Hf[a, c] = H[i, idx[c]]
             if nf > 0 and not _cholesky_solve(Hf, rhs, nf):
