@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench bench-quick lint clean install sweeps figures paper-figures paper paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: test bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -41,18 +41,31 @@ bench-quick: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check predrl analysis tests
 
-# one study = sweeps/<study>.yaml run by the Hydra app, then its analysis (tables, figures)
+# one study = sweeps/<study>.yaml run by the Hydra app, then its analysis (tables, figures);
+# another system (`ARGS="system=kinematic"`) writes to $(RESULTS)/<system>/<study>
+SYSTEM   = $(patsubst system=%,%,$(filter system=%,$(ARGS)))
+sys_root = $(if $(filter-out endi,$(SYSTEM)),$(RESULTS)/$(SYSTEM),$(RESULTS))
+
 $(addprefix sweep-,$(STUDIES)): sweep-%: $(STAMP)
-	$(PY) -m predrl --config-dir sweeps --config-name $* results_dir=$(RESULTS) \
+	$(PY) -m predrl --config-dir sweeps --config-name $* results_dir=$(sys_root) \
 	    study=$(call study_name,$*) $(if $(quick),$(QUICK_OVERRIDES)) $(ARGS)
-	$(PY) -m analysis $(RESULTS)/$(call study_name,$*)
+	$(PY) -m analysis $(sys_root)/$(call study_name,$*)
 
 sweeps: $(addprefix sweep-,$(STUDIES))
 
 # the paper's three studies at full size into results/paper/<study>/, then one report per
-# study and results/paper/REPORT.md; paper-sensitivity adds the solver-sensitivity study
-paper: $(STAMP)
+# study and results/paper/REPORT.md; first the same studies on the other systems, at the size
+# of their modules' STUDY_SIZE, into results/paper/<system>/ (paper-systems; README, "Other
+# systems"); paper-sensitivity adds the solver-sensitivity study
+OTHER_SYSTEMS := kinematic pendulum
+
+paper: paper-systems
 	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
+
+paper-systems: $(STAMP)
+	for s in $(OTHER_SYSTEMS); do \
+	    $(PY) -m predrl.paper --root results/paper --system $$s $(if $(quick),--quick) $(ARGS) \
+	    || exit $$?; done
 
 # the ablation: each reproduction switch from profile=paper to rcognita's value and back from
 # profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
@@ -76,7 +89,11 @@ figures: $(STAMP)
 	fi
 
 paper-figures: $(STAMP)
-	$(PY) -m analysis $(addprefix results/paper/,$(PAPER_STUDIES)) $(ARGS)
+	$(PY) -m analysis $(addprefix results/paper/,$(PAPER_STUDIES)) \
+	    $(foreach s,$(OTHER_SYSTEMS),$(addprefix results/paper/$(s)/,$(STUDIES))) $(ARGS)
+	for s in $(OTHER_SYSTEMS); do \
+	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon $(ARGS) \
+	    || exit $$?; done
 	$(PY) -m analysis --combine results/paper --only sampling,step,horizon $(ARGS)
 
 clean:

@@ -24,7 +24,7 @@ def fake_episode(cfg, run):
     df = pd.DataFrame({c: t + i + run for i, c in enumerate(storage.COLUMNS)})
     df["t"] = t
     df["cost"] = np.linspace(0.0, float(run), n)
-    return df, {"theta0": 0.1 * run, "total_cost": float(run), "parked": run % 2 == 0,
+    return df, {"start_angle": 0.1 * run, "total_cost": float(run), "parked": run % 2 == 0,
                 "t_park": 0.01 if run % 2 == 0 else None, "parked_at_end": run % 2 == 0,
                 "status": "diverged" if run == 3 else "ok", "steps": steps,
                 "t_end": steps * cfg.sampling_time,
@@ -165,4 +165,4 @@ def test_worker_pids_show_the_parallel_layer(tmp_path):
 
 def pid_episode(cfg, run):
     df, info = fake_episode(cfg, 0)
-    return df, {**info, "theta0": float(os.getpid())}
+    return df, {**info, "start_angle": float(os.getpid())}

@@ -28,7 +28,7 @@ def trajectory(n=4, offset=0.0):
 
 
 def info(run=0, **kw):
-    d = {"theta0": 0.5, "total_cost": 12.5, "parked": True, "t_park": 3.0,
+    d = {"start_angle": 0.5, "total_cost": 12.5, "parked": True, "t_park": 3.0,
          "parked_at_end": True, "status": "ok", "steps": 400, "t_end": 2.0,
          "solver": {"iterations_mean": 3.5, "iterations_max": 9, "not_converged": 1,
                     "failed": 0, "solves": 400},
@@ -89,7 +89,7 @@ def test_roundtrip_columns_and_metadata(cfg, tmp_path):
 def test_non_finite_numbers_are_stored_as_null(cfg, tmp_path):
     p = storage.run_path(tmp_path, cfg, 0)
     storage.write_run(p, trajectory(), meta_for(cfg, 0, status="diverged",
-                                                 total_cost=math.inf, theta0=np.float64(1.0)))
+                                                 total_cost=math.inf, start_angle=np.float64(1.0)))
     text = pq.read_schema(p).metadata[b"predrl"].decode()
     assert "Infinity" not in text and "NaN" not in text
     meta = storage.read_meta(p)
