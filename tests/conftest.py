@@ -1,7 +1,35 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import predrl
+
+_WARMUP = []
+
+
+def pytest_sessionstart(session):
+    """Compile the engines of the other systems (kinematic, pendulum, the own-system example) on
+    the second core while the suite runs the ENDI tests first (`predrl.warmup`): each
+    takes minutes to compile cold. Their tests compile them themselves if it is not done."""
+    if os.environ.get("PREDRL_NO_WARMUP"):
+        return
+    root = Path(__file__).resolve().parent.parent
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
+    _WARMUP.append(subprocess.Popen([sys.executable, "-m", "predrl.warmup"], cwd=root,
+                                    env=env, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    for p in _WARMUP:
+        if p.poll() is None:
+            p.terminate()
+            p.wait(timeout=30)
 
 
 @pytest.fixture(scope="session")

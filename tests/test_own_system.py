@@ -29,11 +29,11 @@ def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
     user = tmp_path / "mine"
     (user / "conf" / "system").mkdir(parents=True)
     shutil.copy(EXAMPLE / "double_integrator.py", user / "double_integrator.py")
-    shutil.copy(EXAMPLE / "double_integrator.yaml", user / "conf" / "system")
+    shutil.copy(EXAMPLE / "conf" / "system" / "double_integrator.yaml", user / "conf" / "system")
     args = [sys.executable, "-m", "predrl", "-m", f"hydra.searchpath=[file://{user / 'conf'}]",
             "system=double_integrator", "agent=mpc,rql", "horizon=3,5", "experiment.runs=2",
             "experiment.t_final=10", "log.interval=0", "study=di", f"results_dir={tmp_path}",
-            "runner.progress=false"]
+            "runner.progress=false", "runner.n_jobs=1"]
     proc = subprocess.run(args, cwd=user, text=True, capture_output=True, timeout=600,
                           env=_env())
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -2,9 +2,10 @@
 
 State (p, v), action a, no parameters. Runs start at rest at p₀ = distance·cos(draw), the
 draw uniform on [0, 2π) from predrl's seeded generator; the goal is |p| ≤ tol and |v| ≤ tol.
-Use it with conf/system/double_integrator.yaml in your own config folder:
+Use it with conf/system/double_integrator.yaml beside it (your own config folder):
 
-    python -m predrl hydra.searchpath=[file:///abs/path/to/conf] system=double_integrator
+    python -m predrl hydra.searchpath=[file:///abs/path/to/conf] system=double_integrator \
+        system.module=/abs/path/to/double_integrator.py
 """
 
 import math

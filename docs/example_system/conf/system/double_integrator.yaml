@@ -1,5 +1,5 @@
 # @package _global_
-# conf/system/double_integrator.yaml in your own config folder (hydra.searchpath)
+# <your conf folder>/system/double_integrator.yaml (add the folder to hydra.searchpath)
 system:
   name: double_integrator
   module: double_integrator.py   # an importable module path, or a .py file (relative: to the

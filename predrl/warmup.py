@@ -1,0 +1,64 @@
+"""`python -m predrl.warmup [system ...]`: compile (and cache) the engine of each named
+system (default: the built-in ones other than ENDI) by a few steps of every agent and solver,
+the way the test suite and the sweeps call it. The test suite starts it in the background at
+its beginning (tests/conftest.py), so that the second core compiles these engines while the
+first runs the ENDI tests. A system is a conf/system/ name or `name=path/to/module.py`."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+
+EXAMPLE = "docs/example_system"  # the own-system example of a checkout (README, Other systems)
+
+
+def warm(system: str) -> None:
+    """Compile the engine of `system`: a conf/system/ name, or `example` for the double
+    integrator of docs/example_system/ (in a checkout)."""
+    from pathlib import Path
+
+    from predrl.agents import Agent
+    from predrl.config import load_config
+    from predrl.episode import run_episode
+
+    name, extra = system, []
+    if system == "example":
+        ex = Path(__file__).resolve().parents[1] / EXAMPLE
+        if not ex.is_dir():
+            return
+        name = "double_integrator"
+        extra = [f"hydra.searchpath=[file://{ex / 'conf'}]",
+                 f"system.module={ex / 'double_integrator.py'}"]
+    for agent in ("mpc", "rql", "sql"):
+        for solver in ("fast", "slsqp"):
+            cfg = load_config([f"system={name}", *extra, f"agent={agent}",
+                               f"agent.solver={solver}", "experiment.t_final=0.03"])
+            run_episode(cfg, 0)
+            ag = Agent(cfg)
+            x = ag.system.start_state(0.5)
+            U = ag.center + 0.5 * ag.radius * np.ones((ag.horizon, ag.nu))
+            ag.objective(x, U)
+            ag.gradient(x, U)
+            ag.plan(x)
+    eng = ag.system.engine
+    n = ag.horizon * ag.nu
+    W = np.zeros((ag.horizon, ag.nu))
+    eng.actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.params, ag.method, ag.center,
+                            ag.radius, np.empty((n, n)), np.empty((n, n)))
+    eng.model.plant_step(x, U[0], 0.01, ag.params, np.empty_like(x))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from predrl.systems import BUILTIN
+
+    names = ((argv if argv is not None else sys.argv[1:])
+             or [*(s for s in BUILTIN if s != "endi"), "example"])
+    for s in names:
+        warm(s)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
