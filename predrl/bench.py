@@ -117,6 +117,29 @@ def _anchor_rows(args, base: list[str], fast: dict) -> list[dict]:
     return rows
 
 
+def _system_rows(args, base: list[str]) -> list[dict]:
+    """The systems table: every agent at N = 5 on each of `args.systems`."""
+    from predrl.config import load_config
+    from predrl.systems import module_of, option
+
+    rows = []
+    for system in args.systems:
+        t_long = option(module_of(load_config([f"system={system}"]).system),
+                        "STUDY_SIZE")["t_final"]
+        for agent in args.agents:
+            common = base + [f"system={system}", f"agent={agent}", "horizon=5",
+                             "agent.solver=fast"]
+            us, _, s = _time_loop(common + [f"experiment.t_final={args.window}"], repeats=10)
+            us_long, _, sl = _time_loop(common + [f"experiment.t_final={t_long}"], repeats=1)
+            rows.append({"system": system, "agent": agent, "fast_us": round(us, 2),
+                         "iters": round(s["solver"]["iterations_mean"], 2),
+                         "t_long_s": t_long, "fast_long_us": round(us_long, 2),
+                         "iters_long": round(sl["solver"]["iterations_mean"], 2),
+                         "parked_long": sl["parked"]})
+            print(rows[-1], flush=True)
+    return rows
+
+
 def _markdown(df: pd.DataFrame) -> str:
     def cell(v) -> str:
         return "–" if v is None or v != v else str(v)  # not applicable (MPC: no critic)
@@ -144,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds of the whole run timed for fast (default 600)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10])
     p.add_argument("--agents", nargs="+", default=list(AGENTS))
+    p.add_argument("--systems", nargs="*", default=["kinematic", "pendulum"],
+                   help="other systems timed at N = 5 (the systems table); none: skip it")
     p.add_argument("--out", default="results/bench")
     args = p.parse_args(argv)
     base = [f"{k}={format_value(BASELINE[k])}" for k in ("sampling_time", "step_multiplier")]
@@ -203,10 +228,19 @@ def main(argv: list[str] | None = None) -> int:
                  "eval_us: of that, CasADi's evaluations of J, gradient and Hessian; "
                  "ipopt_failed: steps not ending in IPOPT's success; fast_iters: the fast "
                  "solver's iterations per step\n\n" + _markdown(anchor) + "\n")
+    systems = None
+    if args.systems:
+        systems = pd.DataFrame(_system_rows(args, base))
+        text += ("\nOther systems (README, \"Other systems\"): µs per control step of the fast "
+                 f"solver at N = 5, over the first {args.window:g} s of run 0 (best of 10) and "
+                 "over the whole run of the system's committed studies (STUDY_SIZE t_final; "
+                 "*_long), with the solver's iterations per step\n\n" + _markdown(systems) + "\n")
     print()
     print(text, end="")
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "bench.csv", index=False)
+    if systems is not None:
+        systems.to_csv(out / "systems.csv", index=False)
     if anchor is not None:
         anchor.to_csv(out / "casadi.csv", index=False)
     (out / "bench.md").write_text(text)

@@ -9,7 +9,11 @@ from predrl import bench
 def test_bench_writes_its_table(tmp_path):
     out = tmp_path / "bench"
     assert bench.main(["--window", "0.2", "--long", "0.5", "--horizons", "2",
-                       "--agents", "mpc", "rql", "--out", str(out)]) == 0
+                       "--agents", "mpc", "rql", "--systems", "pendulum",
+                       "--out", str(out)]) == 0
+    sy = pd.read_csv(out / "systems.csv")
+    assert list(sy["system"]) == ["pendulum", "pendulum"] and list(sy["agent"]) == ["mpc", "rql"]
+    assert (sy["fast_us"] > 0).all() and (sy["t_long_s"] == 30.0).all()
     df = pd.read_csv(out / "bench.csv")
     assert list(df["agent"]) == ["mpc", "rql"]
     assert (df["fast_us"] > 0).all() and (df["slsqp_us"] > 0).all()
@@ -33,7 +37,7 @@ def test_bench_anchor_column(tmp_path, monkeypatch):
     out = tmp_path / "with"
     if bench_casadi.available():
         assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "3",
-                           "--agents", "mpc", "--out", str(out)]) == 0
+                           "--agents", "mpc", "--systems", "--out", str(out)]) == 0
         a = pd.read_csv(out / "casadi.csv")
         assert list(a["N"]) == [3]
         row = a.iloc[0]
@@ -47,7 +51,7 @@ def test_bench_anchor_column(tmp_path, monkeypatch):
     monkeypatch.setattr(bench_casadi, "available", lambda: False)
     out = tmp_path / "without"
     assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "3",
-                       "--agents", "mpc", "--out", str(out)]) == 0
+                       "--agents", "mpc", "--systems", "--out", str(out)]) == 0
     a = pd.read_csv(out / "casadi.csv")
     assert a.iloc[0]["casadi_us"] == "not installed"
     assert a[["casadi/fast", "ipopt_us", "ipopt_iters", "ipopt_failed"]].isna().all().all()
