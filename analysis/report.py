@@ -643,14 +643,12 @@ def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
         return []
     per = {name: _overall_verdicts([(st, v) for st, doc in docs for v in doc["variants"]])
            for name, docs in systems}
-    header = ["#", "claim (paper)", "this report", *[f"[{n}]({n}/REPORT.md)" for n, _ in systems]]
+    header = ["#", "claim (paper)", "ENDI (this report)",
+              *[f"[{n}]({n}/REPORT.md)" for n, _ in systems]]
     rows = [[str(i), text, overall[i], *[per[n][i] for n, _ in systems]]
             for i, text in C.CLAIM_TEXTS.items()]
-    sizes = []
-    for n, docs in systems:
-        d = docs[0][1]
-        sizes.append(f"{n}: {', '.join(st for st, _ in docs)}, {d.get('runs', 0)} runs in "
-                     f"{docs[0][0]}")
+    sizes = [f"{n}: " + " / ".join(str(d.get("runs", 0)) for _, d in docs) + " runs ("
+             + " / ".join(st for st, _ in docs) + ")" for n, docs in systems]
     return ["## Claims per system", "",
             "The overall verdicts of the paper's studies run on other systems (sub-folders, "
             "`python -m predrl.paper --system <name>`; README, \"Other systems\"), beside this "
