@@ -27,7 +27,6 @@ from predrl import bench_casadi
 from predrl.agents import Agent
 from predrl.baseline import AGENTS, BASELINE
 from predrl.config import load_config
-from predrl.engine.loop import episode
 from predrl.episode import simulate, start_angle
 from predrl.runformat import format_value
 from predrl.systems import from_config
@@ -43,7 +42,8 @@ def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     one_step = load_config([*overrides, f"experiment.t_final={1.5 * cfg.sampling_time}"])
     loop = setup = float("inf")
     for _ in range(repeats):
-        settings = Agent(cfg).settings(cfg)
+        agent = Agent(cfg)
+        settings, episode = agent.settings(cfg), agent.system.engine.loop.episode
         t0 = time.perf_counter()
         episode(x0, *settings)
         t1 = time.perf_counter()

@@ -31,10 +31,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from predrl.agents import Agent
 from predrl.config import CONF_DIR, SWEEPS_DIR, validate
-from predrl.engine.loop import episode
 from predrl.episode import simulate, start_angle
-from predrl.systems import from_config
 from predrl.limits import effective_n_jobs
+from predrl.systems import from_config
 
 STUDIES = ("sampling", "step", "horizon")
 CELL = ["agent", "sampling_time", "step_multiplier", "horizon"]
@@ -85,7 +84,8 @@ def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3) -> dict:
     simulate(one, x0)
     loop = setup = float("inf")
     for _ in range(repeats):
-        settings = Agent(short).settings(short)
+        agent = Agent(short)
+        settings, episode = agent.settings(short), agent.system.engine.loop.episode
         t0 = time.process_time()
         res = episode(x0, *settings)
         t1 = time.process_time()

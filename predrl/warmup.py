@@ -10,7 +10,6 @@ import sys
 
 import numpy as np
 
-
 EXAMPLE = "docs/example_system"  # the own-system example of a checkout (README, Other systems)
 
 

@@ -7,8 +7,8 @@ import pytest
 
 import predrl
 from predrl.engine import model
-from predrl.systems import endi
 from predrl.episode import COLUMNS, simulate, start_angle, start_state
+from predrl.systems import endi
 from tests.conftest import make_cfg
 
 

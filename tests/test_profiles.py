@@ -97,8 +97,8 @@ def test_rk45_matches_scipy_step_by_step_with_its_fsal_stage():
         if n % 3 == 1:
             act[:] = rng.uniform([-300, -100], [300, 100])
         ref.step()
-        t, h, ok = rk45_step(t, y, f, h, act.copy(), np.array([m, inertia]), 0.005, 1e-3, 1e-5, 3.0, K, yn,
-                             fn)
+        t, h, ok = rk45_step(t, y, f, h, act.copy(), np.array([m, inertia]), 0.005, 1e-3, 1e-5,
+                             3.0, K, yn, fn)
         y, f = yn.copy(), fn.copy()
         assert ok and t == pytest.approx(ref.t, abs=1e-14)
         np.testing.assert_allclose(y, ref.y, rtol=1e-12, atol=1e-12)
@@ -394,7 +394,8 @@ def test_compiled_differences_are_scipys(start):
 
     def J(v):
         W = ((v - np.tile(c, N)) / np.tile(r, N)).reshape(N, 2)
-        return O.objective_scaled(x, x, W, P, 0.02, np.array([10.0, 1.0]), EULER, c, r, np.empty((0, 0)))
+        return O.objective_scaled(x, x, W, P, 0.02, np.array([10.0, 1.0]), EULER, c, r,
+                                  np.empty((0, 0)))
 
     ref = approx_derivative(J, u, method="2-point", abs_step=V.SLSQP_EPS, bounds=(lo, hi))
     G = np.empty(2 * N)

@@ -1,12 +1,11 @@
 """The README's configuration reference lists every key of the schema with its default."""
 
 import re
-
-import yaml
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 
 import pytest
+import yaml
 
 from predrl.config import Config
 

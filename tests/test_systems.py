@@ -51,7 +51,7 @@ def test_plant_matches_dop853(system):
         for _ in range(10):
             x = random_state(name, rng)
             u = random_action(sysm, rng)
-            ref = solve_ivp(lambda t, z: RHS[name](z, u), (0.0, dt), x, method="DOP853",
+            ref = solve_ivp(lambda t, z, u=u: RHS[name](z, u), (0.0, dt), x, method="DOP853",
                             rtol=1e-12, atol=1e-12).y[:, -1]
             out = np.empty_like(x)
             sysm.engine.model.plant_step(x, u, dt, sysm.params, out)
@@ -109,7 +109,7 @@ def test_exact_hessian_matches_finite_differences(system, agent):
                                ag.radius, B, Cv)
         H = B + Cv
 
-        def grad(w):
+        def grad(w, x=x):
             G = np.empty((N, nu))
             O.objective_scaled(x, x, w.reshape(N, nu), ag._P, ag.pred_step, ag.params,
                                ag.method, ag.center, ag.radius, G)

@@ -10,8 +10,8 @@ from numba import njit, objmode
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
-from .system import HAS_CURVATURE, euler_curvature
 from .objective import MPC, RQL, SQL, _adjoint_step, objective_scaled  # noqa: F401
+from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP = 0, 1  # the actor's solvers
 

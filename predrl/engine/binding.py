@@ -38,7 +38,7 @@ REQUIRED = ("NAME", "STATE_NAMES", "ACTION_NAMES", "NX", "NU", "PARAMS", "START"
 
 
 @njit(cache=True)
-def _no_curvature(x, u, p, lam, h, S, col, radius, m, Cout):
+def _no_curvature(x, u, p, lam, pred_step, S, col, radius, m, Cout):
     """A system without `euler_curvature`: the fast solver uses the Gauss–Newton Hessian."""
     return
 
@@ -120,8 +120,16 @@ def engine_for(mod: types.ModuleType) -> Engine:
     from predrl.engine import system as default
 
     if mod.__name__ == default.__name__ or getattr(mod, "__file__", None) == _endi_file():
-        from predrl.engine import (actor, critic, critic_variants, linalg, loop, model,
-                                   objective, rk45)
+        from predrl.engine import (
+            actor,
+            critic,
+            critic_variants,
+            linalg,
+            loop,
+            model,
+            objective,
+            rk45,
+        )
         return Engine(model, objective, linalg, critic, critic_variants, actor, rk45, loop)
     path = Path(mod.__file__).resolve()
     key = _key(str(mod.NAME), path)

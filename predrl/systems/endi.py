@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from predrl.systems.common import not_finite, parked, parking_params, wrap_angle  # noqa: F401
+
 NAME = "endi"
 STATE_NAMES = ("x", "y", "alpha", "v", "omega")
 ACTION_NAMES = ("F", "M")
@@ -42,9 +44,7 @@ def start_state(draw: float, start: dict) -> np.ndarray:
     return np.array([r * math.cos(draw), r * math.sin(draw), draw, 0.0, 0.0])
 
 
-def goal_params(goal: dict) -> np.ndarray:
-    """The goal test's parameters as the compiled `goal` takes them: radius [m], angle [rad]."""
-    return np.array([float(goal["radius"]), math.radians(float(goal["angle_deg"]))])
+goal_params = parking_params  # radius [m], angle [rad]
 
 
 @njit(cache=True, inline="always")
@@ -73,16 +73,16 @@ def jacobian(x, u, p, J):
 
 
 @njit(cache=True, inline="always")
-def euler_curvature(x, u, p, lam, h, S, col, radius, m, Cout):
-    """Add Σ_m λ_m ∂²Φ_m/∂W² of the Euler step Φ = x + h f(x, u) to Cout (upper triangle of its
-    first m columns), given the state's sensitivity S = ∂x/∂W (NX × n); the action u is
-    W-column col.. scaled by radius (unused here: f is linear in the action). ENDI's Φ is
+def euler_curvature(x, u, p, lam, pred_step, S, col, radius, m, Cout):
+    """Add Σ_m λ_m ∂²Φ_m/∂W² of the Euler step Φ = x + pred_step·f(x, u) to Cout (upper
+    triangle of its first m columns), given the state's sensitivity S = ∂x/∂W (NX × n); the
+    action u is W-column col.. scaled by radius (unused here: f is linear in the action). Φ is
     curved only through v cos α and v sin α."""
     ca = math.cos(x[2])
     sa = math.sin(x[2])
     v = x[3]
-    taa = -h * v * (lam[0] * ca + lam[1] * sa)
-    tav = h * (lam[1] * ca - lam[0] * sa)
+    taa = -pred_step * v * (lam[0] * ca + lam[1] * sa)
+    tav = pred_step * (lam[1] * ca - lam[0] * sa)
     for r in range(m):
         sar = S[2, r]
         svr = S[3, r]
@@ -129,22 +129,12 @@ def plant_step(x, u, dt, p, out):
     out[4] = w0 + b * dt
 
 
-@njit(cache=True, inline="always")
-def wrap_angle(a):
-    """Wrap to (−π, π]."""
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True, inline="always")
-def goal(x, g):
-    """Parked: within g[0] of the origin, heading within g[1] rad of 0."""
-    return x[0] * x[0] + x[1] * x[1] <= g[0] * g[0] and abs(wrap_angle(x[2])) <= g[1]
+goal = parked  # within g[0] of the origin, heading within g[1] rad of 0
 
 
 @njit(cache=True, inline="always")
 def runaway(x, max_norm):
     """A non-finite state, or |(x, y, v, ω)| above max_norm (the heading may wind)."""
-    for i in range(NX):
-        if not math.isfinite(x[i]):
-            return True
+    if not_finite(x):
+        return True
     return x[0] * x[0] + x[1] * x[1] + x[3] * x[3] + x[4] * x[4] > max_norm * max_norm

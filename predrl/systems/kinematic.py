@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from predrl.systems.common import not_finite, parked, parking_params
+
 NAME = "kinematic"
 STATE_NAMES = ("x", "y", "alpha")
 ACTION_NAMES = ("v", "omega")
@@ -33,9 +35,7 @@ def start_state(draw: float, start: dict) -> np.ndarray:
     return np.array([r * math.cos(draw), r * math.sin(draw), draw])
 
 
-def goal_params(goal: dict) -> np.ndarray:
-    """radius [m], angle [rad]"""
-    return np.array([float(goal["radius"]), math.radians(float(goal["angle_deg"]))])
+goal_params = parking_params  # radius [m], angle [rad]
 
 
 @njit(cache=True, inline="always")
@@ -59,14 +59,14 @@ def jacobian(x, u, p, J):
 
 
 @njit(cache=True, inline="always")
-def euler_curvature(x, u, p, lam, h, S, col, radius, m, Cout):
-    """Add Σ_m λ_m ∂²Φ_m/∂W² of Φ = x + h f to Cout's upper triangle: Φ is curved through
+def euler_curvature(x, u, p, lam, pred_step, S, col, radius, m, Cout):
+    """Add Σ_m λ_m ∂²Φ_m/∂W² of Φ = x + pred_step·f to Cout's upper triangle: Φ is curved through
     v cos α and v sin α, with α from the state (sensitivity S[2]) and v the action (W-column
     col, scaled by radius[0])."""
     ca = math.cos(x[2])
     sa = math.sin(x[2])
-    taa = -h * u[0] * (lam[0] * ca + lam[1] * sa)  # ∂²/∂α²
-    tav = h * (lam[1] * ca - lam[0] * sa)  # ∂²/∂α∂v
+    taa = -pred_step * u[0] * (lam[0] * ca + lam[1] * sa)  # ∂²/∂α²
+    tav = pred_step * (lam[1] * ca - lam[0] * sa)  # ∂²/∂α∂v
     rv = radius[0]
     for r in range(m):
         sr = S[2, r]
@@ -96,20 +96,10 @@ def plant_step(x, u, dt, p, out):
     out[2] = x[2] + u[1] * dt
 
 
-@njit(cache=True, inline="always")
-def _wrap(a):
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True, inline="always")
-def goal(x, g):
-    return x[0] * x[0] + x[1] * x[1] <= g[0] * g[0] and abs(_wrap(x[2])) <= g[1]
+goal = parked  # ENDI's parking test
 
 
 @njit(cache=True, inline="always")
 def runaway(x, max_norm):
     """A non-finite state or |(x, y)| above max_norm."""
-    for i in range(NX):
-        if not math.isfinite(x[i]):
-            return True
-    return x[0] * x[0] + x[1] * x[1] > max_norm * max_norm
+    return not_finite(x) or x[0] * x[0] + x[1] * x[1] > max_norm * max_norm

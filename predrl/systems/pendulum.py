@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from predrl.systems.common import not_finite, wrap_angle
+
 NAME = "pendulum"
 STATE_NAMES = ("theta", "omega")
 ACTION_NAMES = ("u",)
@@ -28,12 +30,6 @@ HAS_CURVATURE = True
 STUDY_SIZE = {"runs": 30, "t_final": 30.0}
 PLANT_MAX_STEP = 1e-3  # [s]
 PLANT_MAX_TURN = 0.01  # [rad] of rotation per sub-step
-
-
-@njit(cache=True, inline="always")
-def wrap_angle(a):
-    """Wrap to (−π, π]."""
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
 
 
 def start_state(draw: float, start: dict) -> np.ndarray:
@@ -64,9 +60,9 @@ def jacobian(x, u, p, J):
 
 
 @njit(cache=True, inline="always")
-def euler_curvature(x, u, p, lam, h, S, col, radius, m, Cout):
-    """Add Σ_m λ_m ∂²Φ_m/∂W² of Φ = x + h f: only ω̇ is curved, through (g/l) sin θ."""
-    t = -lam[1] * h * p[1] / p[2] * math.sin(x[0])
+def euler_curvature(x, u, p, lam, pred_step, S, col, radius, m, Cout):
+    """Add Σ_m λ_m ∂²Φ_m/∂W² of Φ = x + pred_step·f: only ω̇ is curved, through (g/l) sin θ."""
+    t = -lam[1] * pred_step * p[1] / p[2] * math.sin(x[0])
     for r in range(m):
         sr = S[0, r]
         if sr != 0.0:
@@ -82,7 +78,7 @@ def plant_step(x, u, dt, p, out):
     if w * hmax > PLANT_MAX_TURN:
         hmax = PLANT_MAX_TURN / w
     n = max(1, int(math.ceil(dt / hmax)))
-    h = dt / n
+    hs = dt / n
     th = x[0]
     om = x[1]
     a = p[1] / p[2]
@@ -90,14 +86,14 @@ def plant_step(x, u, dt, p, out):
     for _ in range(n):
         k1t = om
         k1w = a * math.sin(th) + b
-        k2t = om + 0.5 * h * k1w
-        k2w = a * math.sin(th + 0.5 * h * k1t) + b
-        k3t = om + 0.5 * h * k2w
-        k3w = a * math.sin(th + 0.5 * h * k2t) + b
-        k4t = om + h * k3w
-        k4w = a * math.sin(th + h * k3t) + b
-        th += h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-        om += h / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        k2t = om + 0.5 * hs * k1w
+        k2w = a * math.sin(th + 0.5 * hs * k1t) + b
+        k3t = om + 0.5 * hs * k2w
+        k3w = a * math.sin(th + 0.5 * hs * k2t) + b
+        k4t = om + hs * k3w
+        k4w = a * math.sin(th + hs * k3t) + b
+        th += hs / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+        om += hs / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
     out[0] = th
     out[1] = om
 
@@ -110,7 +106,4 @@ def goal(x, g):
 @njit(cache=True, inline="always")
 def runaway(x, max_norm):
     """A non-finite state, or |(θ, ω)| above max_norm."""
-    for i in range(NX):
-        if not math.isfinite(x[i]):
-            return True
-    return x[0] * x[0] + x[1] * x[1] > max_norm * max_norm
+    return not_finite(x) or x[0] * x[0] + x[1] * x[1] > max_norm * max_norm
