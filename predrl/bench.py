@@ -26,7 +26,8 @@ import pandas as pd
 from predrl.agents import Agent
 from predrl.config import load_config
 from predrl.engine.loop import episode
-from predrl.episode import simulate, start_angle, start_state
+from predrl.episode import simulate, start_angle
+from predrl.systems import from_config
 
 
 def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
@@ -34,7 +35,7 @@ def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     the per-run setup around it (`simulate` of a 1–2 step run, best of the same repeats), the
     run's summary."""
     cfg = load_config(overrides)
-    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
     _, summary = simulate(cfg, x0)  # compile / load the cached engine outside the timing
     one_step = load_config([*overrides, f"experiment.t_final={1.5 * cfg.sampling_time}"])
     loop = setup = float("inf")
@@ -54,7 +55,7 @@ def _time_critic(overrides: list[str], repeats: int) -> float:
     """µs per control step of the critic alone, replayed on the applied pairs of the run of
     `overrides` (logged at every step)."""
     cfg = load_config([*overrides, "log.interval=0"])
-    x0 = start_state(cfg.experiment.radius, start_angle(cfg.experiment.seed, 0))
+    x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
     df, _ = simulate(cfg, x0)
     agent = Agent(cfg)
     # C-ordered copies made here, outside the timing
