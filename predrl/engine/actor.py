@@ -8,10 +8,11 @@ import numpy as np
 from numba import njit, objmode
 
 from .critic_variants import SLSQP_EPS, fd_step
-from .linalg import box_qp
+from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
 from .system import HAS_CURVATURE, euler_curvature
-from .objective import MPC, RQL, SQL, _adjoint_step, objective_scaled  # noqa: F401
+from .objective import (MPC, RQL, SQL, _adjoint_step, objective_scaled,  # noqa: F401
+                        objective_scaled_into)
 
 FAST, SLSQP = 0, 1  # the actor's solvers
 
@@ -28,6 +29,12 @@ ActorSettings = namedtuple("ActorSettings", [
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
 
 
+@njit(cache=True, inline="always")
+def _zero(v):
+    for i in range(v.shape[0]):
+        v[i] = 0.0
+
+
 @njit(cache=True)
 def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout, Cout):
     """Hessian of the scaled objective for the solver's quadratic model, in two parts.
@@ -40,26 +47,41 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
     `objective`; the system's `euler_curvature`, if it has one): Hout + Cout is the exact
     Hessian, which may be indefinite. Returns whether Cout was set."""
     N = W.shape[0]
-    n = N * NU
     U = np.empty((N, NU))
     X = np.empty((N, NX))
     Ds = np.empty((N, NX, NZ))
     work = np.empty((16, NZ))
-    lam = work[12, :NX]
-    newlam = work[13, :NX]
-    gz = work[14]
-    z = work[15]
-    Sall = np.zeros((N, NX, n))  # S_i = ∂x̂_i/∂W
-    rowused = np.empty(NZ, dtype=np.bool_)
-    sb = np.zeros((2, NZ, n))
-    Sz = sb[0]
-    PS = sb[1]
     for i in range(N):
         for a in range(NU):
             U[i, a] = center[a] + radius[a] * W[i, a]
     X[0, :] = x0
-    for i in range(N):
-        Hout[i * NU:(i + 1) * NU, :] = 0.0
+    for i in range(N - 1):
+        xi = xp0 if i == 0 else X[i]
+        predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
+    Sall = np.empty((N, NX, N * NU))
+    sb = np.empty((2, NZ, N * NU))
+    return hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout,
+                        Sall, sb, work)
+
+
+@njit(cache=True)
+def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout, Sall, sb,
+                 work):
+    """`model_hessian` from the prediction of the actions U (N × NU): the predicted states X
+    and the predictor's Jacobians Ds (rows i < N - 1), as `objective_into` leaves them; on the
+    caller's scratch Sall (N × NX × N·NU), sb (2 × NZ × N·NU), work (16 × NZ)."""
+    N = U.shape[0]
+    n = N * NU
+    lam = work[12, :NX]
+    newlam = work[13, :NX]
+    gz = work[14]
+    z = work[15]
+    rowused = work[11]  # 1.0: the row of P_i is not zero
+    _zero(Sall.reshape(Sall.size))  # S_i = ∂x̂_i/∂W
+    _zero(sb.reshape(sb.size))
+    Sz = sb[0]
+    PS = sb[1]
+    _zero(Hout.reshape(n * n))
     for i in range(N):
         m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
         S = Sall[i]
@@ -82,9 +104,9 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
                     nz = True
                     for c in range(m):
                         PS[r, c] += p * Sz[k, c]
-            rowused[r] = nz
+            rowused[r] = 1.0 if nz else 0.0
         for k in range(NZ):
-            if not rowused[k]:  # a zero row of P_i adds nothing
+            if rowused[k] == 0.0:  # a zero row of P_i adds nothing
                 continue
             for r in range(m):
                 sk = Sz[k, r]
@@ -92,8 +114,6 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
                     for c in range(r, m):
                         Hout[r, c] += sk * PS[k, c]
         if i < N - 1:
-            xi = xp0 if i == 0 else X[i]
-            predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
             D = Ds[i]
             Sn = Sall[i + 1]
             for r in range(NX):
@@ -106,7 +126,7 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
                     Sn[r, NU * i + a] += D[r, NX + a] * radius[a]
     curvature = HAS_CURVATURE and Cout.shape[0] == n and method == EULER
     if curvature:
-        Cout[:, :] = 0.0
+        _zero(Cout.reshape(n * n))
         for a in range(NX):
             lam[a] = 0.0
         for i in range(N - 1, -1, -1):
@@ -148,15 +168,28 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
-    J = objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G)
+    # scratch: the model B and the curvature part of the exact Hessian; nine vectors of n;
+    # two predictions (actions U, states X, Jacobians Ds: the current point's and the line
+    # search's trial, swapped on acceptance), kept for the Hessian; the Hessian's
+    # sensitivities; the box QP's
+    mats = np.empty((2, n, n))
+    buf = np.empty(9 * n)
+    Us = np.empty((2, N, NU))
+    Xs = np.empty((2, N, NX))
+    Dss = np.empty((2, N, NX, NZ))
+    work = np.empty((16, NZ))
+    Sall = np.empty((N, NX, n))
+    sb = np.empty((2, NZ, n))
+    fqp = np.empty(n * n + n)
+    iqp = np.empty(2 * n, dtype=np.int64)
+    cur = 0  # which of the two predictions is the current point's
+    J = objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G,
+                              Us[cur], Xs[cur], Dss[cur], work)
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
-    # scratch: the model B, the curvature part of the exact Hessian, nine vectors of n
-    mats = np.empty((2, n, n))
     B = mats[0]
     Cv = mats[1]
-    buf = np.empty(9 * n)
     wn = buf[:n]
     Wn = wn.reshape((N, NU))
     gn = buf[n:2 * n]
@@ -188,14 +221,14 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
         if have_model:
             for i in range(n):
                 d[i] = 0.0
-            _, ok = box_qp(B, mg, qlo, qhi, d)
+            _, ok = box_qp_into(B, mg, qlo, qhi, d, iqp, fqp)
         if not ok:
             # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
             B = mats[0]
             Cv = mats[1]
-            exact = model_hessian(x0, xp0, W, P, pred_step, params, method, center,
-                                  radius, B, Cv)
+            exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], P, pred_step, params,
+                                 method, radius, B, Cv, Sall, sb, work)
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
             for i in range(n):
@@ -214,7 +247,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
                 for i in range(n):
                     Cv[i, i] += floor
                     Bs[i] = 0.0
-                _, ok = box_qp(Cv, mg, qlo, qhi, Bs)
+                _, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
                 if ok:
                     B = mats[1]
             if not ok:
@@ -231,7 +264,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
                         B[i, i] = d[i] * (1.0 + rel) + floor
                     for i in range(n):
                         Bs[i] = 0.0
-                    _, ok = box_qp(B, mg, qlo, qhi, Bs)
+                    _, ok = box_qp_into(B, mg, qlo, qhi, Bs, iqp, fqp)
                     if ok:
                         break
                     rel *= 1000.0
@@ -263,8 +296,9 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
         for _ in range(40):
             for i in range(n):
                 wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-            Jn = objective_scaled(x0, xp0, Wn, P, pred_step, params, method, center,
-                                  radius, Gn)
+            Jn = objective_scaled_into(x0, xp0, Wn, P, pred_step, params, method, center,
+                                       radius, Gn, Us[1 - cur], Xs[1 - cur], Dss[1 - cur],
+                                       work)
             if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
                 accepted = True
                 break
@@ -279,6 +313,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
             w[i] = wn[i]
             g[i] = gn[i]
         J = Jn
+        cur = 1 - cur
         if have_model:
             sBs = 0.0
             for i in range(n):

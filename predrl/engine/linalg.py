@@ -48,13 +48,18 @@ def box_qp(H, q, lo, hi, x):
     primal active-set method started from x (clipped to the box). In place on x.
     Returns (iterations, converged)."""
     n = x.shape[0]
-    ibuf = np.empty(2 * n, dtype=np.int64)
+    return box_qp_into(H, q, lo, hi, x, np.empty(2 * n, dtype=np.int64), np.empty(n * n + n))
+
+
+@njit(cache=True)
+def box_qp_into(H, q, lo, hi, x, ibuf, fbuf):
+    """`box_qp` on the caller's scratch: ibuf (≥ 2n int64), fbuf (≥ n² + n float64)."""
+    n = x.shape[0]
     state = ibuf[:n]  # 0 free, -1 at lower bound, +1 at upper bound
     state[:] = 0
-    idx = ibuf[n:]
-    fbuf = np.empty(n * n + n)
+    idx = ibuf[n:2 * n]
     Hf = fbuf[:n * n].reshape((n, n))
-    rhs = fbuf[n * n:]
+    rhs = fbuf[n * n:n * n + n]
     for i in range(n):
         if x[i] <= lo[i]:
             x[i] = lo[i]

@@ -98,17 +98,26 @@ def objective(x0, xp0, U, P, pred_step, params, method, G):
     receives ∂J/∂U (adjoint of the prediction)."""
     N = U.shape[0]
     want = G.shape[0] == N and G.ndim == 2 and N > 0
-    # scratch: predictions X, the predictor's work rows and (rows 12..15) z, ∂ℓ/∂z, λ, λ';
-    # the Jacobians of the prediction if the gradient is wanted
     X = np.empty((N, NX))
     work = np.empty((16, NZ))
+    Ds = np.empty((N, NX, NZ)) if want else np.empty((N, 0, 0))
+    return objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work)
+
+
+@njit(cache=True, inline="always")
+def objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work):
+    """`objective` on the caller's scratch, which keeps what it computed: the predictions X
+    (N × NX), and if the gradient is wanted the predictor's Jacobians Ds[i] = ∂Φ/∂z_i
+    (N × NX × NZ; rows i < N - 1 set); work: scratch of shape (16, NZ)."""
+    N = U.shape[0]
+    want = G.shape[0] == N and G.ndim == 2 and N > 0
+    # work rows 0..11: the predictor's; rows 12..15: z, ∂ℓ/∂z, λ, λ'
     z = work[12]
     gz = work[13] if want else work[13, :0]
     lam = work[14, :NX]
     newlam = work[15, :NX]
     for a in range(NX):
         lam[a] = 0.0
-    Ds = np.empty((N, NX, NZ)) if want else np.empty((N, 0, 0))
     nojac = work[:0]  # a Jacobian of no rows: none computed
     X[0, :] = x0
     for i in range(N - 1):
@@ -132,10 +141,24 @@ def objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G
     gradient in W (if G has shape (N, 2))."""
     N = W.shape[0]
     U = np.empty((N, NU))
+    want = G.shape[0] == N and G.ndim == 2 and N > 0
+    X = np.empty((N, NX))
+    work = np.empty((16, NZ))
+    Ds = np.empty((N, NX, NZ)) if want else np.empty((N, 0, 0))
+    return objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G,
+                                 U, X, Ds, work)
+
+
+@njit(cache=True, inline="always")
+def objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G, U, X,
+                          Ds, work):
+    """`objective_scaled` on the caller's scratch (see `objective_into`); U (N × NU) receives
+    the physical actions."""
+    N = W.shape[0]
     for i in range(N):
         for a in range(NU):
             U[i, a] = center[a] + radius[a] * W[i, a]
-    J = objective(x0, xp0, U, P, pred_step, params, method, G)
+    J = objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work)
     if G.shape[0] == N and G.ndim == 2:
         for i in range(N):
             for a in range(NU):
