@@ -10,8 +10,14 @@ from numba import njit, objmode
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
-from .objective import (MPC, RQL, SQL, _adjoint_step, objective_scaled,  # noqa: F401
-                         objective_scaled_into)
+from .objective import (  # noqa: F401
+    MPC,
+    RQL,
+    SQL,
+    _adjoint_step,
+    objective_scaled,
+    objective_scaled_into,
+)
 from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP = 0, 1  # the actor's solvers
@@ -362,8 +368,7 @@ def objective_fd(v, x0, xp0, P, pred_step, params, method, center, radius, physi
         a = i % NU
         lo = center[a] - radius[a] if physical else -1.0
         hi = center[a] + radius[a] if physical else 1.0
-        h = fd_step(v[i], eps, lo, hi)
-        v1[i] = v[i] + h
+        v1[i] = v[i] + fd_step(v[i], eps, lo, hi)
         dx = v1[i] - v[i]
         G[i] = (J(v1) - f0) / dx
         v1[i] = v[i]

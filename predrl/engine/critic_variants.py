@@ -80,24 +80,24 @@ def td_cost(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, G):
 
 
 @njit(cache=True, inline="always")
-def fd_step(x, h, lo, hi):
+def fd_step(x, dx, lo, hi):
     """The forward-difference step scipy's SLSQP takes for variable x (its `approx_derivative`,
-    2-point, absolute step h, within the bounds [lo, hi]): h, or -h when x + h leaves the box
-    and -h fits, else the distance to the farther bound; h relative to max(1, |x|) if x + h
-    rounds to x. Returns the step actually taken, (x + h) - x."""
-    if (x + h) - x == 0.0:
-        h = 1.4901161193847656e-08 * (1.0 if x >= 0.0 else -1.0) * max(1.0, abs(x))
-    xt = x + h
+    2-point, absolute step dx, within the bounds [lo, hi]): dx, or -dx when x + dx leaves the box
+    and -dx fits, else the distance to the farther bound; dx relative to max(1, |x|) if x + dx
+    rounds to x. Returns the step actually taken, (x + dx) - x."""
+    if (x + dx) - x == 0.0:
+        dx = 1.4901161193847656e-08 * (1.0 if x >= 0.0 else -1.0) * max(1.0, abs(x))
+    xt = x + dx
     if xt < lo or xt > hi:
         lower = x - lo
         upper = hi - x
-        if abs(h) <= max(lower, upper):
-            h = -h
+        if abs(dx) <= max(lower, upper):
+            dx = -dx
         elif upper >= lower:
-            h = upper
+            dx = upper
         else:
-            h = -lower
-    return h
+            dx = -lower
+    return dx
 
 
 @njit(cache=True)
@@ -109,8 +109,7 @@ def td_cost_fd(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, lo, hi, e
     f0 = td_cost(theta, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, nog)
     x1 = theta.copy()
     for i in range(theta.shape[0]):
-        h = fd_step(theta[i], eps, lo, hi)
-        x1[i] = theta[i] + h
+        x1[i] = theta[i] + fd_step(theta[i], eps, lo, hi)
         dx = x1[i] - theta[i]
         G[i] = (td_cost(x1, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, nog) - f0) / dx
         x1[i] = theta[i]

@@ -25,12 +25,12 @@ def engine_files(package: Path = PACKAGE) -> list[Path]:
 
 def fingerprint(package: Path = PACKAGE) -> str:
     """Short hash (12 hex digits) of the names and bytes of `engine_files(package)`."""
-    h = hashlib.sha256()
+    digest = hashlib.sha256()
     for f in engine_files(package):
-        h.update(f.relative_to(package).as_posix().encode() + b"\0")
-        h.update(f.read_bytes())
-        h.update(b"\0")
-    return h.hexdigest()[:12]
+        digest.update(f.relative_to(package).as_posix().encode() + b"\0")
+        digest.update(f.read_bytes())
+        digest.update(b"\0")
+    return digest.hexdigest()[:12]
 
 
 @functools.lru_cache(maxsize=1)
