@@ -56,6 +56,7 @@ from analysis.load import (
 )
 from analysis.options import FigureOptions
 from analysis.stats import LEVEL, paired_comparisons, summarize
+from predrl.runformat import DEFAULT_SYSTEM
 
 
 @dataclass
@@ -224,9 +225,14 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
                      s_out["config_hash"].map(labels))
         p_out.insert(p_out.columns.get_loc("config_hash") + 1, "variant",
                      p_out["config_hash"].map(labels))
+    system = str(systems[0])
+    named = system != DEFAULT_SYSTEM
+    if named:  # another system than ENDI: the tables name it
+        s_out.insert(0, "system", system)
     _write_csv(s_out, out / "summary.csv")
     written.append(out / "summary.csv")
-    (out / "summary.md").write_text(summary_markdown(summary, labels) + "\n")
+    (out / "summary.md").write_text((f"System: {system}\n\n" if named else "")
+                                    + summary_markdown(summary, labels) + "\n")
     written.append(out / "summary.md")
     if study.source != SUMMARY_FILE:  # never overwrite the source itself
         write_summary_table(runs, study.configs, out / SUMMARY_FILE)
@@ -240,6 +246,8 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
         v.claims = C.evaluate_claims(ctx)
         v.adjusted = ctx.adjusted
         note = _variant_title(v)
+        if named:
+            note = system + (f", {note}" if note else "")
         for key in swept_keys(vr):
             levels = fixed_levels(vr, key)
             sl = on_slice(v.summary, levels)
