@@ -52,8 +52,9 @@ def warm(system: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     from predrl.systems import BUILTIN
 
+    # in the order the test suite needs them (test_own_system, test_readme, test_systems)
     names = ((argv if argv is not None else sys.argv[1:])
-             or [*(s for s in BUILTIN if s != "endi"), "example"])
+             or ["example", *(s for s in reversed(BUILTIN) if s != "endi")])
     for s in names:
         warm(s)
     return 0

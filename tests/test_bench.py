@@ -9,11 +9,8 @@ from predrl import bench
 def test_bench_writes_its_table(tmp_path):
     out = tmp_path / "bench"
     assert bench.main(["--window", "0.2", "--long", "0.5", "--horizons", "2",
-                       "--agents", "mpc", "rql", "--systems", "pendulum",
-                       "--out", str(out)]) == 0
-    sy = pd.read_csv(out / "systems.csv")
-    assert list(sy["system"]) == ["pendulum", "pendulum"] and list(sy["agent"]) == ["mpc", "rql"]
-    assert (sy["fast_us"] > 0).all() and (sy["t_long_s"] == 30.0).all()
+                       "--agents", "mpc", "rql", "--systems", "--out", str(out)]) == 0
+    assert not (out / "systems.csv").exists()  # the other systems' table: tests/test_systems.py
     df = pd.read_csv(out / "bench.csv")
     assert list(df["agent"]) == ["mpc", "rql"]
     assert (df["fast_us"] > 0).all() and (df["slsqp_us"] > 0).all()

@@ -5,8 +5,10 @@ Hessian of the fast solver against finite differences of the gradient, fast vs S
 and one MPC closed loop at the system's defaults that reaches its goal."""
 
 import math
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.integrate import solve_ivp
 
@@ -14,6 +16,8 @@ from predrl.agents import Agent
 from predrl.config import load_config
 from predrl.episode import run_episode
 from predrl.systems import from_config
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def f_kinematic(x, u):
@@ -168,3 +172,21 @@ def test_start_states_follow_the_seeded_draw(system):
     else:
         assert -math.pi < x0[0] <= math.pi and x0[1] == 0.0
         assert math.isclose(math.remainder(x0[0] - th, 2 * math.pi), 0.0, abs_tol=1e-12)
+
+
+def test_bench_times_the_other_systems(tmp_path):
+    """`make bench`'s other-systems table: every agent at N = 5 on each system, timed on the
+    system's own engine (a pendulum run of 30 s, its STUDY_SIZE)."""
+    from predrl import bench
+
+    out = tmp_path / "bench"
+    assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "2", "--agents",
+                       "mpc", "rql", "--systems", "pendulum", "--out", str(out)]) == 0
+    sy = pd.read_csv(out / "systems.csv")
+    assert list(sy["system"]) == ["pendulum", "pendulum"] and list(sy["agent"]) == ["mpc", "rql"]
+    assert (sy["fast_us"] > 0).all() and (sy["t_long_s"] == 30.0).all()
+    # the whole 30 s run it timed is the committed study's run 0: same parking outcome
+    runs = pd.read_parquet(ROOT / "results" / "paper" / "pendulum" / "horizon" / "runs.parquet")
+    for r in sy.itertuples():
+        ref = runs[(runs.agent == r.agent) & (runs.horizon == 5) & (runs.run == 0)].iloc[0]
+        assert bool(r.parked_long) == bool(ref.parked)
