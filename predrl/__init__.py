@@ -38,6 +38,5 @@ def read_runs(study_dir, **filters):
 def read_trajectories(study_dir, columns=None, **filters):
     """The trajectory rows of a study's runs, typed (see `predrl.results.read_trajectories`)."""
     from predrl.results import read_trajectories as _read
-    from predrl.runformat import TRAJECTORY_COLUMNS
 
-    return _read(study_dir, TRAJECTORY_COLUMNS if columns is None else columns, **filters)
+    return _read(study_dir, columns, **filters)

@@ -95,16 +95,14 @@ def read_runs(study_dir: str | os.PathLike, **filters) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(RUN_COLUMNS)).astype(_TYPES)
 
 
-def read_trajectories(study_dir: str | os.PathLike, columns=storage.COLUMNS,
+def read_trajectories(study_dir: str | os.PathLike, columns=None,
                       **filters) -> pd.DataFrame:
     """The trajectory rows of every (selected) run of a study: columns agent, sampling_time,
-    step_multiplier, horizon, config, run (typed), then `columns`. Each file is validated
+    step_multiplier, horizon, config, run (typed), then `columns` (default: the trajectory
+    columns of the runs' system, `storage.trajectory_columns`). Each file is validated
     (`storage.read_run`); `filters` as for `read_runs`."""
     _check_filters(filters)
-    columns = list(columns)
-    unknown = [c for c in columns if c not in storage.COLUMNS]
-    if unknown:
-        raise ValueError(f"unknown trajectory columns {unknown} (allowed: {storage.COLUMNS})")
+    requested = None if columns is None else list(columns)
     frames = []
     for p in _files(study_dir):
         try:
@@ -119,12 +117,19 @@ def read_trajectories(study_dir: str | os.PathLike, columns=storage.COLUMNS,
                      step_multiplier=float(meta["step_multiplier"]),
                      horizon=int(meta["horizon"]), config=meta["config_hash"],
                      run=int(meta["run"]))
+        have = list(df.columns)
+        columns = have if requested is None else requested
+        unknown = [c for c in columns if c not in have]
+        if unknown:
+            raise ValueError(f"unknown trajectory columns {unknown} (allowed: {have})")
         df = df[columns]
         for i, k in enumerate(storage.ID_COLUMNS):
             df.insert(i, k, ident[k])
         frames.append(df)
+    if requested is None:
+        requested = list(storage.COLUMNS)
     empty = pd.DataFrame({k: pd.Series(dtype=_TYPES[k]) for k in storage.ID_COLUMNS}
-                         | {c: pd.Series(dtype="float64") for c in columns})
+                         | {c: pd.Series(dtype="float64") for c in requested})
     if not frames:
         return empty
     return pd.concat(frames, ignore_index=True).astype(

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+import predrl
 from predrl.results import read_runs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,6 +50,10 @@ def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
                                rtol=0, atol=1e-12)
     np.testing.assert_allclose(v[1:], v[:-1] + a[:-1] * dt, rtol=0, atol=1e-12)
     assert np.all(np.abs(a) <= 1.0)
+    # predrl's reader gives the system's own columns by default
+    tr = predrl.read_trajectories(tmp_path / "di", agent="mpc", horizon=3)
+    assert list(tr.columns[6:]) == ["t", "p", "v", "a", "stage_cost", "cost"]
+    assert len(tr) == 2 * len(df)
     np.testing.assert_allclose(df.stage_cost, p * p + 0.1 * v * v + 0.01 * a * a, rtol=1e-12)
     # MPC brings it to rest at the origin from p0 = 2 cos(draw)
     mpc = runs[(runs.agent == "mpc") & (runs.horizon == 5)]
