@@ -2,9 +2,9 @@
 timed window of every experiment cell, next to the measured `make paper`.
 
 For each cell of sweeps/sampling.yaml, step.yaml and horizon.yaml (agent × δ × s × N, as the
-study's sweep expands it), the compiled closed loop (`engine.loop.episode`) of run 0 is timed in
-process CPU time over the whole run (`--window full`, the default, once) or its first
-`--window` seconds (best of 3); the cell's projected CPU time is
+study's sweep expands it), the compiled closed loop (`engine.loop.episode`) of run 0 (`--runs K`:
+runs 0 .. K-1, pooled) is timed in process CPU time over the whole run (`--window full`, the
+default, once) or its first `--window` seconds (best of 3); the cell's projected CPU time is
 runs × (t_final/δ control steps × that µs per step + the per-run setup). A study's wall time on
 n_jobs workers is Σ over its cells (run one after another, as Hydra's sweep does) of
 ⌈runs / n_jobs⌉ × one run's time. A cell that two studies share (the baseline δ = 0.01, s = 2,
@@ -13,8 +13,8 @@ Where results/paper/<study>/runs.parquet holds the measured runs, every cell's m
 (Σ of its runs' wall_time_s) stands beside the projection, and results/paper/timings.json's
 wall time beside each study's.
 
-    python -m predrl.projection [--window full|SECONDS] [--n-jobs 2] [--paper results/paper]
-                                [--out results/bench]
+    python -m predrl.projection [--window full|SECONDS] [--runs 1] [--n-jobs 2]
+                                [--paper results/paper] [--out results/bench] [overrides]
 """
 
 from __future__ import annotations
@@ -71,30 +71,38 @@ def cell_key(cfg: DictConfig) -> tuple:
             int(cfg.horizon))
 
 
-def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3) -> dict:
+def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3, runs: int = 1) -> dict:
     """CPU µs (process time: what the core spends, whatever else runs on the machine) per
-    control step of run 0 of cfg over its first `window` seconds (None: the whole run), best
-    of `repeats`; the per-run setup in ms (a 1-step run through `simulate`, which
-    also loads the compiled engine before the timing); the solver iterations per step."""
+    control step of runs 0 .. runs-1 of cfg over their first `window` seconds (None: the whole
+    run), each the best of `repeats`, pooled (Σ time / Σ steps); the per-run setup in ms (a
+    1-step run through `simulate`, which also loads the compiled engine before the timing);
+    the solver iterations per step (Σ iterations / Σ steps). One run per cell mirrors its
+    run 0 alone, which the RL agents' chaotic closed loops make a noisy sample of the cell."""
     t_final = float(cfg.experiment.t_final)
     short = cfg if window is None else OmegaConf.merge(
         cfg, {"experiment": {"t_final": min(window, t_final)}})
     one = OmegaConf.merge(cfg, {"experiment": {"t_final": 1.5 * float(cfg.sampling_time)}})
-    x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
-    simulate(one, x0)
-    loop = setup = float("inf")
-    for _ in range(repeats):
-        agent = Agent(short)
-        settings, episode = agent.settings(short), agent.system.engine.loop.episode
-        t0 = time.process_time()
-        res = episode(x0, *settings)
-        t1 = time.process_time()
+    system = from_config(cfg)
+    loop_sum, steps_sum, iters_sum = 0.0, 0, 0
+    setup = float("inf")
+    for run in range(runs):
+        x0 = system.start_state(start_angle(cfg.experiment.seed, run))
         simulate(one, x0)
-        t2 = time.process_time()
-        loop, setup = min(loop, t1 - t0), min(setup, t2 - t1)
-    steps = max(int(res.steps), 1)
-    return {"us_step": loop / steps * 1e6, "setup_ms": setup * 1e3,
-            "iters": float(res.stats.iterations_sum) / steps}
+        loop = float("inf")
+        for _ in range(repeats):
+            agent = Agent(short)
+            settings, episode = agent.settings(short), agent.system.engine.loop.episode
+            t0 = time.process_time()
+            res = episode(x0, *settings)
+            t1 = time.process_time()
+            simulate(one, x0)
+            t2 = time.process_time()
+            loop, setup = min(loop, t1 - t0), min(setup, t2 - t1)
+        loop_sum += loop
+        steps_sum += max(int(res.steps), 1)
+        iters_sum += int(res.stats.iterations_sum)
+    return {"us_step": loop_sum / steps_sum * 1e6, "setup_ms": setup * 1e3,
+            "iters": float(iters_sum) / steps_sum}
 
 
 def measured_cells(paper: Path, study: str) -> pd.DataFrame | None:
@@ -109,9 +117,11 @@ def measured_cells(paper: Path, study: str) -> pd.DataFrame | None:
 
 
 def project(window: float | None, n_jobs: int | None, paper: Path, overrides: list[str] = (),
-            studies=STUDIES, log=print) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict]:
+            studies=STUDIES, log=print, runs: int = 1
+            ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict]:
     """The per-cell table (every study's cells), the per-study and per-agent tables, and the
-    totals. n_jobs None: each cell's runner.n_jobs."""
+    totals. n_jobs None: each cell's runner.n_jobs; runs: how many of each cell's runs are
+    timed (`time_cell`)."""
     timed: dict[tuple, dict] = {}
     rows = []
     for study in studies:
@@ -120,7 +130,8 @@ def project(window: float | None, n_jobs: int | None, paper: Path, overrides: li
             key = cell_key(cfg)
             shared = key in timed
             if not shared:
-                timed[key] = time_cell(cfg, window, repeats=1 if window is None else 3)
+                timed[key] = time_cell(cfg, window, repeats=1 if window is None else 3,
+                                       runs=runs)
             t = timed[key]
             runs = int(cfg.experiment.runs)
             steps = int(round(float(cfg.experiment.t_final) / float(cfg.sampling_time)))
@@ -177,12 +188,13 @@ def _markdown(df: pd.DataFrame) -> str:
 
 
 def report(window: float | None, cells: pd.DataFrame, per_study: pd.DataFrame,
-           per_agent: pd.DataFrame, totals: dict) -> str:
+           per_agent: pd.DataFrame, totals: dict, runs: int = 1) -> str:
     n_jobs = sorted(set(cells["n_jobs"]))
     a, o = totals["all"], totals["shared_once"]
     ratio = (cells["cpu_s"] / cells["measured_cpu_s"]).dropna()
-    span = ("the whole run 0 (once)" if window is None
-            else f"the first {window:g} s of run 0 (best of 3)")
+    which = "run 0" if runs == 1 else f"runs 0–{runs - 1} (pooled)"
+    span = (f"the whole {which} (once)" if window is None
+            else f"the first {window:g} s of {which} (best of 3)")
     lines = [
         f"Projection of the paper's three studies: each cell's µs per control step timed over "
         f"{span}, × its runs × t_final/δ steps (+ the "
@@ -210,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="workers for the wall time (default: each cell's runner.n_jobs)")
     p.add_argument("--paper", default="results/paper",
                    help="the measured make paper (runs.parquet per study, timings.json)")
+    p.add_argument("--runs", type=int, default=1,
+                   help="how many of each cell's runs are timed, from run 0 (default 1)")
     p.add_argument("--out", default="results/bench")
     p.add_argument("overrides", nargs="*", help="Hydra overrides for every cell")
     args = p.parse_args(argv)
@@ -223,10 +237,12 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--window must be full or a number of seconds > 0, got {args.window!r}")
     if args.n_jobs == 0:
         p.error("--n-jobs must be != 0 (-1 = all cores)")
+    if args.runs < 1:
+        p.error(f"--runs must be an integer >= 1, got {args.runs}")
     t0 = time.perf_counter()
     cells, per_study, per_agent, totals = project(window, args.n_jobs, Path(args.paper),
-                                                  args.overrides)
-    text = report(window, cells, per_study, per_agent, totals)
+                                                  args.overrides, runs=args.runs)
+    text = report(window, cells, per_study, per_agent, totals, runs=args.runs)
     text += f"(the projection took {time.perf_counter() - t0:.0f} s)\n"
     print()
     print(text, end="")

@@ -54,7 +54,7 @@ def test_projection_arithmetic(tmp_path, monkeypatch):
     and the shared cells, by hand; the measured CPU and wall read beside them."""
     calls = []
 
-    def fake(cfg, window, repeats=3):
+    def fake(cfg, window, repeats=3, runs=1):
         calls.append(projection.cell_key(cfg))
         return {"us_step": 1.0 + cfg.horizon, "setup_ms": 2.0, "iters": 0.5}
 
@@ -110,7 +110,23 @@ def test_time_cell_times_the_run():
                                            abs=1e-12)
 
 
+def test_time_cell_pools_several_runs():
+    """--runs 2: iterations per step over runs 0 and 1 together (Σ iterations / Σ steps),
+    from each run's own summary."""
+    cfg = projection.study_cells("horizon", ["experiment.t_final=0.5"])[2]  # MPC, N = 3
+    t = projection.time_cell(cfg, None, repeats=1, runs=2)
+    its = steps = 0
+    for run in (0, 1):
+        _, s = simulate(cfg, start_state(5.0, start_angle(cfg.experiment.seed, run)))
+        its += s["solver"]["iterations_mean"] * s["steps"]
+        steps += s["steps"]
+    assert t["iters"] == pytest.approx(its / steps, abs=1e-12)
+    one = projection.time_cell(cfg, None, repeats=1)
+    assert t["iters"] != one["iters"]  # run 1 differs from run 0
+
+
 @pytest.mark.parametrize("argv,msg", [(["--window", "abc"], "--window must be full or"),
+                                      (["--runs", "0"], "--runs must be an integer >= 1"),
                                       (["--window", "-1"], "--window must be full or"),
                                       (["--n-jobs", "0"], "--n-jobs must be != 0")])
 def test_bad_arguments(argv, msg, capsys, tmp_path):
