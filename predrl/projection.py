@@ -117,11 +117,11 @@ def measured_cells(paper: Path, study: str) -> pd.DataFrame | None:
 
 
 def project(window: float | None, n_jobs: int | None, paper: Path, overrides: list[str] = (),
-            studies=STUDIES, log=print, runs: int = 1
+            studies=STUDIES, log=print, timed_runs: int = 1
             ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict]:
     """The per-cell table (every study's cells), the per-study and per-agent tables, and the
-    totals. n_jobs None: each cell's runner.n_jobs; runs: how many of each cell's runs are
-    timed (`time_cell`)."""
+    totals. n_jobs None: each cell's runner.n_jobs; timed_runs: how many of each cell's runs
+    are timed (`time_cell`)."""
     timed: dict[tuple, dict] = {}
     rows = []
     for study in studies:
@@ -131,7 +131,7 @@ def project(window: float | None, n_jobs: int | None, paper: Path, overrides: li
             shared = key in timed
             if not shared:
                 timed[key] = time_cell(cfg, window, repeats=1 if window is None else 3,
-                                       runs=runs)
+                                       runs=timed_runs)
             t = timed[key]
             runs = int(cfg.experiment.runs)
             steps = int(round(float(cfg.experiment.t_final) / float(cfg.sampling_time)))
@@ -188,11 +188,11 @@ def _markdown(df: pd.DataFrame) -> str:
 
 
 def report(window: float | None, cells: pd.DataFrame, per_study: pd.DataFrame,
-           per_agent: pd.DataFrame, totals: dict, runs: int = 1) -> str:
+           per_agent: pd.DataFrame, totals: dict, timed_runs: int = 1) -> str:
     n_jobs = sorted(set(cells["n_jobs"]))
     a, o = totals["all"], totals["shared_once"]
     ratio = (cells["cpu_s"] / cells["measured_cpu_s"]).dropna()
-    which = "run 0" if runs == 1 else f"runs 0–{runs - 1} (pooled)"
+    which = "run 0" if timed_runs == 1 else f"runs 0–{timed_runs - 1} (pooled)"
     span = (f"the whole {which} (once)" if window is None
             else f"the first {window:g} s of {which} (best of 3)")
     lines = [
@@ -241,8 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--runs must be an integer >= 1, got {args.runs}")
     t0 = time.perf_counter()
     cells, per_study, per_agent, totals = project(window, args.n_jobs, Path(args.paper),
-                                                  args.overrides, runs=args.runs)
-    text = report(window, cells, per_study, per_agent, totals, runs=args.runs)
+                                                  args.overrides, timed_runs=args.runs)
+    text = report(window, cells, per_study, per_agent, totals, timed_runs=args.runs)
     text += f"(the projection took {time.perf_counter() - t0:.0f} s)\n"
     print()
     print(text, end="")

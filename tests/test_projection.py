@@ -54,8 +54,11 @@ def test_projection_arithmetic(tmp_path, monkeypatch):
     and the shared cells, by hand; the measured CPU and wall read beside them."""
     calls = []
 
+    timed = []
+
     def fake(cfg, window, repeats=3, runs=1):
         calls.append(projection.cell_key(cfg))
+        timed.append(runs)
         return {"us_step": 1.0 + cfg.horizon, "setup_ms": 2.0, "iters": 0.5}
 
     monkeypatch.setattr(projection, "time_cell", fake)
@@ -94,6 +97,11 @@ def test_projection_arithmetic(tmp_path, monkeypatch):
     assert totals["measured_wall_min"] == 2.0
     text = projection.report(3.0, cells, per_study, per_agent, totals)
     assert "| horizon | 30 |" in text and "first 3 s of run 0" in text
+    assert set(timed) == {1}
+    timed.clear()  # --runs 2: every cell times its runs 0 and 1, whatever its runs
+    projection.project(3.0, 2, paper, over, studies=("step",), log=lambda *a, **k: None,
+                       timed_runs=2)
+    assert timed == [2] * 15
 
 
 def test_time_cell_times_the_run():
