@@ -22,6 +22,8 @@ from predrl.systems import from_config
 # those of predrl.engine for every system: each system's compiled engine takes the same ones.
 
 _KINDS = {"mpc": A.MPC, "rql": A.RQL, "sql": A.SQL}
+# the actor's work per solve in `Agent.last_solve`, in the order of actor.TALLY_*
+WORK = ("objectives", "hessians", "qps", "qp_iterations", "qp_failed")
 _SOLVERS = {"fast": A.FAST, "slsqp": A.SLSQP}
 _METHODS = {"euler": A.EULER, "rk4": A.RK4}
 # the reproduction switches' values as the engine's codes
@@ -156,16 +158,20 @@ class Agent:
 
     def plan(self, state) -> np.ndarray:
         """Solve the actor problem at `state`; returns the optimized actions (N × NU).
-        Statistics of the solve are in `last_solve`. A state that is not NX finite numbers
-        raises ValueError."""
+        Statistics of the solve are in `last_solve` (iterations, converged, failed, objective,
+        and the work of `WORK`: objective evaluations, Hessian builds, box QPs, their
+        active-set iterations, failed QPs; SLSQP's own evaluations not counted). A state
+        that is not NX finite numbers raises ValueError."""
         x = _state(state, self.system.state_names)
+        tally = np.zeros(self._A.NTALLY, dtype=np.int64)
         it, conv, failed, J = self._A.actor_step(
             x, x, self._plan, self._P, self.pred_step, self.params, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
             self.solver, self.max_iter, self.tol, self.fallback, self.slsqp_ftol,
-            self.slsqp_numerical, self.slsqp_physical)
+            self.slsqp_numerical, self.slsqp_physical, tally)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
-                           "failed": bool(failed), "objective": float(J)}
+                           "failed": bool(failed), "objective": float(J),
+                           **{k: int(v) for k, v in zip(WORK, tally, strict=True)}}
         return self.center + self.radius * self._plan
 
     # ------------------------------------------------------------------ closed loop

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from predrl import bench_casadi
-from predrl.agents import Agent
+from predrl.agents import WORK, Agent
 from predrl.baseline import AGENTS, BASELINE
 from predrl.config import load_config
 from predrl.episode import simulate, start_angle
@@ -35,7 +35,8 @@ from predrl.systems import from_config
 def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     """µs per control step of the compiled closed loop of run 0 (best of `repeats`), ms of
     the per-run setup around it (`simulate` of a 1–2 step run, best of the same repeats), the
-    run's summary."""
+    run's summary, with "work": the actor's work per control step (`Agent.WORK`, from the
+    loop's `EpisodeStats`)."""
     cfg = load_config(overrides)
     x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
     _, summary = simulate(cfg, x0)  # compile / load the cached engine outside the timing
@@ -45,12 +46,14 @@ def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
         agent = Agent(cfg)
         settings, episode = agent.settings(cfg), agent.system.engine.loop.episode
         t0 = time.perf_counter()
-        episode(x0, *settings)
+        res = episode(x0, *settings)
         t1 = time.perf_counter()
         simulate(one_step, x0)
         t2 = time.perf_counter()
         loop = min(loop, t1 - t0)
         setup = min(setup, t2 - t1)
+    steps = max(int(res.steps), 1)
+    summary["work"] = {k: getattr(res.stats, k) / steps for k in WORK}
     return loop / summary["steps"] * 1e6, setup * 1e3, summary
 
 
@@ -174,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     base = [f"{k}={format_value(BASELINE[k])}" for k in ("sampling_time", "step_multiplier")]
     base.append("log.interval=1")
     rows = []
+    work = []
     fast_mpc = {}
     for agent in args.agents:
         for N in args.horizons:
@@ -204,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 row["actor slsqp/fast"] = row["slsqp/fast"]
             rows.append(row)
+            work.append({"agent": agent, "N": N, "iterations": row["fast_long_iters"],
+                         **{k: round(v, 2) for k, v in s["work"].items()}})
             print(rows[-1], flush=True)
     df = pd.DataFrame(rows)
     head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; µs per "
@@ -216,6 +222,12 @@ def main(argv: list[str] | None = None) -> int:
 
     table = _markdown(df)
     text = head + "\n\n" + table + "\n"
+    work_df = pd.DataFrame(work)
+    text += (f"\nThe fast solver's work per control step over the {args.long:g} s runs "
+             "(fast_long_*): iterations; objective evaluations (each with its gradient); "
+             "Hessian builds; box QPs solved, their active-set iterations (one Cholesky "
+             "factorization each) and the QPs that failed (a model not positive-definite on "
+             "the free set)\n\n" + _markdown(work_df) + "\n")
     out = Path(args.out)
     anchor = None
     if "mpc" in args.agents:
@@ -239,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     print(text, end="")
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "bench.csv", index=False)
+    work_df.to_csv(out / "work.csv", index=False)
     if systems is not None:
         systems.to_csv(out / "systems.csv", index=False)
     if anchor is not None:

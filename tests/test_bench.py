@@ -24,6 +24,14 @@ def test_bench_writes_its_table(tmp_path):
     assert list(df["status_long"]) == ["ok", "ok"]
     md = (out / "bench.md").read_text()
     assert "| mpc | 2 |" in md and "| rql | 2 |" in md and "| – |" in md
+    # the fast solver's work per step over the long runs: the iterations of the main table,
+    # the start point's evaluation and one per iteration at least, a QP per Hessian at least
+    w = pd.read_csv(out / "work.csv")
+    assert list(w["agent"]) == ["mpc", "rql"] and list(w["N"]) == [2, 2]
+    assert (w["iterations"] == df["fast_long_iters"]).all()
+    assert (w["objectives"] >= 1 + w["iterations"] - 0.01).all()  # rounded to 0.01
+    assert (w["qp_iterations"] >= w["qps"]).all() and (w["qps"] >= w["hessians"]).all()
+    assert "The fast solver's work per control step" in md
 
 
 def test_bench_anchor_column(tmp_path, monkeypatch):

@@ -34,6 +34,13 @@ ActorSettings = namedtuple("ActorSettings", [
     "slsqp_numerical", "slsqp_physical"])
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
 
+# The fast solver's work, counted into an int64 array of NTALLY entries (`solve_fast`,
+# `actor_step`): objective evaluations (each with its gradient), Hessian builds, box QPs
+# solved, their active-set iterations, and the QPs that failed (a model not positive-definite
+# on the free set).
+TALLY_OBJECTIVES, TALLY_HESSIANS, TALLY_QPS, TALLY_QP_ITERATIONS, TALLY_QP_FAILED = range(5)
+NTALLY = 5
+
 
 @njit(cache=True, inline="always")
 def _zero(v):
@@ -150,8 +157,17 @@ def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout
     return curvature
 
 
+@njit(cache=True, inline="always")
+def _tally_qp(tally, iterations, ok):
+    tally[TALLY_QPS] += 1
+    tally[TALLY_QP_ITERATIONS] += iterations
+    if not ok:
+        tally[TALLY_QP_FAILED] += 1
+
+
 @njit(cache=True)
-def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, tol, G):
+def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, tol, G,
+               tally):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
     the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
@@ -166,8 +182,8 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     half-range, whatever the size of J). A flat
     objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
     iteration 0 and returns the starting point unchanged.
-    G (N × 2) receives the gradient at the returned W. Returns (iterations, converged, J, J at
-    the starting point)."""
+    G (N × 2) receives the gradient at the returned W; the work done is added to tally
+    (TALLY_*). Returns (iterations, converged, J, J at the starting point)."""
     N = W.shape[0]
     n = N * NU
     w = W.reshape(n)
@@ -191,6 +207,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     cur = 0  # which of the two predictions is the current point's
     J = objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G,
                               Us[cur], Xs[cur], Dss[cur], work)
+    tally[TALLY_OBJECTIVES] += 1
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
@@ -227,7 +244,8 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
         if have_model:
             for i in range(n):
                 d[i] = 0.0
-            _, ok = box_qp_into(B, mg, qlo, qhi, d, iqp, fqp)
+            qit, ok = box_qp_into(B, mg, qlo, qhi, d, iqp, fqp)
+            _tally_qp(tally, qit, ok)
         if not ok:
             # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
@@ -235,6 +253,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
             Cv = mats[1]
             exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], P, pred_step, params,
                                  method, radius, B, Cv, Sall, sb, work)
+            tally[TALLY_HESSIANS] += 1
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
             for i in range(n):
@@ -253,7 +272,8 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
                 for i in range(n):
                     Cv[i, i] += floor
                     Bs[i] = 0.0
-                _, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
+                qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
+                _tally_qp(tally, qit, ok)
                 if ok:
                     B = mats[1]
             if not ok:
@@ -270,7 +290,8 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
                         B[i, i] = d[i] * (1.0 + rel) + floor
                     for i in range(n):
                         Bs[i] = 0.0
-                    _, ok = box_qp_into(B, mg, qlo, qhi, Bs, iqp, fqp)
+                    qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, iqp, fqp)
+                    _tally_qp(tally, qit, ok)
                     if ok:
                         break
                     rel *= 1000.0
@@ -305,6 +326,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
             Jn = objective_scaled_into(x0, xp0, Wn, P, pred_step, params, method, center,
                                        radius, Gn, Us[1 - cur], Xs[1 - cur], Dss[1 - cur],
                                        work)
+            tally[TALLY_OBJECTIVES] += 1
             if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
                 accepted = True
                 break
@@ -459,13 +481,15 @@ def fill_flat_tail(plan, G):
 @njit(cache=True)
 def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init,
                warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
-               slsqp_physical):
+               slsqp_physical, tally):
     """One actor update at the state x (prediction from xp, see `objective`), in place on plan
     (N × 2, scaled): start from the previous plan shifted by one step (warm start) or from
     w_init in every row; solve with the fast or the SLSQP solver. A solve whose result is not
     finite, or (with `fallback`) worse than its starting point, has failed: the shifted
     previous plan is kept; without `fallback` (rcognita) a finite result is applied whatever
-    it is, and counted as failed if worse. Returns (iterations, converged, failed, J)."""
+    it is, and counted as failed if worse. The fast solver's work, and every objective
+    evaluation made here, is added to tally (TALLY_*; SLSQP's own evaluations are not
+    counted). Returns (iterations, converged, failed, J)."""
     N = plan.shape[0]
     buf = np.empty(3 * N * NU)
     shifted = buf[:N * NU].reshape((N, NU))
@@ -481,10 +505,11 @@ def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init
             W[i, :] = w_init
     if solver == FAST:
         it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, params, method, center,
-                                          radius, max_iter, tol, G)
+                                          radius, max_iter, tol, G, tally)
     else:
         J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center,
                                    radius, G[:0])
+        tally[TALLY_OBJECTIVES] += 1
         with objmode(it="int64", conv="boolean", J="float64"):
             it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
                                       radius, max_iter, slsqp_ftol, slsqp_numerical,
@@ -495,10 +520,12 @@ def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init
         plan[:, :] = shifted
         J = objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G[:0])
+        tally[TALLY_OBJECTIVES] += 1
     else:
         plan[:, :] = W
         if solver != FAST or worse:
             objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G)
+            tally[TALLY_OBJECTIVES] += 1
         fill_flat_tail(plan, G)
     return it, conv, failed, J

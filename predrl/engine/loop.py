@@ -15,7 +15,17 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
-from .actor import MPC, PREDICT_FROM_STALE, actor_step
+from .actor import (
+    MPC,
+    NTALLY,
+    PREDICT_FROM_STALE,
+    TALLY_HESSIANS,
+    TALLY_OBJECTIVES,
+    TALLY_QP_FAILED,
+    TALLY_QP_ITERATIONS,
+    TALLY_QPS,
+    actor_step,
+)
 from .critic import (
     NFEAT,
     critic_fit,
@@ -57,10 +67,13 @@ from .rk45 import rk45_step
 RunSettings = namedtuple("RunSettings", [
     "n_steps", "t_final", "log_every", "goal", "max_state_norm"])
 
-# The solver and critic statistics of a run (ints).
+# The solver and critic statistics of a run (ints), and the actor's work over the run
+# (`actor.TALLY_*`: objective evaluations, Hessian builds, box QPs, their active-set
+# iterations, failed QPs; SLSQP's own evaluations are not counted).
 EpisodeStats = namedtuple("EpisodeStats", [
     "solves", "iterations_sum", "iterations_max", "not_converged", "failed",
-    "critic_updates", "critic_failed", "integrator_steps"])
+    "critic_updates", "critic_failed", "integrator_steps", "objectives", "hessians", "qps",
+    "qp_iterations", "qp_failed"])
 # their positions in the loop's counter array
 (STAT_SOLVES, STAT_ITERATIONS_SUM, STAT_ITERATIONS_MAX, STAT_NOT_CONVERGED, STAT_FAILED,
  STAT_CRITIC_UPDATES, STAT_CRITIC_FAILED, STAT_INTEGRATOR_STEPS) = range(8)
@@ -184,6 +197,7 @@ def episode(x0, plant, actor, critic, run):
     critic_matrix(theta, PQ)
     stage_weights(kind, R, PQ, gamma, P)
     stats = np.zeros(8, dtype=np.int64)  # indexed by STAT_*
+    tally = np.zeros(NTALLY, dtype=np.int64)  # indexed by actor.TALLY_*
     cost_ctl = 0.0  # Σ_k ρ(x_k, u_k) δ
     cost_int = 0.0  # ρ δ after every integrator step
     integral = 0.0
@@ -267,7 +281,7 @@ def episode(x0, plant, actor, critic, run):
         xp = x_stale if stale else x
         it, conv, failed, _ = actor_step(x, xp, plan, P, pred_step, params, method,
                                          center, radius, w_init, warm_start, solver, max_iter,
-                                         tol, fallback, ftol, numer, phys)
+                                         tol, fallback, ftol, numer, phys, tally)
         stats[STAT_SOLVES] += 1
         stats[STAT_ITERATIONS_SUM] += it
         stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
@@ -354,7 +368,8 @@ def episode(x0, plant, actor, critic, run):
         n_rows += 1
     t_end = steps * dt if exact_clock else t
     named = EpisodeStats(stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6],
-                         stats[7])
+                         stats[7], tally[TALLY_OBJECTIVES], tally[TALLY_HESSIANS],
+                         tally[TALLY_QPS], tally[TALLY_QP_ITERATIONS], tally[TALLY_QP_FAILED])
     total = cost_int if cost_per_substep else cost_ctl
     return EpisodeResult(log[:n_rows], n_rows, status, steps, total, integral, cost_ctl,
                          cost_int, k_park, t_park, parked_now, t_end, named, theta)
