@@ -32,6 +32,23 @@ from predrl.runformat import format_value
 from predrl.systems import from_config
 
 
+def time_episode(cfg, one_step, x0, repeats: int, clock=time.perf_counter) -> tuple:
+    """Best of `repeats` of the compiled closed loop of cfg from x0 and, apart, of the per-run
+    setup (`simulate` of the short run one_step), in seconds of `clock`; with the last
+    loop's `EpisodeResult`."""
+    loop = setup = float("inf")
+    for _ in range(repeats):
+        agent = Agent(cfg)
+        settings, episode = agent.settings(cfg), agent.system.engine.loop.episode
+        t0 = clock()
+        res = episode(x0, *settings)
+        t1 = clock()
+        simulate(one_step, x0)
+        t2 = clock()
+        loop, setup = min(loop, t1 - t0), min(setup, t2 - t1)
+    return loop, setup, res
+
+
 def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     """µs per control step of the compiled closed loop of run 0 (best of `repeats`), ms of
     the per-run setup around it (`simulate` of a 1–2 step run, best of the same repeats), the
@@ -41,17 +58,7 @@ def _time_loop(overrides: list[str], repeats: int) -> tuple[float, float, dict]:
     x0 = from_config(cfg).start_state(start_angle(cfg.experiment.seed, 0))
     _, summary = simulate(cfg, x0)  # compile / load the cached engine outside the timing
     one_step = load_config([*overrides, f"experiment.t_final={1.5 * cfg.sampling_time}"])
-    loop = setup = float("inf")
-    for _ in range(repeats):
-        agent = Agent(cfg)
-        settings, episode = agent.settings(cfg), agent.system.engine.loop.episode
-        t0 = time.perf_counter()
-        res = episode(x0, *settings)
-        t1 = time.perf_counter()
-        simulate(one_step, x0)
-        t2 = time.perf_counter()
-        loop = min(loop, t1 - t0)
-        setup = min(setup, t2 - t1)
+    loop, setup, res = time_episode(cfg, one_step, x0, repeats)
     steps = max(int(res.steps), 1)
     summary["work"] = {k: getattr(res.stats, k) / steps for k in WORK}
     return loop / summary["steps"] * 1e6, setup * 1e3, summary

@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from predrl.agents import Agent
+from predrl.bench import time_episode
 from predrl.config import CONF_DIR, SWEEPS_DIR, validate
 from predrl.episode import simulate, start_angle
 from predrl.limits import effective_n_jobs
@@ -88,16 +88,8 @@ def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3, runs: int
     for run in range(runs):
         x0 = system.start_state(start_angle(cfg.experiment.seed, run))
         simulate(one, x0)
-        loop = float("inf")
-        for _ in range(repeats):
-            agent = Agent(short)
-            settings, episode = agent.settings(short), agent.system.engine.loop.episode
-            t0 = time.process_time()
-            res = episode(x0, *settings)
-            t1 = time.process_time()
-            simulate(one, x0)
-            t2 = time.process_time()
-            loop, setup = min(loop, t1 - t0), min(setup, t2 - t1)
+        loop, run_setup, res = time_episode(short, one, x0, repeats, clock=time.process_time)
+        setup = min(setup, run_setup)
         loop_sum += loop
         steps_sum += max(int(res.steps), 1)
         iters_sum += int(res.stats.iterations_sum)
