@@ -1,8 +1,9 @@
 """`python -m predrl.warmup [system ...]`: compile (and cache) the engine of each named
-system (default: the built-in ones other than ENDI) by a few steps of every agent and solver,
-the way the test suite and the sweeps call it. The test suite starts it in the background at
-its beginning (tests/conftest.py), so that the second core compiles these engines while the
-first runs the ENDI tests. A system is a conf/system/ name or `name=path/to/module.py`."""
+system (default: ENDI's, then the other built-in ones and the example) by a few steps of every
+agent and solver, the way the test suite and the sweeps call it. The test suite starts it in
+the background at its beginning (tests/conftest.py), so that the second core compiles ENDI's
+engine while the first runs the analysis tests, which need none, and then the other engines
+while the first runs the ENDI tests. A system is a conf/system/ name or `example`."""
 
 from __future__ import annotations
 
@@ -52,9 +53,10 @@ def warm(system: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     from predrl.systems import BUILTIN
 
-    # in the order the test suite needs them (test_own_system, test_readme, test_systems)
+    # in the order the test suite needs them (the first engine tests, test_own_system,
+    # test_readme, test_systems)
     names = ((argv if argv is not None else sys.argv[1:])
-             or ["example", *(s for s in reversed(BUILTIN) if s != "endi")])
+             or ["endi", "example", *(s for s in reversed(BUILTIN) if s != "endi")])
     for s in names:
         warm(s)
     return 0

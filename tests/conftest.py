@@ -12,9 +12,10 @@ _WARMUP = []
 
 
 def pytest_sessionstart(session):
-    """Compile the engines of the other systems (kinematic, pendulum, the own-system example) on
-    the second core while the suite runs the ENDI tests first (`predrl.warmup`): each
-    takes minutes to compile cold. Their tests compile them themselves if it is not done."""
+    """Compile the engines on the second core (`predrl.warmup`): ENDI's while the suite runs
+    the analysis tests first, which need no engine, then the other systems' (the own-system
+    example, pendulum, kinematic) while it runs the ENDI tests. Each takes minutes to compile
+    cold. A test that comes first compiles its engine itself."""
     if os.environ.get("PREDRL_NO_WARMUP"):
         return
     root = Path(__file__).resolve().parent.parent
