@@ -129,7 +129,6 @@ def _anchor_rows(args, base: list[str], fast: dict) -> list[dict]:
 
 def _system_rows(args, base: list[str]) -> list[dict]:
     """The systems table: every agent at N = 5 on each of `args.systems`."""
-    from predrl.config import load_config
     from predrl.systems import module_of, option
 
     rows = []

@@ -85,9 +85,9 @@ def time_cell(cfg: DictConfig, window: float | None, repeats: int = 3, runs: int
     system = from_config(cfg)
     loop_sum, steps_sum, iters_sum = 0.0, 0, 0
     setup = float("inf")
+    simulate(one, system.start_state(start_angle(cfg.experiment.seed, 0)))  # load the engine
     for run in range(runs):
         x0 = system.start_state(start_angle(cfg.experiment.seed, run))
-        simulate(one, x0)
         loop, run_setup, res = time_episode(short, one, x0, repeats, clock=time.process_time)
         setup = min(setup, run_setup)
         loop_sum += loop
