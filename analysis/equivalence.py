@@ -131,7 +131,7 @@ class Outcome:
     variants: list[Variant]
     cells: pd.DataFrame
     claims: list[dict]
-    settings: dict[str, list]  # setting -> [value in A, value in B]
+    settings: dict[str, list] | None  # setting -> [value in A, value in B]; None: unknown
     verdict: str
     reason: str
     differences: dict = field(default_factory=dict)
@@ -217,15 +217,15 @@ def check_design(a: Study, b: Study, variants: list[Variant]) -> None:
                                   f"B{_variant_text(v)}; allowed: the same {key}")
 
 
-def differing_settings(a: Study, b: Study, variants: list[Variant]) -> dict[str, list]:
+def differing_settings(a: Study, b: Study, variants: list[Variant]) -> dict[str, list] | None:
     """Settings whose values differ between A's and B's configs ({key: [A, B]}; a setting only
-    one side's config has is shown with None on the other)."""
+    one side's config has is shown with None on the other); None when a config is unknown."""
     out = {}
     for v in variants:
         fa = flatten_config(a.configs.get(v.hash_a) or {})
         fb = flatten_config(b.configs.get(v.hash_b) or {})
         if not fa or not fb:
-            continue
+            return None
         for k in sorted(set(fa) | set(fb)):
             if k.startswith(_NOT_SETTINGS) or k in ("agent.name", *HP_KEYS):
                 continue
@@ -331,6 +331,8 @@ def compare_cell(ga: pd.DataFrame, gb: pd.DataFrame) -> dict:
         "median_a": ma, "ci_low_a": la, "ci_high_a": ha,
         "median_b": mb, "ci_low_b": lb, "ci_high_b": hb, "beyond_ci": beyond,
         "cost_test": test if np.isfinite(p) else "none", "n_test": n, "shift": shift,
+        "rel_shift": shift / abs(ma) if np.isfinite(shift) and np.isfinite(ma) and ma != 0
+        else math.nan,
         "p": p, "min_p": mp,
         "parked_a": int(pa.sum()), "parked_b": int(pb.sum()),
         "a_only_parked": a_only, "b_only_parked": b_only,
@@ -507,8 +509,10 @@ def report_markdown(o: Outcome) -> str:
             f"`{k}` {json.dumps(va)} → {json.dumps(vb)}" for k, (va, vb) in shown)
             + (f"; … {len(o.settings) - 8} more (equivalence.json)" if len(o.settings) > 8
                else ""))
+    elif o.settings is None:
+        lines.append("- Settings that differ: not known (a set holds no resolved config)")
     else:
-        lines.append("- Settings that differ: none (or configs unknown)")
+        lines.append("- Settings that differ: none")
     lines += ["", f"Rule: {RULE}. Per cell, costs of the ok runs: the paired Wilcoxon signed-rank "
                   f"test on B − A when the cell is paired, else Mann–Whitney U; parking counts: "
                   f"McNemar exact when paired, else Fisher exact; Holm over cells, costs and "
@@ -554,7 +558,8 @@ def report_markdown(o: Outcome) -> str:
              _ci_text(r.median_a, r.ci_low_a, r.ci_high_a),
              _ci_text(r.median_b, r.ci_low_b, r.ci_high_b), "**yes**" if r.beyond_ci else "no",
              f"{r.cost_test}{'' if r.can_decide or r.cost_test == 'none' else ' (cannot decide)'}",
-             _n(r.shift), _pt(r.p), ("**" + _pt(r.p_holm) + "**") if r.significant
+             _n(r.shift) + (f" ({100 * r.rel_shift:+.2g} %)" if np.isfinite(r.rel_shift)
+                            and r.shift != 0 else ""), _pt(r.p), ("**" + _pt(r.p_holm) + "**") if r.significant
              else _pt(r.p_holm), f"{r.parked_a} / {r.parked_b} of {r.runs}",
              _pt(r.parking_p), ("**" + _pt(r.parking_p_holm) + "**") if r.parking_significant
              else _pt(r.parking_p_holm)] for r in show.head(MAX_ROWS).itertuples()]
