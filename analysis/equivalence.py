@@ -79,8 +79,17 @@ from analysis.load import (
     load_study,
     variant_labels,
 )
-from analysis.stats import ALPHA, hodges_lehmann, holm, mcnemar_p, median_boot_ci, min_p
-from analysis.stats import paired_comparisons, summarize, wilcoxon_p
+from analysis.stats import (
+    ALPHA,
+    hodges_lehmann,
+    holm,
+    mcnemar_p,
+    median_boot_ci,
+    min_p,
+    paired_comparisons,
+    summarize,
+    wilcoxon_p,
+)
 
 IDENTICAL = "identical"
 EQUIVALENT = "equivalent"
@@ -406,6 +415,10 @@ def compare_claims(a: Study, b: Study, variants: list[Variant]) -> list[dict]:
 # ------------------------------------------------------------------------------- verdict
 
 
+def _claim_name(c: dict) -> str:
+    return f"claim {c['number']}" + (f" [{c['variant']}]" if c["variant"] else "")
+
+
 def decide(cells: pd.DataFrame, claims: list[dict]) -> tuple[str, str, dict]:
     """(verdict, one-sentence reason, the differences) under the rule of the module docstring."""
     runs = int(cells["runs"].sum())
@@ -433,8 +446,7 @@ def decide(cells: pd.DataFrame, claims: list[dict]) -> tuple[str, str, dict]:
             why.append(f"{len(psig)} cells differ in parking count (Holm p < {ALPHA:g})")
         if moved:
             why.append(f"{len(moved)} claim(s) moved ("
-                       + ", ".join(f"claim {c['number']}{' [' + c['variant'] + ']' if c['variant'] else ''}"
-                                   for c in moved) + ")")
+                       + ", ".join(_claim_name(c) for c in moved) + ")")
         return NOT_EQUIVALENT, "; ".join(why), diff
     if len(open_):
         return UNDECIDABLE, (f"nothing differs significantly and no claim moved, but "
@@ -493,6 +505,23 @@ def _source(s: Study) -> str:
             + (f", predrl {', '.join(versions)}" if versions else "") + ")")
 
 
+def _bold(text: str, yes: bool) -> str:
+    return f"**{text}**" if yes else text
+
+
+def _cell_row(r) -> list[str]:
+    shift = _n(r.shift)
+    if np.isfinite(r.rel_shift) and r.shift != 0:
+        shift += f" ({100 * r.rel_shift:+.2g} %)"
+    test = r.cost_test + ("" if r.can_decide or r.cost_test == "none" else " (cannot decide)")
+    return [_cell_name(r), "yes" if r.identical else f"{r.identical_runs}/{r.runs}",
+            _ci_text(r.median_a, r.ci_low_a, r.ci_high_a),
+            _ci_text(r.median_b, r.ci_low_b, r.ci_high_b), _bold("yes", True) if r.beyond_ci
+            else "no", test, shift, _pt(r.p), _bold(_pt(r.p_holm), r.significant),
+            f"{r.parked_a} / {r.parked_b} of {r.runs}", _pt(r.parking_p),
+            _bold(_pt(r.parking_p_holm), r.parking_significant)]
+
+
 def report_markdown(o: Outcome) -> str:
     c = o.cells
     paired = int(c["paired"].sum())
@@ -542,9 +571,9 @@ def report_markdown(o: Outcome) -> str:
     moved = [x for x in o.claims if x["moved"]]
     if moved:
         lines.append("- Claims that moved: " + "; ".join(
-            f"claim {x['number']}{' [' + x['variant'] + ']' if x['variant'] else ''}: "
-            f"{x['a']} → {x['b']}" + (f" ({x['moved_rows']} sensitivity row(s) moved)"
-                                      if x["moved_rows"] else "") for x in moved))
+            f"{_claim_name(x)}: {x['a']} → {x['b']}"
+            + (f" ({x['moved_rows']} sensitivity row(s) moved)" if x["moved_rows"] else "")
+            for x in moved))
     else:
         lines.append(f"- Claims that moved: none of {len(o.claims)}")
     show = c if len(c) <= MAX_ROWS else c[~c["identical"] & (
@@ -554,15 +583,7 @@ def report_markdown(o: Outcome) -> str:
         lines += [f"{len(show)} of {len(c)} cells shown (those that moved beyond the CI, differ "
                   f"significantly or cannot decide; at most {MAX_ROWS}); every cell is in "
                   f"{JSON_FILE}.", ""]
-    rows = [[_cell_name(r), "yes" if r.identical else f"{r.identical_runs}/{r.runs}",
-             _ci_text(r.median_a, r.ci_low_a, r.ci_high_a),
-             _ci_text(r.median_b, r.ci_low_b, r.ci_high_b), "**yes**" if r.beyond_ci else "no",
-             f"{r.cost_test}{'' if r.can_decide or r.cost_test == 'none' else ' (cannot decide)'}",
-             _n(r.shift) + (f" ({100 * r.rel_shift:+.2g} %)" if np.isfinite(r.rel_shift)
-                            and r.shift != 0 else ""), _pt(r.p), ("**" + _pt(r.p_holm) + "**") if r.significant
-             else _pt(r.p_holm), f"{r.parked_a} / {r.parked_b} of {r.runs}",
-             _pt(r.parking_p), ("**" + _pt(r.parking_p_holm) + "**") if r.parking_significant
-             else _pt(r.parking_p_holm)] for r in show.head(MAX_ROWS).itertuples()]
+    rows = [_cell_row(r) for r in show.head(MAX_ROWS).itertuples()]
     lines += _table(rows, ["cell", "identical", "median A [95 % CI]", "median B [95 % CI]",
                            "beyond CI", "cost test", "shift B − A", "p", "Holm p",
                            "parked A / B", "parking p", "Holm p"]) if rows else ["(none)"]
