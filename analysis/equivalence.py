@@ -513,7 +513,8 @@ def _cell_row(r) -> list[str]:
     shift = _n(r.shift)
     if np.isfinite(r.rel_shift) and r.shift != 0:
         shift += f" ({100 * r.rel_shift:+.2g} %)"
-    test = r.cost_test + ("" if r.can_decide or r.cost_test == "none" else " (cannot decide)")
+    test = r.cost_test + ("" if r.can_decide or r.identical or r.cost_test == "none"
+                          else " (cannot decide)")
     return [_cell_name(r), "yes" if r.identical else f"{r.identical_runs}/{r.runs}",
             _ci_text(r.median_a, r.ci_low_a, r.ci_high_a),
             _ci_text(r.median_b, r.ci_low_b, r.ci_high_b), _bold("yes", True) if r.beyond_ci

@@ -279,20 +279,19 @@ def test_missing_study_folder_exit_2(tmp_path):
 
 # ------------------------------------------------------------------ the runner, n_jobs 1 vs 2
 
-TINY = ["-m", "agent=mpc,sql", "experiment.runs=4", "experiment.t_final=2",
-        "runner.progress=false", "study=eq"]
-
-
 def test_same_study_under_n_jobs_1_and_2_is_identical(tmp_path):
-    """2 cells × 4 runs × 2 s on ENDI through predrl's CLI, under runner.n_jobs=1 and 2."""
-    for n in (1, 2):
-        p = subprocess.run([sys.executable, "-m", "predrl", *TINY, f"runner.n_jobs={n}",
-                            "runner.share_runs=false", f"results_dir={tmp_path / f'n{n}'}"],
-                           cwd=tmp_path, text=True, capture_output=True, timeout=600,
-                           env=checkout_env())
-        assert p.returncode == 0, p.stderr[-3000:]
+    """2 cells × 4 runs × 2 s on ENDI through predrl's CLI, under runner.n_jobs=1 and 2: one
+    Hydra multirun over n_jobs (one process start), each n_jobs into its own results_dir."""
+    p = subprocess.run([sys.executable, "-m", "predrl", "-m", "agent=mpc,sql", "runner.n_jobs=1,2",
+                        "experiment.runs=4", "experiment.t_final=2", "runner.progress=false",
+                        "runner.share_runs=false", "study=eq",
+                        f"results_dir={tmp_path}/n${{runner.n_jobs}}"],
+                       cwd=tmp_path, text=True, capture_output=True, timeout=600,
+                       env=checkout_env())
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "4 experiments, 16 runs, 0 failed or missing" in p.stderr
     a, b = tmp_path / "n1" / "eq", tmp_path / "n2" / "eq"
-    code, stdout, stderr, out = _run_process(tmp_path, a, b)
+    code, stdout, stderr, out = _run(tmp_path, a, b)
     assert code == 0, stderr
     md = (out / "EQUIVALENCE.md").read_text()
     assert md.splitlines()[2].startswith("**Identical**: every one of the 8 runs in 2 cells")
@@ -300,3 +299,4 @@ def test_same_study_under_n_jobs_1_and_2_is_identical(tmp_path):
     doc = json.loads((out / "equivalence.json").read_text())
     assert doc["verdict"] == "identical" and all(c["paired"] for c in doc["cells"])
     assert doc["a"]["source"] == doc["b"]["source"] == "runs"
+    assert {c["agent"] for c in doc["cells"]} == {"mpc", "sql"}
