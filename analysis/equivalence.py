@@ -581,20 +581,25 @@ def report_markdown(o: Outcome) -> str:
         c["beyond_ci"] | c["significant"] | c["parking_significant"] | ~c["can_decide"])]
     lines += ["", "## Cells", ""]
     if len(show) < len(c):
-        lines += [f"{len(show)} of {len(c)} cells shown (those that moved beyond the CI, differ "
-                  f"significantly or cannot decide; at most {MAX_ROWS}); every cell is in "
-                  f"{JSON_FILE}.", ""]
+        lines += [f"{min(len(show), MAX_ROWS)} of {len(c)} cells shown (those not identical that "
+                  f"moved beyond the CI, differ significantly or cannot decide; at most "
+                  f"{MAX_ROWS}); every cell is in {JSON_FILE}.", ""]
     rows = [_cell_row(r) for r in show.head(MAX_ROWS).itertuples()]
-    lines += _table(rows, ["cell", "identical", "median A [95 % CI]", "median B [95 % CI]",
-                           "beyond CI", "cost test", "shift B − A", "p", "Holm p",
-                           "parked A / B", "parking p", "Holm p"]) if rows else ["(none)"]
+    if rows:
+        lines += _table(rows, ["cell", "identical", "median A [95 % CI]", "median B [95 % CI]",
+                               "beyond CI", "cost test", "shift B − A", "p", "Holm p",
+                               "parked A / B", "parking p", "Holm p"])
     lines += ["", "## Claims", ""]
-    rows = [[f"{x['number']}" + (f" [{x['variant']}]" if x["variant"] else ""),
-             x["a"], x["b"],
+    shown = o.claims if len(o.claims) <= 2 * len(C.CLAIMS) else moved
+    if len(shown) < len(o.claims):
+        lines += [f"{len(shown)} of {len(o.claims)} claims (claim × config variant) shown: those "
+                  f"that moved; every claim is in {JSON_FILE}.", ""]
+    rows = [[_claim_name(x)[len("claim "):], x["a"], x["b"],
              "same" if not x["moved_rows"] else f"**{x['moved_rows']} moved**",
-             "**moved**" if x["moved"] else "same"] for x in o.claims]
-    lines += _table(rows, ["claim", "verdict A", "verdict B", "rule-sensitivity rows",
-                           "overall"])
+             "**moved**" if x["moved"] else "same"] for x in shown]
+    if rows:
+        lines += _table(rows, ["claim", "verdict A", "verdict B", "rule-sensitivity rows",
+                               "overall"])
     return "\n".join(lines) + "\n"
 
 

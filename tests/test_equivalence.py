@@ -164,7 +164,7 @@ def test_a_perturbation_without_direction_is_equivalent(tmp_path, sampling):
 
 # ------------------------------------------------------------------------ hand-built sets
 
-def _table(cells: dict, seed: int) -> pd.DataFrame:
+def _table(cells: dict, seed: int, config_hash: str = "h0") -> pd.DataFrame:
     """A runs table: {(agent, δ): [(cost, parked), ...]}; run j starts at angle 0.1 j + seed."""
     rows = []
     for (agent, delta), values in cells.items():
@@ -172,7 +172,7 @@ def _table(cells: dict, seed: int) -> pd.DataFrame:
             row = dict.fromkeys(RUN_COLUMNS)
             row.update(EXTRA_COLUMNS)
             row.update(agent=agent, sampling_time=delta, step_multiplier=2.0, horizon=5,
-                       config_hash="h0", run=j, seed=seed, start_angle=0.1 * j + seed,
+                       config_hash=config_hash, run=j, seed=seed, start_angle=0.1 * j + seed,
                        status="ok", total_cost=float(cost), parked=bool(parked),
                        t_park=1.0 if parked else math.nan, parked_at_end=bool(parked),
                        steps=200.0, t_end=2.0, wall_time_s=1.0, solver_iterations_mean=1.0,
@@ -233,6 +233,38 @@ def test_too_few_runs_is_undecidable(tmp_path):
     assert o.verdict == E.UNDECIDABLE
     code, stdout, _, _ = _run(tmp_path, pa, pb)
     assert code == 1 and stdout.startswith("undecidable:")
+
+
+def _variants(names, hashes, shift):
+    """Two config variants (named as the ablation names them), 8 paired runs of MPC each;
+    the costs of the second variant + shift."""
+    costs = [3.0, 1.0, 4.0, 1.5, 5.0, 9.0, 2.0, 6.0]
+    runs = pd.concat([_table({("mpc", 0.01): [(c + (shift if k else 0.0), True) for c in costs]},
+                             seed=0, config_hash=h) for k, h in enumerate(hashes)])
+    configs = {h: {"variant": n, "experiment": {"runs": 8, "t_final": 2.0}}
+               for n, h in zip(names, hashes, strict=True)}
+    return runs, configs
+
+
+def test_config_variants_are_matched_by_name_when_the_hashes_differ(tmp_path):
+    a = _save(*_variants(["fast", "slsqp"], ["h0", "h1"], 0.0), tmp_path / "a")
+    b = _save(*_variants(["fast", "slsqp"], ["g0", "g1"], 7.0), tmp_path / "b")
+    o = E.compare(a, b)
+    assert [(v.key, v.hash_a, v.hash_b) for v in o.variants] == [("fast", "h0", "g0"),
+                                                                  ("slsqp", "h1", "g1")]
+    fast, slsqp = (o.cells[o.cells["variant"] == k].iloc[0] for k in ("fast", "slsqp"))
+    assert fast["identical"] and fast["p"] == 1.0
+    p = stats.wilcoxon(np.full(8, 7.0)).pvalue  # 8 equal positive differences
+    assert slsqp["p"] == pytest.approx(p) and slsqp["p_holm"] == pytest.approx(min(1, 2 * p))
+    assert slsqp["significant"] and o.verdict == E.NOT_EQUIVALENT
+    assert "MPC δ = 0.01, s = 2, N = 5 [slsqp]" in E.report_markdown(o)
+    c = tmp_path / "c"
+    _save(*_variants(["fast", "ipopt"], ["g0", "g1"], 0.0), c)
+    code, stdout, stderr, out = _run(tmp_path, a, c)
+    assert code == 2 and not out.exists()
+    assert stderr.strip().splitlines() == [
+        "error: different designs: A holds 2 config variant(s) (fast; slsqp), B 2 (fast; "
+        "ipopt); allowed: the same variants"]
 
 
 def _drop_cell(runs):
