@@ -3,6 +3,7 @@
     python -m analysis <results_dir>/<study>      # summary, figures, REPORT.md of one study
     python -m analysis --combine results/paper    # REPORT.md over the studies in sub-folders
     python -m analysis.trajectories <study> ...   # trajectory figures of one configuration
+    python -m analysis.equivalence A B            # are two result sets of one design the same?
 """
 
 from analysis.load import SCHEMA_VERSION, AnalysisError, load_study
