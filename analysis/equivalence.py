@@ -512,7 +512,7 @@ def _bold(text: str, yes: bool) -> str:
 def _cell_row(r) -> list[str]:
     shift = _n(r.shift)
     if np.isfinite(r.rel_shift) and r.shift != 0:
-        shift += f" ({100 * r.rel_shift:+.2g} %)"
+        shift += f" ({100 * r.rel_shift:+.3g} %)"
     test = r.cost_test + ("" if r.can_decide or r.identical or r.cost_test == "none"
                           else " (cannot decide)")
     return [_cell_name(r), "yes" if r.identical else f"{r.identical_runs}/{r.runs}",
