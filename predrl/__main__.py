@@ -23,7 +23,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from predrl import limits, preflight, runner
-from predrl.config import CONF_DIR, ConfigError
+from predrl.config import CONF_DIR, ConfigError, check_overrides, one_line
 from predrl.lock import LockHeld
 
 EXIT_CONFIG = 2
@@ -48,22 +48,7 @@ app = hydra.main(version_base="1.3", config_path=_DEFAULT_CONFIG_PATH,
 
 # ----------------------------------------------------------------------------- pre-flight check
 
-def _one_line(exc: BaseException) -> str:
-    """Hydra's and OmegaConf's composition errors on a single line (they span several)."""
-    from hydra.errors import MissingConfigException
-
-    def lines(e: BaseException) -> list[str]:
-        text = getattr(e, "msg", None) or str(e)
-        return [ln.strip() for ln in text.strip().splitlines()
-                if ln.strip() and not ln.strip().startswith(
-                    ("full_key:", "object_type=", "reference_type=", "Config search path"))]
-
-    if isinstance(exc, MissingConfigException) and exc.options:
-        return f"{lines(exc)[0]} (available: {', '.join(exc.options)})"
-    parts = lines(exc)
-    if exc.__cause__ is not None:
-        parts += [ln for ln in lines(exc.__cause__)[:1] if ln not in parts]
-    return ": ".join(p.rstrip(".:") for p in parts) or type(exc).__name__
+_one_line = one_line  # (the name used before it moved to predrl.config)
 
 
 def _strip_hydra(cfg: DictConfig) -> DictConfig:
@@ -91,7 +76,7 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
     if (args.help or args.hydra_help or args.info or args.shell_completion
             or args.resolve or getattr(args, "experimental_rerun", None)):
         return None
-    print_only = args.cfg is not None  # --cfg job|hydra|all: values checked, nothing runs
+    print_only = args.cfg is not None  # --cfg job|hydra|all: every job checked, nothing runs
     config_name = args.config_name or _DEFAULT_CONFIG_NAME
     search_path = create_automatic_config_search_path(
         __file__, None, args.config_path or _DEFAULT_CONFIG_PATH)
@@ -105,6 +90,7 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
                             anchor=SearchPathQuery(provider="schema"))
     overrides = list(args.overrides)
     try:
+        check_overrides(overrides)
         h = Hydra.create_main_hydra2(task_name="predrl", config_search_path=search_path)
         mode = RunMode.MULTIRUN if args.multirun else h.get_mode(config_name, overrides)
         mode = mode or RunMode.RUN
@@ -116,17 +102,15 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
             params = cfg.hydra.sweeper.get("params") or {}
             lines = [f"{k}={v}" for k, v in params.items()]
             lines += OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
+            check_overrides(lines)
             parsed = OverridesParser.create(config_loader=h.config_loader).parse_overrides(lines)
             jobs = [h.config_loader.load_sweep_config(cfg, list(ov))
                     for batch in BasicSweeper.split_arguments(parsed, None) for ov in batch]
         else:  # another sweeper decides the jobs: each job validates itself when it starts
             jobs = []
         jobs = [_strip_hydra(j) for j in jobs]
-        for j in jobs:
-            if print_only:
-                preflight.check_values(j)
-            else:
-                preflight.check_job(j)
+        for j in jobs:  # also for --cfg: the same checks as before a run
+            preflight.check_job(j)
     except (ConfigError, LockHeld):
         raise
     except Exception as e:

@@ -13,6 +13,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -114,7 +115,10 @@ class SystemConfig:
     name: str = "endi"  # endi | kinematic | pendulum | your own
     module: str = "predrl.systems.endi"  # the compiled model: a module path or a .py file
     params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS
-    action_bounds: list[list[float]] = field(default_factory=list)  # [lo, hi] per action
+    # [lo, hi] per action; typed loosely because OmegaConf's merge refuses an integer in a
+    # nested list of floats (`[[-300, 300]]`): `validate` checks the numbers, `to_plain` makes
+    # them floats (so that 300 and 300.0 give one config hash)
+    action_bounds: list[Any] = field(default_factory=list)
     start: dict[str, float] = field(default_factory=dict)  # the module's START settings
     goal: dict[str, float] = field(default_factory=dict)  # the module's GOAL settings
 
@@ -202,6 +206,22 @@ def _finite(key: str, value) -> None:
         _fail(key, value, "must be a finite number")
 
 
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_bounds(bounds) -> None:
+    """system.action_bounds is a list of [lo, hi] pairs of numbers (integers allowed)."""
+    from omegaconf import ListConfig
+
+    pairs = list(bounds) if isinstance(bounds, (list, ListConfig)) else None
+    if pairs is None or not all(isinstance(p, (list, ListConfig)) and len(p) == 2
+                                and all(_number(x) for x in p) for p in pairs):
+        shown = OmegaConf.to_container(bounds) if isinstance(bounds, ListConfig) else bounds
+        _fail("system.action_bounds", shown, "must be a list of [lo, hi] pairs of numbers, "
+              "one per action")
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise ConfigError (one line: key, value, what is allowed) on the first bad value."""
     a = cfg.agent
@@ -276,6 +296,11 @@ def validate(cfg: DictConfig) -> None:
     if p.first_step > p.max_step * cfg.sampling_time:
         _fail("plant.first_step", p.first_step,
               f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
+    _check_bounds(cfg.system.action_bounds)
+    for key, v in dict(cfg.system.goal).items():
+        if key.endswith("angle_deg") and _number(v) and not v <= 180:
+            _fail(f"system.goal.{key}", v, "must be <= 180 (a wrapped angle's magnitude never "
+                  "exceeds 180 degrees)")
     from predrl.systems import check as check_system
 
     check_system(cfg, _fail)
@@ -291,15 +316,74 @@ def validate(cfg: DictConfig) -> None:
         _fail("results_dir", cfg.results_dir, "must be a non-empty path")
 
 
+def _bool_keys(cls=None, prefix: str = "") -> frozenset[str]:
+    """The dotted keys of the schema typed bool."""
+    import dataclasses
+    import typing
+
+    cls = cls or Config
+    out = set()
+    for f in dataclasses.fields(cls):
+        t = typing.get_type_hints(cls)[f.name]
+        if t is bool:
+            out.add(prefix + f.name)
+        elif dataclasses.is_dataclass(t):
+            out |= _bool_keys(t, f"{prefix}{f.name}.")
+    return frozenset(out)
+
+
+BOOL_KEYS = _bool_keys()
+
+
+def check_overrides(overrides) -> None:
+    """Refuse a non-boolean value for a boolean key on the command line (`runner.progress=2`):
+    OmegaConf would take any integer and yes/no/on/off strings as a boolean. Each value of a
+    sweep (`a=true,2`) is checked; other keys are left to the schema."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    for o in OverridesParser.create().parse_overrides(list(overrides)):
+        if o.key_or_group not in BOOL_KEYS or o.is_delete():
+            continue
+        values = list(o.sweep_iterator()) if o.is_sweep_override() else [o.value()]
+        for v in values:
+            if not isinstance(v, bool):
+                _fail(o.key_or_group, v, "must be true or false")
+
+
+def one_line(exc: BaseException) -> str:
+    """Hydra's and OmegaConf's composition errors on a single line (they span several)."""
+    from hydra.errors import MissingConfigException
+
+    def lines(e: BaseException) -> list[str]:
+        text = getattr(e, "msg", None) or str(e)
+        return [ln.strip() for ln in text.strip().splitlines()
+                if ln.strip() and not ln.strip().startswith(
+                    ("full_key:", "object_type=", "reference_type=", "Config search path"))]
+
+    if isinstance(exc, MissingConfigException) and exc.options:
+        return f"{lines(exc)[0]} (available: {', '.join(exc.options)})"
+    parts = lines(exc)
+    if exc.__cause__ is not None:
+        parts += [ln for ln in lines(exc.__cause__)[:1] if ln not in parts]
+    return ": ".join(p.rstrip(".:") for p in parts) or type(exc).__name__
+
+
 def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
-    """Compose conf/config.yaml with Hydra-style overrides and validate the result."""
+    """Compose conf/config.yaml with Hydra-style overrides and validate the result. A bad
+    override or value raises ConfigError (one line), as on the command line."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
+    try:
+        check_overrides(overrides)
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=list(overrides))
+    except ConfigError:
+        raise
+    except Exception as e:  # Hydra's and OmegaConf's errors (unknown option, key, type)
+        raise ConfigError(f"invalid config: {one_line(e)}") from e
     validate(cfg)
     return cfg
 
@@ -308,6 +392,11 @@ def to_plain(cfg: DictConfig) -> dict:
     """The resolved config as a plain dict (without Hydra's own node)."""
     d = OmegaConf.to_container(cfg, resolve=True)
     d.pop("hydra", None)
+    system = d.get("system")
+    if isinstance(system, dict) and isinstance(system.get("action_bounds"), list):
+        system["action_bounds"] = [
+            [float(x) if _number(x) else x for x in p] if isinstance(p, list) else p
+            for p in system["action_bounds"]]
     return d
 
 

@@ -70,6 +70,14 @@ def is_stale(holder: dict | None) -> bool:
     return isinstance(pid, int) and pid != os.getpid() and not pid_alive(pid)
 
 
+def holds(directory: str | os.PathLike, pid: int, token: str) -> bool:
+    """Whether the lock of the experiment folder is the one process `pid` took with `token`
+    (`ExperimentLock.token`): a worker checks it before it writes a run file."""
+    holder = read_holder(Path(directory) / LOCK_NAME)
+    return bool(holder) and holder.get("host") == _host() and holder.get("pid") == pid \
+        and holder.get("token") == token
+
+
 def live_holder(directory: str | os.PathLike) -> dict | None:
     """The holder of the experiment folder's lock if it is held (not stale), else None."""
     holder = read_holder(Path(directory) / LOCK_NAME)
@@ -87,11 +95,12 @@ class ExperimentLock:
         self.wait = wait
         self.held = False
         self._content = ""
+        self.token = ""  # the random token of the lock this object took (`holds`)
 
     def _try_create(self) -> bool:
+        self.token = secrets.token_hex(4)
         self._content = json.dumps({"pid": os.getpid(), "host": _host(),
-                                    "started": round(time.time(), 3),
-                                    "token": secrets.token_hex(4)})
+                                    "started": round(time.time(), 3), "token": self.token})
         try:
             fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:

@@ -7,6 +7,12 @@ itself (atomically) and sends back only a small summary, consumed as tasks finis
 does not grow with the number of runs. A run that raises is stored with status `failed`
 and its error text; the other runs go on.
 
+Workers end with the main process: each one asks the kernel (Linux: prctl PR_SET_PDEATHSIG)
+to kill it when its parent dies, so a main process killed with SIGKILL leaves no worker behind;
+and before it starts a run and again before it writes the run's file, a worker checks that its
+parent is alive and still holds the experiment's lock (`predrl.lock.holds`): an orphaned worker
+exits, and one whose lock was taken away raises `LockLost` and writes nothing.
+
 Resume: before dispatching, every run whose file exists, reads back and matches the config
 hash, run index, schema, package version and engine, and whose trajectory agrees with its
 summary, is reused; missing, corrupt, stale and failed runs are (re)computed.
@@ -36,7 +42,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 import predrl
-from predrl import limits, storage
+from predrl import compiling, limits, lock, storage
 from predrl.config import Config, ConfigError, config_hash, to_plain, validate
 from predrl.lock import ExperimentLock, LockHeld
 from predrl.runformat import format_value, system_meta, trajectory_columns
@@ -150,10 +156,52 @@ def _ignore_sigint_in_worker(main_pid: int) -> None:
             pass
 
 
-def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int = 0) -> dict:
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+class LockLost(RuntimeError):
+    """A worker found that its main process no longer holds the experiment's lock."""
+
+
+def _die_with_parent(main_pid: int) -> None:
+    """Worker initializer: the kernel kills this process when its parent (the main process,
+    which spawned it) dies, also inside a compiled episode that holds the GIL (Linux; elsewhere
+    the checks of `_check_owner` between runs and before writing remain). A parent that died
+    before the request took effect is caught by the getppid test after it."""
+    if os.getpid() == main_pid:
+        return
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL),
+                                                    0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != main_pid:
+        os._exit(1)
+
+
+def _check_owner(path: str, main_pid: int, lock_token: str | None) -> None:
+    """In a worker: exit if the main process is gone; raise LockLost if it no longer holds the
+    lock of `path`'s experiment folder. Nothing is checked without a token (a direct call)."""
+    if lock_token is None:
+        return
+    if main_pid != os.getpid() and os.getppid() != main_pid:
+        os._exit(1)  # orphaned: the main process died (its lock is stale)
+    if not lock.holds(Path(path).parent, main_pid, lock_token):
+        raise LockLost(f"{path}: the experiment's lock is no longer held by pid {main_pid}; "
+                       "the run file is not written")
+
+
+def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int = 0,
+                lock_token: str | None = None) -> dict:
     """Task body (in a worker or in-process): run the episode, write the file, return a small
-    summary. Only an error in writing the file propagates."""
+    summary. Only an error in writing the file propagates. With `lock_token` (the token of the
+    experiment's lock, held by process `main_pid`), nothing runs or is written unless that lock
+    is still held (`_check_owner`)."""
     _ignore_sigint_in_worker(main_pid or os.getpid())
+    _check_owner(path, main_pid or os.getpid(), lock_token)
     cfg = _config_from_json(cfg_json)
     episode = episode or _episode
     mod = module_of(cfg.system)
@@ -175,6 +223,7 @@ def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int 
     wall = time.perf_counter() - t0
     meta = build_meta(cfg, run, info, status=status, error=error, wall_time_s=wall,
                       cfg_hash=config_hash(cfg))
+    _check_owner(path, main_pid or os.getpid(), lock_token)
     storage.write_run(path, df, meta)
     return {"run": run, "status": status, "parked": meta["parked"],
             "total_cost": storage.plain_json(meta["total_cost"]), "wall_time_s": wall,
@@ -365,7 +414,7 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     limits.check(cfg)
     t0 = time.perf_counter()
     exp_dir = storage.experiment_dir(results_root(cfg), cfg)
-    with ExperimentLock(exp_dir, wait=bool(cfg.runner.wait_for_lock)):
+    with ExperimentLock(exp_dir, wait=bool(cfg.runner.wait_for_lock)) as held:
         moved = storage.migrate_legacy(results_root(cfg), cfg)
         if moved:
             log.info("moved %d run file(s) of the earlier layout into %s", moved, exp_dir)
@@ -386,11 +435,14 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
             result.runs += linked
             bar.update(len(linked))
             if todo:
+                compiling.announce(cfg, write=lambda line: bar.write(line, file=sys.stderr))
                 n = min(limits.effective_n_jobs(cfg.runner.n_jobs), len(todo))
-                executor = get_reusable_executor(max_workers=n, timeout=300)
+                executor = get_reusable_executor(max_workers=n, timeout=300,
+                                                 initializer=_die_with_parent,
+                                                 initargs=(os.getpid(),))
                 futures = [executor.submit(execute_run, cfg_json, j,
                                            str(exp_dir / storage.run_filename(j)), episode,
-                                           os.getpid()) for j in todo]
+                                           os.getpid(), held.token) for j in todo]
                 for fut in as_completed(futures):
                     result.runs.append(fut.result())
                     bar.update(1)
@@ -416,7 +468,7 @@ def hydra_task(cfg: DictConfig) -> int:
         validate(cfg)
         check_schema(cfg)
         return run_experiment(cfg).failed
-    except (ConfigError, LockHeld) as e:
+    except (ConfigError, LockHeld, LockLost) as e:
         print(str(e).replace("\n", " "), file=sys.stderr)
         sys.exit(2)
 
