@@ -869,6 +869,14 @@ def _c7_cells(ctx: Context, long: list, degenerate: bool = False):
     return out, left
 
 
+def _median(values) -> float:
+    """The median of the values that are not NaN; NaN when there is none (e.g. no run of a
+    cell ended ok), without numpy's All-NaN warning."""
+    v = np.asarray(values, dtype=float)
+    v = v[~np.isnan(v)]
+    return float(np.median(v)) if v.size else math.nan
+
+
 def _c7(ctx: Context, long: list, mode: str, record: bool = False):
     cells, left = _c7_cells(ctx, long)
     res, ev = [], []
@@ -876,7 +884,7 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
         for a in sorted({a for a, _ in cells}, key=RL_AGENTS.index):
             tab_a, tab_m = _table(ctx, "horizon", a), _table(ctx, "horizon", "mpc")
             ns = [n for n in long if n in tab_a and n in tab_m]
-            ratio = [float(np.nanmedian(tab_a[n] / tab_m[n])) for n in ns]
+            ratio = [_median(tab_a[n] / tab_m[n]) for n in ns]
             if len(ns) < 3:
                 res.append(None)
                 continue
@@ -922,8 +930,8 @@ def _c7(ctx: Context, long: list, mode: str, record: bool = False):
                 eq, why = None, f"TOST cannot reach p < 0.05 with {t.n} pairs"
             else:
                 eq = bool(t.p_adj < ALPHA and park_same)
-                ratio = float(np.nanmedian(_table(ctx, "horizon", a)[r.horizon]
-                                           / _table(ctx, "horizon", "mpc")[r.horizon]))
+                ratio = _median(_table(ctx, "horizon", a)[r.horizon]
+                                / _table(ctx, "horizon", "mpc")[r.horizon])
                 ratios.append(ratio)
                 why = (f"median ratio {_c(ratio)}, TOST p = {_p(t.p)}, {MULTIPLICITY} p = "
                        f"{_p(t.p_adj)}; parked {r.a_parked} vs {r.b_parked} (McNemar p = "

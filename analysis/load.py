@@ -184,6 +184,9 @@ def load_study(study_dir: str | Path) -> Study:
     are returned in `Study.bad_files` (the caller names them).
     """
     study_dir = Path(study_dir)
+    if study_dir.is_file():
+        raise AnalysisError(f"{study_dir} is a file, not a study folder (give the folder that "
+                            f"holds runs/ or {SUMMARY_FILE})")
     if not study_dir.is_dir():
         raise AnalysisError(f"study folder {study_dir} does not exist")
     runs_dir = study_dir / RUNS_DIR

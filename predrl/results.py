@@ -11,17 +11,19 @@ from pathlib import Path
 
 import pandas as pd
 
+from predrl import runformat as F
 from predrl import storage
 
 RUN_COLUMNS = (
-    "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed", "start_angle",
-    "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
+    "system", "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed",
+    "start_angle", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
     "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
     "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
     "predrl_version", "path",
 )
-_TYPES = {"agent": "string", "sampling_time": "float64", "step_multiplier": "float64",
-          "horizon": "int64", "config": "string", "run": "int64", "seed": "int64",
+_TYPES = {"system": "string", "agent": "string", "sampling_time": "float64",
+          "step_multiplier": "float64", "horizon": "int64", "config": "string", "run": "int64",
+          "seed": "int64",
           "status": "string", "parked": "boolean", "parked_at_end": "boolean",
           "steps": "Int64", "error": "string", "predrl_version": "string", "path": "string"}
 FILTER_KEYS = storage.ID_COLUMNS
@@ -37,11 +39,33 @@ def _number(v) -> float:
     return math.nan if v is None else float(v)
 
 
+SUMMARY_FILE = "runs.parquet"  # a committed study's one row per run (written by the analysis)
+
+
 def _files(study_dir) -> list[Path]:
     study = Path(study_dir)
     if not (study / storage.RUNS_DIR).is_dir():
+        if study.is_file():
+            raise FileNotFoundError(f"{study} is a file, not a study folder (a study folder "
+                                    f"holds {storage.RUNS_DIR}/ or {SUMMARY_FILE})")
         raise FileNotFoundError(f"{study} has no {storage.RUNS_DIR}/ folder (not a study)")
     return storage.list_runs(study)
+
+
+def _summary_rows(study: Path, filters: dict) -> pd.DataFrame:
+    """read_runs of a study without runs/: the rows of its runs.parquet (as the analysis reads
+    it, `analysis.load.read_summary_table`), under read_runs's column names."""
+    from analysis.load import AnalysisError, read_summary_table
+
+    try:
+        table, _ = read_summary_table(study / SUMMARY_FILE)
+    except AnalysisError as e:
+        raise FileNotFoundError(str(e)) from None
+    df = table.rename(columns={"config_hash": "config"})
+    df["path"] = [str(study / f) for f in table["file"]]
+    if filters:
+        df = df[[_matches(r, filters) for r in df[list(filters)].to_dict("records")]]
+    return df[list(RUN_COLUMNS)].reset_index(drop=True).astype(_TYPES)
 
 
 def _row(meta: dict, path: Path) -> dict:
@@ -49,6 +73,7 @@ def _row(meta: dict, path: Path) -> dict:
     row = {k: meta.get(k) for k in ("agent", "sampling_time", "step_multiplier", "horizon",
                                     "run", "seed", "status", "parked", "parked_at_end",
                                     "steps", "error", "predrl_version")}
+    row["system"] = F.system_of(meta)[0]
     row["config"] = meta.get("config_hash")
     for k in ("start_angle", "total_cost", "t_park", "t_end", "wall_time_s"):
         row[k] = _number(meta.get(k))
@@ -81,9 +106,13 @@ def _check_filters(filters: dict) -> None:
 def read_runs(study_dir: str | os.PathLike, **filters) -> pd.DataFrame:
     """One row per run file of the study `<results_dir>/<study>` (columns `RUN_COLUMNS`, typed:
     sampling_time, step_multiplier float64; horizon, run int64; absent numbers NaN), from the
-    file footers only. `filters` (agent=, sampling_time=, step_multiplier=, horizon=, config=,
-    run=; a value or a list) select runs by their path."""
+    file footers only; `system` is the system each run controlled. A study without runs/ (a
+    committed one) is read from its runs.parquet. `filters` (agent=, sampling_time=,
+    step_multiplier=, horizon=, config=, run=; a value or a list) select runs by their path."""
     _check_filters(filters)
+    study = Path(study_dir)
+    if not (study / storage.RUNS_DIR).is_dir() and (study / SUMMARY_FILE).is_file():
+        return _summary_rows(study, filters)
     rows = []
     for p in _files(study_dir):
         try:
