@@ -32,6 +32,7 @@ from predrl.baseline import AGENTS  # noqa: E402
 DEFAULT = FigureOptions()
 
 DPI = 200
+CSV_FLOAT_FORMAT = "%.12g"  # the figure CSVs' floats: 12 significant digits
 _PALETTE = sns.color_palette("colorblind", 10)
 AGENT_COLORS = {a: _PALETTE[i] for i, a in enumerate(AGENTS)}
 AGENT_MARKERS = {"mpc": "o", "rql": "s", "sql": "^"}
@@ -70,7 +71,9 @@ def save(fig, out_dir: Path, stem: str, formats=("png", "pdf"),
     plt.close(fig)
     if data is not None:
         p = out_dir / f"{stem}.csv"
-        data.to_csv(p, index=False)  # full precision (shortest round trip)
+        # 12 significant digits: the last digits of a float sum vary with the summation order
+        # (pandas, numpy), which would rewrite a committed CSV on every regeneration
+        data.to_csv(p, index=False, float_format=CSV_FLOAT_FORMAT)
         paths.append(p)
     return paths
 

@@ -164,7 +164,10 @@ def machine_info() -> dict:
     except AttributeError:
         usable = os.cpu_count()
     return {"nproc": usable, "cpu_count": os.cpu_count(), "cpu_model": model,
-            "platform": platform.platform(), "python": platform.python_version()}
+            # the OS and architecture, not the kernel release (a report regenerated on the
+            # same machine stays byte-identical across kernel updates)
+            "platform": f"{platform.system()} {platform.machine()}",
+            "python": platform.python_version()}
 
 
 def _hours(s: float) -> str:

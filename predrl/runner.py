@@ -275,8 +275,10 @@ class ExperimentResult:
 
     @property
     def mean_cost(self) -> float:
+        """The mean total cost of the runs that ended ok (as in the analysis: a diverged run's
+        cost is that of a cut-short run); NaN when none did."""
         costs = [r["total_cost"] for r in self.runs
-                 if r["status"] != "failed" and r["total_cost"] is not None]
+                 if r["status"] == "ok" and r["total_cost"] is not None]
         return sum(costs) / len(costs) if costs else math.nan
 
 
@@ -288,8 +290,10 @@ def describe(cfg: DictConfig) -> str:
 
 def summary_line(cfg: DictConfig, res: ExperimentResult) -> str:
     n = len(res.runs)
+    cost = (f"mean cost {res.mean_cost:.6g}" if math.isfinite(res.mean_cost)
+            else "mean cost n/a (no run ended ok)")
     line = (f"{describe(cfg)} config={res.config_hash}: parked {res.parked}/{n}, "
-            f"mean cost {res.mean_cost:.6g}, diverged {res.count('diverged')}, "
+            f"{cost}, diverged {res.count('diverged')}, "
             f"failed {res.failed}, computed {res.computed}, reused {res.reused}, "
             f"linked {res.linked}, stale {res.stale}, wall {res.wall_time_s:.2f} s")
     if res.failed:

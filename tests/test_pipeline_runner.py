@@ -48,7 +48,8 @@ def test_failed_run_is_recorded_and_others_go_on(tmp_path, n_jobs):
     res = run_experiment(cfg, episode=fake_episode)
     assert [r["run"] for r in res.runs] == [0, 1, 2, 3]
     assert [r["status"] for r in res.runs] == ["ok", "failed", "ok", "diverged"]
-    assert res.failed == 1 and res.parked == 2 and res.mean_cost == pytest.approx(5 / 3)
+    # the mean cost of the ok runs (0 and 2; run 3 diverged), as in the analysis
+    assert res.failed == 1 and res.parked == 2 and res.mean_cost == pytest.approx(1.0)
     files = storage.list_runs(tmp_path / "t")
     assert [p.name for p in files] == [f"run=0{j}.parquet" for j in range(4)]
     df, meta = storage.read_run(files[1])
