@@ -158,7 +158,7 @@ class LogConfig:
 
 @dataclass
 class RunnerConfig:
-    n_jobs: int = 2  # joblib workers; -1 = all cores
+    n_jobs: int = 2  # workers; -1 = all cores, -k = all but k - 1 (joblib's rule)
     overwrite: bool = False  # recompute runs whose results already exist
     progress: bool = True  # tqdm progress bar
     wait_for_lock: bool = False  # another process holds the experiment's lock: wait (or exit 2)
