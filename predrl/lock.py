@@ -1,10 +1,11 @@
 """One writer per experiment: a lock file `.lock` in the experiment folder.
 
 The file is created atomically (O_CREAT | O_EXCL) and holds one JSON line: pid, host, start
-time and a random token of the holder (its workers check it before writing: `holds`). A second process on the same experiment finds it and either stops (one line
-naming the holder; the runner exits 2) or, with `runner.wait_for_lock=true`, polls until it is
-free. A lock whose holder is gone (same host, pid no longer alive) is stale and taken over; a
-lock held on another host is never taken over (remove the file by hand if that host is dead).
+time and a random token of the holder (its workers check it before writing: `holds`). A second
+process on the same experiment finds it and either stops (one line naming the holder; the
+runner exits 2) or, with `runner.wait_for_lock=true`, polls until it is free. A lock whose
+holder is gone (same host, pid no longer alive) is stale and taken over; a lock held on another
+host is never taken over (remove the file by hand if that host is dead).
 The lock is hidden (leading '.'), so no reader of the results sees it.
 """
 
