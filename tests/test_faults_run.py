@@ -227,10 +227,18 @@ def test_integer_action_bounds_are_taken_as_floats_with_the_same_hash():
     ("agent=foo", ["agent/foo", "available: mpc, rql, sql"]),
     ("nokey=1", ["nokey"]),
 ])
-def test_bad_values_raise_config_error_from_load_config_and_the_cli(tmp_path, override, words):
+def test_bad_values_raise_config_error_from_load_config(override, words):
     with pytest.raises(ConfigError) as e:
         load_config([override])
     assert "\n" not in str(e.value) and all(w in str(e.value) for w in words)
+
+
+@pytest.mark.parametrize("override,words", [
+    ("system.action_bounds=[[a,b],[1,2]]", ["system.action_bounds", "pairs of numbers"]),
+    ("runner.progress=2", ["runner.progress=2", "must be true or false"]),
+    ("system.goal.angle_deg=400", ["system.goal.angle_deg=400", "<= 180"]),
+])
+def test_bad_values_one_line_exit_2_from_the_cli(tmp_path, override, words):
     p = predrl_cli(override, f"results_dir={tmp_path / 'r'}", "experiment.runs=1", cwd=tmp_path)
     one_line_exit_2(p, *words)
     assert list(tmp_path.iterdir()) == []
