@@ -439,7 +439,6 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
             result.runs += linked
             bar.update(len(linked))
             if todo:
-                compiling.announce(cfg, write=lambda line: bar.write(line, file=sys.stderr))
                 n = min(limits.effective_n_jobs(cfg.runner.n_jobs), len(todo))
                 executor = get_reusable_executor(max_workers=n, timeout=300,
                                                  initializer=_die_with_parent,
@@ -447,6 +446,9 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
                 futures = [executor.submit(execute_run, cfg_json, j,
                                            str(exp_dir / storage.run_filename(j)), episode,
                                            os.getpid(), held.token) for j in todo]
+                # while the workers start (they import for seconds before they compile): the
+                # check imports the engine's modules here (~1 s), which would delay them
+                compiling.announce(cfg, write=lambda line: bar.write(line, file=sys.stderr))
                 for fut in as_completed(futures):
                     result.runs.append(fut.result())
                     bar.update(1)
