@@ -158,7 +158,8 @@ def test_median_with_seeded_bootstrap_linear_axis_and_svg(tmp_path):
     for r in drawn.itertuples():
         x = runs[(runs.agent == r.agent) & (runs.sampling_time == r.sampling_time)
                  & (runs.status == "ok")]["total_cost"].to_numpy()
-        assert r.center == pytest.approx(np.median(x), rel=1e-12)
+        # (the figure CSVs hold 12 significant digits: analysis.figures.CSV_FLOAT_FORMAT)
+        assert r.center == pytest.approx(np.median(x), rel=1e-11)
         ci = stats.bootstrap((x,), np.median, n_resamples=9999, confidence_level=0.95,
                              method="BCa", rng=np.random.default_rng(0)).confidence_interval
         assert (r.ci_low, r.ci_high) == pytest.approx((ci.low, ci.high), rel=1e-9)
