@@ -1,10 +1,11 @@
 """One writer per experiment: a lock file `.lock` in the experiment folder.
 
-The file is created atomically (O_CREAT | O_EXCL) and holds one JSON line: pid, host and start
-time of the holder. A second process on the same experiment finds it and either stops (one line
-naming the holder; the runner exits 2) or, with `runner.wait_for_lock=true`, polls until it is
-free. A lock whose holder is gone (same host, pid no longer alive) is stale and taken over; a
-lock held on another host is never taken over (remove the file by hand if that host is dead).
+The file is created atomically (O_CREAT | O_EXCL) and holds one JSON line: pid, host, start
+time and a random token of the holder (its workers check it before writing: `holds`). A second
+process on the same experiment finds it and either stops (one line naming the holder; the
+runner exits 2) or, with `runner.wait_for_lock=true`, polls until it is free. A lock whose
+holder is gone (same host, pid no longer alive) is stale and taken over; a lock held on another
+host is never taken over (remove the file by hand if that host is dead).
 The lock is hidden (leading '.'), so no reader of the results sees it.
 """
 
@@ -70,6 +71,14 @@ def is_stale(holder: dict | None) -> bool:
     return isinstance(pid, int) and pid != os.getpid() and not pid_alive(pid)
 
 
+def holds(directory: str | os.PathLike, pid: int, token: str) -> bool:
+    """Whether the lock of the experiment folder is the one process `pid` took with `token`
+    (`ExperimentLock.token`): a worker checks it before it writes a run file."""
+    holder = read_holder(Path(directory) / LOCK_NAME)
+    return bool(holder) and holder.get("host") == _host() and holder.get("pid") == pid \
+        and holder.get("token") == token
+
+
 def live_holder(directory: str | os.PathLike) -> dict | None:
     """The holder of the experiment folder's lock if it is held (not stale), else None."""
     holder = read_holder(Path(directory) / LOCK_NAME)
@@ -87,11 +96,12 @@ class ExperimentLock:
         self.wait = wait
         self.held = False
         self._content = ""
+        self.token = ""  # the random token of the lock this object took (`holds`)
 
     def _try_create(self) -> bool:
+        self.token = secrets.token_hex(4)
         self._content = json.dumps({"pid": os.getpid(), "host": _host(),
-                                    "started": round(time.time(), 3),
-                                    "token": secrets.token_hex(4)})
+                                    "started": round(time.time(), 3), "token": self.token})
         try:
             fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
