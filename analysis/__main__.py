@@ -4,7 +4,10 @@ holding runs/ (the raw run files) or runs.parquet (one row per run). Figure opti
 analysis.options.
 
 Exit codes: 0 done; 1 done but some run files were unreadable and --strict was given;
-2 nothing could be analysed (missing or empty folder, no readable run, bad arguments).
+2 nothing could be analysed (missing or empty folder, no readable run, a runs.parquet column of
+the wrong type, bad arguments); 3 an OS error (e.g. a full disk) stopped the analysis.
+A study's outputs are written as a set (analysis.outputs): after a failure, whatever the code,
+the previous outputs are as they were, and the one-line error says what failed.
 Every unreadable run file is named on stderr (one line each) and listed in REPORT.md; so are
 runs missing compared with the configs and run files newer than the analysis start (warnings).
 """
@@ -17,6 +20,7 @@ import time
 from pathlib import Path
 
 from analysis.load import AnalysisError
+from analysis.outputs import error_text
 
 
 def study_folders(root: Path) -> list[Path]:
@@ -113,6 +117,11 @@ def main(argv=None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)
             continue
+        except OSError as exc:
+            print(f"error: {s}: {error_text(exc)} (the previous outputs are left as they were)",
+                  file=sys.stderr)
+            code = max(code, 3)
+            continue
         if o.study.bad_files and args.strict:
             code = max(code, 1)
         print(f"{s}: {len(o.study.runs)} runs, {len(o.study.bad_files)} unreadable; "
@@ -129,6 +138,10 @@ def main(argv=None) -> int:
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)
+        except OSError as exc:
+            print(f"error: {args.combine}: {error_text(exc)} (the previous outputs are left as "
+                  f"they were)", file=sys.stderr)
+            code = max(code, 3)
     return code
 
 

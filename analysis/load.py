@@ -58,6 +58,23 @@ EXTRA_COLUMNS = {"system": runformat.DEFAULT_SYSTEM, "profile": "paper", "varian
                  "cost_integral": float("nan"), "cost_control": float("nan"),
                  "cost_integrator": float("nan")}
 
+# The type each column of a runs.parquet must have (checked on read: one line naming the file,
+# the column, its type and this). "number": any integer or floating type; "null" allowed means
+# a column whose every value is missing (pyarrow then stores the null type).
+_STRING, _NUMBER, _INTEGER, _BOOL = "string", "number", "integer", "bool"
+_BY_KIND = {
+    _STRING: ("agent", "config_hash", "status", "file", "system", "profile", "variant", "error",
+              "predrl_version"),
+    _INTEGER: ("horizon", "run", "schema_version"),
+    _BOOL: ("parked", "parked_at_end"),
+    _NUMBER: ("sampling_time", "step_multiplier", "seed", "start_angle", "total_cost", "t_park",
+              "steps", "t_end", "wall_time_s", "solver_iterations_mean", "solver_iterations_max",
+              "solver_not_converged", "solver_failed", "solver_solves", "critic_updates",
+              "critic_failed", "cost_integral", "cost_control", "cost_integrator"),
+}
+COLUMN_TYPES = {c: kind for kind, cols in _BY_KIND.items() for c in cols}
+_NULL_ALLOWED = {"seed", "error", "predrl_version"}
+
 
 class AnalysisError(Exception):
     """Input the analysis cannot work with; the message is one line naming the path."""
@@ -287,6 +304,7 @@ def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]
     if missing:
         raise AnalysisError(f"{path} lacks the run columns {', '.join(missing)} "
                             f"(written by another version of the analysis?)")
+    check_column_types(table.schema, path)
     runs = table.to_pandas()
     for c, default in EXTRA_COLUMNS.items():
         if c not in runs.columns:
@@ -306,6 +324,39 @@ def read_summary_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, dict]]
             raise AnalysisError(f"{path}: metadata {CONFIGS_KEY.decode()} is not JSON "
                                 f"({exc})") from None
     return _typed(runs.reset_index(drop=True)), configs
+
+
+def _is(kind: str, t) -> bool:
+    import pyarrow as pa
+
+    if pa.types.is_dictionary(t):
+        t = t.value_type
+    if kind == _STRING:
+        return pa.types.is_string(t) or pa.types.is_large_string(t)
+    if kind == _INTEGER:
+        return pa.types.is_integer(t)
+    if kind == _NUMBER:
+        return pa.types.is_integer(t) or pa.types.is_floating(t)
+    return pa.types.is_boolean(t)
+
+
+def check_column_types(schema, path: Path) -> None:
+    """Raise AnalysisError (one line: file, column, its type, the expected type) unless every
+    known column of a runs.parquet schema has its type (COLUMN_TYPES)."""
+    import pyarrow as pa
+
+    for f in schema:
+        kind = COLUMN_TYPES.get(f.name)
+        if kind is None or _is(kind, f.type):
+            continue
+        if f.name in _NULL_ALLOWED and pa.types.is_null(f.type):
+            continue
+        expected = {_NUMBER: "a number (integer or floating)", _INTEGER: "an integer",
+                    _STRING: "a string", _BOOL: "a bool"}[kind]
+        if f.name in _NULL_ALLOWED:
+            expected += " or all missing"
+        raise AnalysisError(f"{path}: column {f.name} has type {f.type}, expected {expected} "
+                            f"(a runs.parquet written by `python -m analysis`)")
 
 
 def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str | Path) -> None:

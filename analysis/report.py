@@ -55,6 +55,7 @@ from analysis.load import (
     write_summary_table,
 )
 from analysis.options import FigureOptions
+from analysis.outputs import Staging, write_atomic
 from analysis.stats import LEVEL, paired_comparisons, summarize
 from predrl.runformat import DEFAULT_SYSTEM
 
@@ -208,9 +209,17 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
         raise AnalysisError(f"{study.path} holds runs of several systems ({', '.join(systems)}): "
                             "the claims compare agents on one system; give each system its "
                             "own study folder (e.g. results/<system>/<study>)")
-    out = study.path
+    with Staging(study.path) as stage:  # every output moves into place at the end, together
+        return _analyse(study, stage, trajectories, opts, compute_trajectories, log, started,
+                        systems)
+
+
+def _analyse(study: Study, stage: Staging, trajectories: bool, opts: FigureOptions,
+             compute_trajectories: bool, log, started: float, systems: list) -> Outcome:
+    """`analyse` writing into the stage folder `out`; the paths in the Outcome (and those the
+    report names) are the final ones, under the study folder."""
+    out = stage.dir
     figdir = out / "figures"
-    figdir.mkdir(exist_ok=True)
     runs = study.runs
     labels = variant_labels(study.configs, runs["config_hash"])
     summary = summarize(runs)
@@ -279,26 +288,29 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
         if len(absent):
             traj_note = (f"trajectory figures skipped: they need {R.describe(absent)} whose "
                          f"raw run files are absent; `{R.command(study)}` recomputes just "
-                         f"those into {out / 'runs'} and draws them")
-            kept = T.existing_figures(study, figdir, formats=opts.formats)
+                         f"those into {study.path / 'runs'} and draws them")
+            kept = T.existing_figures(study, study.path / "figures", formats=opts.formats)
             if kept:
                 traj += kept
                 traj_note = (f"trajectory figures not redrawn (the ones shown were drawn "
                              f"earlier from the raw runs): they need {R.describe(absent)} "
                              f"whose raw run files are absent; `{R.command(study)}` "
-                             f"recomputes just those into {out / 'runs'} and draws them")
+                             f"recomputes just those into {study.path / 'runs'} and draws them")
         else:
             traj = T.default_figures(study, figdir, formats=opts.formats)
             written += traj
+    written, traj = stage.final_paths(written), stage.final_paths(traj)
+    for v in variants:
+        v.figures = {k: stage.final_paths(p) for k, p in v.figures.items()}
     outcome = Outcome(study, summary, paired, variants, traj, written, traj_note, opts,
                       missing, newer)
     for line in warning_lines(outcome):
         print(f"warning: {line}", file=sys.stderr)
     (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
                                                 ensure_ascii=False) + "\n")
-    written.append(out / "claims.json")
+    written.append(stage.final_path(out / "claims.json"))
     (out / "REPORT.md").write_text(report_markdown(outcome))
-    written.append(out / "REPORT.md")
+    written.append(stage.final_path(out / "REPORT.md"))
     return outcome
 
 
@@ -757,6 +769,6 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
         for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
             lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
     out = paper_dir / "REPORT.md"
-    out.write_text("\n".join(lines))
+    write_atomic(out, "\n".join(lines))
     return out
 
