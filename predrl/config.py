@@ -311,19 +311,36 @@ def to_plain(cfg: DictConfig) -> dict:
     return d
 
 
-# Keys that say where and how results are produced, not what is computed.
-_NON_EXPERIMENT_KEYS = ("runner", "study", "results_dir")
+# Every key of the schema is exactly one of three kinds (docs/config-hash.md; a test enumerates
+# the schema and checks each): in the run's path below runs/ (PATH_KEYS, the swept ones, as
+# `agent-<a>/sampling_time-<δ>/...`), listed here as not changing a run's numbers (a key, or a
+# whole section), or hashed: every other key is in the config hash, the path's `config-<hash>`.
+PATH_KEYS = ("agent.name", *HP_KEYS)
+NOT_AFFECTING_RESULTS = {
+    "experiment.runs": "how many runs: run j is the same in an experiment of 5 or 30 runs (its "
+                       "start is seeded by experiment.seed and j; j is in the file name)",
+    "runner": "how the runs are scheduled and stored: workers, progress bar, lock waiting, "
+              "recompute/reuse/share, and the limits that refuse a config before it runs",
+    "study": "the study folder the runs go to (runner.share_runs takes a run from another "
+             "study when its path below runs/ is the same)",
+    "results_dir": "the folder the studies are in",
+}
+
+
+def _drop(d: dict, dotted: str) -> None:
+    head, _, rest = dotted.partition(".")
+    if rest:
+        if isinstance(d.get(head), dict):
+            _drop(d[head], rest)
+    else:
+        d.pop(head, None)
 
 
 def config_hash(cfg: DictConfig) -> str:
-    """Short hash of every setting that changes a run's numbers, except the partition keys
-    and `experiment.runs` (run j of a 30-run experiment equals run j of a 5-run one)."""
+    """Short hash of every setting that changes a run's numbers: all keys but the PATH_KEYS
+    (in the run's path) and NOT_AFFECTING_RESULTS."""
     d = to_plain(cfg)
-    for k in _NON_EXPERIMENT_KEYS:
-        d.pop(k, None)
-    d["agent"] = {k: v for k, v in d["agent"].items() if k != "name"}
-    for k in HP_KEYS:
-        d.pop(k)
-    d["experiment"] = {k: v for k, v in d["experiment"].items() if k != "runs"}
+    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
+        _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]

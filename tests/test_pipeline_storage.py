@@ -194,15 +194,35 @@ def test_reusable_decisions(cfg, tmp_path):
                       meta_for(cfg, 3))
     assert "22 rows, 21 expected for 400 steps logged every 20" in storage.reusable(
         d / "run=03.parquet", config_hash=h, run=3, version=v)[1]
-    moved = storage.experiment_dir(tmp_path, load_config(
-        [f"results_dir={tmp_path}", "study=unit", "agent=rql", "sampling_time=0.005",
-         "step_multiplier=3", "horizon=5"])).parent / f"config-{h}" / "run=00.parquet"
-    moved.parent.mkdir(parents=True)
-    moved.write_bytes((d / "run=00.parquet").read_bytes())  # horizon=4 file under horizon=5
-    assert storage.reusable(moved, config_hash=h, run=0,
-                            version=v)[1].startswith("stale: horizon")
     assert storage.reusable(d / "run=09.parquet", config_hash=h, run=9,
                             version=v) == (None, "missing")
+
+
+# another value of each path key than the fixture's (agent=rql, δ=0.005, s=3, N=4)
+OTHER_PATH_VALUE = {"agent": "sql", "sampling_time": 0.01, "step_multiplier": 2.0,
+                    "horizon": 5, "config": "0123456789"}
+
+
+@pytest.mark.parametrize("key", storage.F.PATH_KEYS)
+def test_a_file_moved_under_another_path_value_is_not_reused(cfg, tmp_path, key):
+    """The path check is the only guard for the keys left out of the config hash: a file moved
+    (or copied) into the folder of another agent, δ, s, N or config is stale, whichever key it
+    is; the same bytes under their own path are reusable."""
+    assert set(OTHER_PATH_VALUE) == set(storage.F.PATH_KEYS)
+    h, v = config_hash(cfg), predrl.__version__
+    own = storage.run_path(tmp_path, cfg, 0)
+    storage.write_run(own, consistent_trajectory(cfg), meta_for(cfg, 0))
+    values = {**storage.partition_values(own), key: OTHER_PATH_VALUE[key]}
+    moved = (storage.study_dir(tmp_path, cfg.study) / storage.RUNS_DIR).joinpath(
+        *storage.F.experiment_parts(values), "run=00.parquet")
+    assert moved != own and storage.partition_values(moved)[key] == OTHER_PATH_VALUE[key]
+    moved.parent.mkdir(parents=True)
+    moved.write_bytes(own.read_bytes())
+    want = values["config"]  # what a sweep of the moved-to folder's config would ask for
+    assert storage.reusable(own, config_hash=h, run=0, version=v)[1] == ""
+    meta, why = storage.reusable(moved, config_hash=want, run=0, version=v)
+    assert meta is None
+    assert why.startswith(f"stale: {'config_hash' if key == 'config' else key} "), why
 
 
 def test_failed_run_file_has_empty_trajectory_and_null_numbers(cfg, tmp_path):
