@@ -1,5 +1,6 @@
 """Actor objectives against a hand-written numpy rollout, and gradients against finite
-differences, for MPC, RQL and SQL."""
+differences, for MPC, RQL and SQL. The references take the predictor step s·δ from the config
+(`pred_step_of`), never from the agent under test."""
 
 import numpy as np
 import pytest
@@ -42,8 +43,13 @@ def rollout(x, U, h, method):
     return X
 
 
-def j_hand(agent, theta, x, U, method, gamma):
-    X = rollout(x, U, agent.pred_step, method)
+def pred_step_of(cfg) -> float:
+    """The paper's predictor step s·δ, from the config's step_multiplier and sampling_time."""
+    return float(cfg.step_multiplier) * float(cfg.sampling_time)
+
+
+def j_hand(agent, theta, x, U, method, gamma, h):
+    X = rollout(x, U, h, method)
     N = len(U)
     if agent.name == "mpc":
         return sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N))
@@ -59,8 +65,11 @@ CASES = [(a, m, n) for a in ("mpc", "rql", "sql") for m in ("euler", "rk4") for 
 @pytest.mark.parametrize("name,method,N", CASES)
 def test_objective_matches_paper_definition(name, method, N):
     gamma = 0.9
-    ag = Agent(make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
-                        f"agent.gamma={gamma}", "sampling_time=0.02", "step_multiplier=3"))
+    cfg = make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
+                   f"agent.gamma={gamma}", "sampling_time=0.02", "step_multiplier=3")
+    ag = Agent(cfg)
+    h = pred_step_of(cfg)
+    assert h == pytest.approx(0.06)
     rng = np.random.default_rng(N)
     theta = rng.uniform(0.0, 2.0, 28)
     if name != "mpc":
@@ -68,7 +77,7 @@ def test_objective_matches_paper_definition(name, method, N):
     for _ in range(5):
         x = random_state(rng)
         U = random_actions(rng, N)
-        assert ag.objective(x, U) == pytest.approx(j_hand(ag, theta, x, U, method, gamma),
+        assert ag.objective(x, U) == pytest.approx(j_hand(ag, theta, x, U, method, gamma, h),
                                                    rel=1e-12, abs=1e-12)
 
 
@@ -105,9 +114,10 @@ def test_model_hessian_against_finite_differences(name, method, N):
     """The Gauss–Newton part Σ S_iᵀ 2P_i S_i against sensitivities S_i = ∂z_i/∂w taken by
     finite differences of the hand-written rollout; for Euler, Gauss–Newton + curvature
     against finite differences of the analytic gradient (the exact Hessian)."""
-    ag = Agent(make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
-                        "sampling_time=0.05", "step_multiplier=2",
-                        "cost.R=[1,10,1,0.1,0.2,0.001,0.01]"))
+    cfg = make_cfg(f"agent={name}", f"agent.predictor={method}", f"horizon={N}",
+                   "sampling_time=0.05", "step_multiplier=2", "cost.R=[1,10,1,0.1,0.2,0.001,0.01]")
+    ag = Agent(cfg)
+    h = pred_step_of(cfg)
     rng = np.random.default_rng(20 + N)
     if name != "mpc":
         B = rng.normal(size=(7, 7))
@@ -120,18 +130,18 @@ def test_model_hessian_against_finite_differences(name, method, N):
         W = rng.uniform(-1.0, 1.0, (N, 2))
         H = np.empty((n, n))
         C = np.empty((n, n))
-        exact = actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.params, ag.method,
+        exact = actor.model_hessian(x, x, W, ag._P, h, ag.params, ag.method,
                                     ag.center, ag.radius, H, C)
         assert exact == (method == "euler")
 
         def z_of(wf, x=x):
             U = ag.center + ag.radius * wf.reshape(N, 2)
-            X = rollout(x, U, ag.pred_step, method)
+            X = rollout(x, U, h, method)
             return np.array([np.concatenate([X[i], U[i]]) for i in range(N)])
 
         def grad(wf, x=x):
             G = np.empty((N, 2))
-            objective.objective_scaled(x, x, wf.reshape(N, 2), ag._P, ag.pred_step, ag.params,
+            objective.objective_scaled(x, x, wf.reshape(N, 2), ag._P, h, ag.params,
                                        ag.method, ag.center, ag.radius, G)
             return G.ravel()
 
@@ -202,3 +212,27 @@ def test_named_agent_objectives_match_a_numpy_euler_rollout(N, seed):
     np.testing.assert_allclose(got_sql, want_sql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
     if N > 1:
         assert got_rql != got_mpc  # the last stage is the critic's, not ρ
+
+
+@pytest.mark.parametrize("name", ["mpc", "rql"])
+def test_the_closed_loop_predicts_with_s_delta(name):
+    """The closed loop's actor (engine.loop, given the agent's settings) plans with the same
+    predictor step as the agent, whose objective the tests above tie to the config's s·δ: the
+    first action the loop applies is the agent's plan at the start state, and an agent that
+    predicts with δ alone plans another action."""
+    from predrl.episode import run_episode
+
+    over = (f"agent={name}", "sampling_time=0.02", "step_multiplier=3", "horizon=4",
+            "experiment.t_final=0.04", "log.interval=0",
+            "cost.R=[1,10,1,0.1,0.2,0.001,0.01]")  # action costs: a plan inside the bounds
+    cfg = make_cfg(*over)
+    df, _ = run_episode(cfg, 0)
+    ag = Agent(cfg)
+    x0 = df[list(ag.system.state_names)].iloc[0].to_numpy()
+    u0 = df[list(ag.system.action_names)].iloc[0].to_numpy()
+    np.testing.assert_allclose(u0, ag.plan(x0)[0], rtol=1e-9, atol=1e-9)
+    delta_only = make_cfg(*(o for o in over if not o.startswith("step_multiplier")),
+                          "step_multiplier=1")
+    assert pred_step_of(delta_only) == pytest.approx(0.02)
+    assert np.all(np.abs(u0) < [300.0, 100.0])
+    assert np.abs(Agent(delta_only).plan(x0)[0] - u0).max() > 0.1

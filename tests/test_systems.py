@@ -81,7 +81,9 @@ def test_objective_and_gradient(system):
     for _ in range(5):
         x = random_state(name, rng)
         U = np.array([random_action(sysm, rng) for _ in range(ag.horizon)])
-        want = numpy_mpc_objective(name, x, U, ag.R, ag.pred_step)
+        # the reference's R and predictor step s·δ from the config, not from the agent
+        want = numpy_mpc_objective(name, x, U, np.array(cfg.cost.R, float),
+                                   cfg.step_multiplier * cfg.sampling_time)
         assert ag.objective(x, U) == pytest.approx(want, rel=1e-12)
         G = ag.gradient(x, U)
         fd = np.empty_like(U)
@@ -100,6 +102,7 @@ def test_exact_hessian_matches_finite_differences(system, agent):
     name, _, sysm = system
     cfg = load_config([f"system={name}", f"agent={agent}"])
     ag = Agent(cfg)
+    h = cfg.step_multiplier * cfg.sampling_time  # the predictor step s·δ of the config
     A, O = sysm.engine.actor, sysm.engine.objective
     rng = np.random.default_rng(3)
     N, nu = ag.horizon, ag.nu
@@ -109,13 +112,13 @@ def test_exact_hessian_matches_finite_differences(system, agent):
         W = rng.uniform(-0.8, 0.8, (N, nu))
         B = np.empty((n, n))
         Cv = np.empty((n, n))
-        assert A.model_hessian(x, x, W, ag._P, ag.pred_step, ag.params, ag.method, ag.center,
+        assert A.model_hessian(x, x, W, ag._P, h, ag.params, ag.method, ag.center,
                                ag.radius, B, Cv)
         H = B + Cv
 
         def grad(w, x=x):
             G = np.empty((N, nu))
-            O.objective_scaled(x, x, w.reshape(N, nu), ag._P, ag.pred_step, ag.params,
+            O.objective_scaled(x, x, w.reshape(N, nu), ag._P, h, ag.params,
                                ag.method, ag.center, ag.radius, G)
             return G.reshape(-1)
 
