@@ -19,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import claims as C
+from analysis.outputs import Staging, error_text
 from analysis.stats import paired_comparisons, summarize
 
 BASES = {"paper": "paper+", "rcognita": "rcognita-"}
@@ -132,8 +133,15 @@ def main(argv=None) -> int:
     fl = flips(results)
     doc = {"variants": {v: [c.to_dict() for c in cl] for v, cl in results.items()},
            "flips": {str(k): v for k, v in fl.items()}}
-    (a.study / "ablation.json").write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
-    (a.study / "ABLATION.md").write_text(markdown(results, fl))
+    try:
+        with Staging(a.study) as stage:  # the two files move into place together
+            (stage.dir / "ablation.json").write_text(json.dumps(doc, indent=1,
+                                                                ensure_ascii=False) + "\n")
+            (stage.dir / "ABLATION.md").write_text(markdown(results, fl))
+    except OSError as exc:
+        print(f"error: {a.study}: {error_text(exc)} (the previous outputs are left as they "
+              f"were)", file=sys.stderr)
+        return 3
     print(f"wrote {a.study / 'ABLATION.md'}")
     return 0
 

@@ -139,3 +139,27 @@ def test_the_outputs_the_analysis_did_not_write_again_stay(analysed, capsys):
     assert "figures/cost_vs_sampling_time.svg" in after
     assert b"cost_vs_sampling_time.svg" in after["REPORT.md"]
     assert not leftovers(st)
+
+
+def test_the_ablation_table_is_written_as_a_set_too(analysed, capsys, monkeypatch):
+    from analysis import ablation as AB
+
+    st, _ = analysed
+    assert AB.main([str(st)]) == 0
+    before = snapshot(st)
+    assert {"ablation.json", "ABLATION.md"} <= set(before)
+    more_runs(st)
+    seen = []
+
+    def full_disk(*a, **k):  # after ablation.json was written (to the stage)
+        stage = leftovers(st)
+        seen.append([p.name for p in stage[0].iterdir()] if stage else [])
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(AB, "markdown", full_disk)
+    assert AB.main([str(st)]) == 3
+    assert capsys.readouterr().err.strip().endswith(
+        "No space left on device (the previous outputs are left as they were)")
+    assert seen == [["ablation.json"]]
+    assert snapshot(st) == before
+    assert not leftovers(st)
