@@ -1,20 +1,58 @@
 """A fixed set of reference closed loops, compared bit for bit after every engine change.
 
-`python -m tests.reference_loops` (from the repository root) rewrites
+The engine's last bits depend on the machine: its Cholesky and eigen-decompositions are
+LAPACK's (the OpenBLAS that scipy ships), whose kernels are chosen for the processor at run
+time. The same engine on an Intel Xeon and an AMD EPYC differs by 5e-13 in an MPC loop and, the
+RL loops being chaotic, by tens of percent in total cost after 5 s. So the stored loops are kept
+per machine (`machine_key`: the processor's model name), and a loop is compared bit for bit with
+the one stored for the machine it runs on.
+
+`python -m tests.reference_loops` (from the repository root) rewrites this machine's entry in
 tests/data/reference_loops.json from the current engine; do that only when a change is meant
-to move the numbers, and say by how much (`--compare` prints the differences first).
+to move the numbers, and say by how much (`--compare` prints the differences first), or, on a
+machine with no entry yet, from the unchanged engine of main before any engine change.
+On a machine with no entry the test compares the first EARLY_ROW rows' end with every stored
+machine's to EARLY_RTOL instead (before rounding differences have grown).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import platform
 import sys
 from pathlib import Path
 
 import numpy as np
 
 DATA = Path(__file__).resolve().parent / "data" / "reference_loops.json"
+
+EARLY_ROW = 10     # the logged row (every step is logged) compared across machines
+EARLY_RTOL = 1e-9  # its largest relative difference allowed across machines
+
+
+def machine_key() -> str:
+    """The processor's model name (what decides LAPACK's kernels here)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def versions() -> dict:
+    import numba
+    import scipy
+
+    return {"numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__}
+
+
+def load() -> dict:
+    """{machine key: {"versions": ..., "cases": {case: digest}}}."""
+    return json.loads(DATA.read_text())["machines"]
+
 
 # the solver statistics compared (later additions to the summary are not part of the digest)
 SOLVER_KEYS = ("solves", "iterations_mean", "iterations_max", "not_converged", "failed")
@@ -45,6 +83,7 @@ def _digest(obj) -> dict:
         "rows": int(arr.shape[0]),
         "trajectory_sha256": hashlib.sha256(arr.tobytes()).hexdigest(),
         "final_row": [float(v).hex() for v in arr[-1]],
+        "early_row": [float(v).hex() for v in arr[min(EARLY_ROW, arr.shape[0] - 1)]],
         "total_cost": float(summary["total_cost"]).hex(),
         "status": summary["status"],
         "steps": summary["steps"],
@@ -67,6 +106,22 @@ def compute(names=None) -> dict:
     return res
 
 
+def early_differences(stored: dict, now: dict) -> list[str]:
+    """One line per case whose early row differs from the stored one by more than EARLY_RTOL
+    (relative; cases stored without an early row are reported as such)."""
+    lines = []
+    for name, ref in stored.items():
+        if "early_row" not in ref:
+            lines.append(f"{name}: no early row stored")
+            continue
+        a = np.array([float.fromhex(v) for v in ref["early_row"]])
+        b = np.array([float.fromhex(v) for v in now[name]["early_row"]])
+        rel = np.max(np.abs(a - b) / np.maximum(1e-300, np.abs(a)))
+        if not rel <= EARLY_RTOL:
+            lines.append(f"{name}: row {EARLY_ROW} max rel diff {rel:.3g} > {EARLY_RTOL:g}")
+    return lines
+
+
 def differences(stored: dict, now: dict) -> list[str]:
     """One line per case that differs: the largest relative change of the final row and cost."""
     lines = []
@@ -75,7 +130,7 @@ def differences(stored: dict, now: dict) -> list[str]:
         if cur is None:
             lines.append(f"{name}: missing")
             continue
-        if cur == ref:
+        if all(cur.get(k) == v for k, v in ref.items()):  # keys stored before are compared
             continue
         a = np.array([float.fromhex(v) for v in ref["final_row"]])
         b = np.array([float.fromhex(v) for v in cur["final_row"]])
@@ -88,10 +143,16 @@ def differences(stored: dict, now: dict) -> list[str]:
 
 
 if __name__ == "__main__":
+    key = machine_key()
+    machines = load() if DATA.exists() else {}
     now = compute()
-    if DATA.exists():
-        diff = differences(json.loads(DATA.read_text()), now)
-        print("\n".join(diff) if diff else "bit-identical to the stored reference loops")
+    if key in machines:
+        diff = differences(machines[key]["cases"], now)
+        print("\n".join(diff) if diff
+              else f"bit-identical to the stored reference loops of {key}")
+    else:
+        print(f"no reference loops stored for this machine ({key})")
     if "--compare" not in sys.argv:
-        DATA.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
-        print(f"wrote {DATA}")
+        machines[key] = {"versions": versions(), "cases": now}
+        DATA.write_text(json.dumps({"machines": machines}, indent=1, sort_keys=True) + "\n")
+        print(f"wrote the entry of {key} in {DATA}")
