@@ -182,7 +182,7 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     half-range, whatever the size of J). A flat
     objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
     iteration 0 and returns the starting point unchanged.
-    G (N × 2) receives the gradient at the returned W; the work done is added to tally
+    G (N × NU) receives the gradient at the returned W; the work done is added to tally
     (TALLY_*). Returns (iterations, converged, J, J at the starting point)."""
     N = W.shape[0]
     n = N * NU
@@ -464,14 +464,18 @@ def solve_slsqp(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
 @njit(cache=True)
 def fill_flat_tail(plan, G):
     """Tie-break for actions the objective does not depend on: trailing actions whose gradient
-    G (at plan) is exactly zero (e.g. u_{N-1}, u_N of MPC when R puts no weight on v, omega,
-    F, M) are set equal to the last action that does matter. J is unchanged; the next warm
-    start gets a sensible tail. A plan with no such action (all flat) is left as it is."""
+    G (at plan, N × NU) is exactly zero in every entry (e.g. u_{N-1}, u_N of MPC when R puts
+    no weight on v, omega, F, M) are set equal to the last action that does matter. J is
+    unchanged; the next warm start gets a sensible tail. A plan with no such action (all
+    flat) is left as it is."""
     N = plan.shape[0]
     last = -1
     for i in range(N - 1, -1, -1):
-        if G[i, 0] != 0.0 or G[i, 1] != 0.0:
-            last = i
+        for a in range(G.shape[1]):
+            if G[i, a] != 0.0:
+                last = i
+                break
+        if last >= 0:
             break
     if last >= 0:
         for i in range(last + 1, N):
@@ -483,7 +487,7 @@ def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init
                warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
                slsqp_physical, tally):
     """One actor update at the state x (prediction from xp, see `objective`), in place on plan
-    (N × 2, scaled): start from the previous plan shifted by one step (warm start) or from
+    (N × NU, scaled): start from the previous plan shifted by one step (warm start) or from
     w_init in every row; solve with the fast or the SLSQP solver. A solve whose result is not
     finite, or (with `fallback`) worse than its starting point, has failed: the shifted
     previous plan is kept; without `fallback` (rcognita) a finite result is applied whatever
