@@ -291,15 +291,21 @@ def validate(cfg: DictConfig) -> None:
         _fail("results_dir", cfg.results_dir, "must be a non-empty path")
 
 
-def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
-    """Compose conf/config.yaml with Hydra-style overrides and validate the result."""
+def compose_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra-style overrides (schema types checked, values not
+    validated)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra-style overrides and validate the result."""
+    cfg = compose_config(overrides)
     validate(cfg)
     return cfg
 

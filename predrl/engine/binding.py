@@ -101,6 +101,9 @@ def load_module(spec: str) -> types.ModuleType:
                 raise
         else:
             mod = importlib.import_module(spec)
+    except (Exception, SystemExit) as e:
+        raise SystemModuleError(f"system module {path}: importing it failed: "
+                                f"{import_error(e, path)}") from None
     finally:
         numba.config.CACHE_DIR = old
     missing = [n for n in REQUIRED if not hasattr(mod, n)]
@@ -108,6 +111,22 @@ def load_module(spec: str) -> types.ModuleType:
         raise SystemModuleError(f"system module {spec!r} lacks {', '.join(missing)} (a system "
                            f"module defines {', '.join(REQUIRED)}; README, 'Other systems')")
     return mod
+
+
+def import_error(e: BaseException, path: Path) -> str:
+    """`<file>:<line>: <exception>: <message>` of an exception raised while importing the
+    module file `path`: a syntax error's own place, else the innermost line of that file in
+    the traceback (else the innermost line)."""
+    import traceback
+
+    if isinstance(e, SyntaxError) and e.filename:
+        return f"{e.filename}:{e.lineno}: {type(e).__name__}: {e.msg}"
+    frames = traceback.extract_tb(e.__traceback__)
+    mine = [f for f in frames if Path(f.filename).resolve() == path]
+    fr = (mine or frames)[-1] if frames else None
+    msg = str(e).splitlines()[0] if str(e) else ""
+    at = f"{fr.filename}:{fr.lineno}: " if fr else ""
+    return f"{at}{type(e).__name__}{': ' + msg if msg else ''}"
 
 
 def option(mod: types.ModuleType, name: str):

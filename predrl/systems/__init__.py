@@ -50,8 +50,13 @@ class System:
 
 
 def module_of(cfg_system) -> ModuleType:
-    """The system module the config's `system.module` names."""
-    return load_module(str(cfg_system.module))
+    """The system module the config's `system.module` names, its names and sizes checked
+    (`contract.check_names`; SystemModuleError otherwise)."""
+    from predrl.contracts.system import check_names
+
+    mod = load_module(str(cfg_system.module))
+    check_names(mod)
+    return mod
 
 
 def from_config(cfg) -> System:
@@ -70,12 +75,24 @@ def from_config(cfg) -> System:
 
 def check(cfg, fail) -> None:
     """Validate the config's `system` node, cost.R and agent.initial_action against the
-    system module; `fail(key, value, rule)` raises the one-line error."""
-    s = cfg.system
+    system module, and the module itself before anything compiles (`predrl.contracts.system`:
+    its names and sizes, then each of its functions called once in plain Python on the
+    config's values); `fail(key, value, rule)` raises the one-line error."""
     try:
-        mod = module_of(s)
+        mod = module_of(cfg.system)
     except ValueError as e:
-        fail("system.module", s.module, str(e))
+        fail("system.module", cfg.system.module, str(e))
+    check_settings(cfg, mod, fail)
+    check_functions(cfg, mod, fail)
+
+
+def check_settings(cfg, mod: ModuleType, fail) -> None:
+    """The config's system.name, params, start, goal, action_bounds, agent.initial_action and
+    cost.R against the module's names and sizes."""
+    from predrl.contracts.system import check_config_name
+
+    s = cfg.system
+    check_config_name(mod, s.name, fail)
     for section, names in (("params", mod.PARAMS), ("start", mod.START), ("goal", mod.GOAL)):
         given = dict(s[section])
         extra = sorted(set(given) - set(names))
@@ -104,3 +121,20 @@ def check(cfg, fail) -> None:
     if len(R) != nz or not all(math.isfinite(r) and r >= 0 for r in R):
         names = ", ".join((*mod.STATE_NAMES, *mod.ACTION_NAMES))
         fail("cost.R", R, f"must be {nz} finite non-negative entries ({names})")
+
+
+def check_functions(cfg, mod: ModuleType, fail) -> None:
+    """Each function of the module called once in plain Python on the config's values
+    (`predrl.contracts.system.check_functions`); after `check_settings`."""
+    from predrl.contracts import system as contract
+
+    s = cfg.system
+    b = np.array([[float(x) for x in p] for p in s.action_bounds], dtype=float)
+    try:
+        contract.check_functions(
+            mod, np.array([float(s.params[k]) for k in mod.PARAMS], dtype=float),
+            {k: float(s.start[k]) for k in mod.START}, {k: float(s.goal[k]) for k in mod.GOAL},
+            b[:, 0].copy(), b[:, 1].copy(), float(cfg.sampling_time),
+            float(cfg.step_multiplier * cfg.sampling_time), float(cfg.experiment.max_state_norm))
+    except contract.SystemModuleError as e:
+        fail("system.module", s.module, str(e))
