@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: test check-bounds bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -27,6 +27,16 @@ $(STAMP): pyproject.toml
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# check-bounds: short closed loops of every agent x solver on each built-in system, compiled
+# with numba's bounds checking in a fresh numba cache (python -m predrl.check; about 2 min of
+# CPU per system, so not part of `make test`, which runs the same loops in plain Python);
+# .ci/run runs it as `make -j2 -O check-bounds`
+BOUNDS_SYSTEMS := endi kinematic pendulum
+check-bounds: $(addprefix check-bounds-,$(BOUNDS_SYSTEMS))
+
+check-bounds-%: $(STAMP)
+	$(PY) -m predrl.check system=$* --steps 3
 
 # bench: the per-step table with the CasADi anchor (needs `.[bench]` or `.[dev]`; the column
 # says "not installed" otherwise), then the whole-paper projection from run 0 of every cell;

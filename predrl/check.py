@@ -12,8 +12,9 @@ short closed loops on it, one line per check (docs/plugin-checks.md).
    error names the file and line it came from); seconds.
 3. The same closed loops compiled with numba's bounds checking (a subprocess with
    NUMBA_BOUNDSCHECK=1 and a fresh numba cache folder, so that nothing compiled without the
-   checks is reused): an index out of range raises IndexError instead of reading or writing
-   past an array. Compiles the engine for the system once: a few minutes.
+   checks is reused; and without LLVM's optimisation, NUMBA_OPT=0, which compiles faster):
+   an index out of range raises IndexError instead of reading or writing past an array.
+   Compiles the engine for the system once: about 2 min of CPU.
 
 The checks stop at the first failure. Exit codes: 0 every check passed, 2 the module or the
 config failed a check (nothing compiled), 3 a closed loop failed.
@@ -215,6 +216,11 @@ def run_loops(mode: str, overrides: list[str], agents, solvers, steps: int,
     tmp = None
     if cache is None:
         tmp = tempfile.mkdtemp(prefix=f"predrl-check-{mode}-")
+        if mode == "compiled":
+            # without LLVM's optimisation: the loops are short, and the compile takes about a
+            # quarter less CPU (measured on the pendulum: 124 s against 159 s); the engine so
+            # compiled cannot be cached, so not with a kept cache folder
+            env["NUMBA_OPT"] = "0"
     env[CACHE_ENV] = cache or tmp
     spec = {"mode": mode, "overrides": overrides, "agents": list(agents),
             "solvers": list(solvers), "steps": steps}

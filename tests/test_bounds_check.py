@@ -1,11 +1,13 @@
-"""Short closed loops of every built-in system × agent × solver where an index out of range
-cannot pass unseen: in plain Python (NUMBA_DISABLE_JIT=1: numpy checks every index, seconds)
-and compiled with numba's bounds checking (NUMBA_BOUNDSCHECK=1, in a fresh numba cache, so
-nothing compiled without the checks is reused), both through `python -m predrl.check`.
+"""Short closed loops of every built-in system (and the example of docs/example_system/) ×
+agent × solver in plain Python (NUMBA_DISABLE_JIT=1, through `python -m predrl.check`): the
+whole engine runs as Python and numpy checks every index, so an index out of range cannot pass
+unseen; seconds per system. The same loops compiled with numba's bounds checking
+(NUMBA_BOUNDSCHECK=1, a fresh numba cache) cost about 2 min of CPU per system and run in CI
+(`make check-bounds`, .ci/run), not here.
 
 The defect this guards against: the actor's `fill_flat_tail` tested G[i, 1] whatever the
 number of actions, so on the pendulum (one action) MPC read past its gradient buffer;
-unchecked, numba read whatever lay there."""
+unchecked, compiled code read whatever lay there."""
 
 import os
 import subprocess
@@ -38,9 +40,15 @@ def loop_lines(out: str, title: str) -> dict[str, str]:
     return got
 
 
-@pytest.mark.parametrize("system", BUILTIN)
+EXAMPLE = ROOT / "docs" / "example_system"
+SYSTEMS = {s: [f"system={s}"] for s in BUILTIN}
+SYSTEMS["example"] = [f"hydra.searchpath=[file://{EXAMPLE / 'conf'}]", "system=double_integrator",
+                      f"system.module={EXAMPLE / 'double_integrator.py'}"]
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
 def test_every_agent_and_solver_in_plain_python(system):
-    p = check(f"system={system}", "--no-compiled", "--steps", "5", timeout=300)
+    p = check(*SYSTEMS[system], "--no-compiled", "--steps", "5", timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr[-2000:]
     got = loop_lines(p.stdout, "closed loop in plain Python")
     assert got == {f"{a}/{s}": "ok" for a in AGENTS for s in SOLVERS}, p.stdout
