@@ -368,9 +368,9 @@ def one_line(exc: BaseException) -> str:
     return ": ".join(p.rstrip(".:") for p in parts) or type(exc).__name__
 
 
-def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
-    """Compose conf/config.yaml with Hydra-style overrides and validate the result. A bad
-    override or value raises ConfigError (one line), as on the command line."""
+def compose_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra-style overrides (schema types checked, values not
+    validated). A bad override raises ConfigError (one line), as on the command line."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -384,6 +384,13 @@ def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
         raise
     except Exception as e:  # Hydra's and OmegaConf's errors (unknown option, key, type)
         raise ConfigError(f"invalid config: {one_line(e)}") from e
+    return cfg
+
+
+def load_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra-style overrides and validate the result. A bad
+    override or value raises ConfigError (one line), as on the command line."""
+    cfg = compose_config(overrides)
     validate(cfg)
     return cfg
 
