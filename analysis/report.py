@@ -750,6 +750,9 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                 lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
         lines.append("")
     lines += _systems_section(paper_dir, overall)
+    from analysis.timeaxis import report_section as time_axis_section
+
+    lines += time_axis_section(paper_dir, (options or FigureOptions()).formats)
     lines += ["## Figures", ""]
     for s, _ in docs:
         fd = s / "figures"
