@@ -1,5 +1,6 @@
 """CLI: `python -m analysis STUDY [STUDY ...]`, `--all ROOT` (every study under ROOT), or
-`--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders). A study is a folder
+`--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders); `--aggregate` adds the
+rliable metrics of each study (analysis.aggregate). A study is a folder
 holding runs/ (the raw run files) or runs.parquet (one row per run). Figure options:
 analysis.options.
 
@@ -55,6 +56,10 @@ def main(argv=None) -> int:
     ap.add_argument("--trajectories-compute", action="store_true",
                     help="recompute the raw runs the trajectory figures need when they are "
                          "absent (only those, through predrl's runner, into STUDY/runs/)")
+    ap.add_argument("--aggregate", action="store_true",
+                    help="also write STUDY/aggregate.csv and figures/aggregate.*: IQM, "
+                         "probability of improvement over MPC and performance profiles "
+                         "over the study's cells (rliable; docs/aggregate-metrics.md)")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when any run file is unreadable (default: report it, exit 0)")
     g = ap.add_argument_group("figure options (the defaults are the paper's style)")
@@ -109,6 +114,11 @@ def main(argv=None) -> int:
                         log=lambda line: print(line, file=sys.stderr), started=started)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
+            if args.aggregate:
+                from analysis.aggregate import write as write_aggregate
+
+                write_aggregate(study, formats=opts.formats)
+                print(f"{s}: wrote {s / 'aggregate.csv'}")
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)
