@@ -15,8 +15,9 @@ from predrl.engine import actor as A
 from predrl.engine import critic as C
 from predrl.engine import critic_variants as V
 from predrl.engine import model as M
-from predrl.engine.loop import RunSettings
+from predrl.engine.loop import RunSettings, Uncertainty
 from predrl.systems import from_config
+from predrl.uncertainty import draws, model_params
 
 # The settings records (PlantSettings, ActorSettings, CriticSettings, RunSettings) and codes are
 # those of predrl.engine for every system: each system's compiled engine takes the same ones.
@@ -68,7 +69,9 @@ class Agent:
         self.horizon = int(cfg.horizon)
         self.dt = float(cfg.sampling_time)
         self.pred_step = float(cfg.step_multiplier) * self.dt  # predictor step s·δ
-        self.params = self.system.params
+        self.params = self.system.params  # the plant's
+        # the predictor's (agent.model: relative errors or absolute values; else the plant's)
+        self.model_params = model_params(cfg, self.params, self.system.module.PARAMS)
         self.lo = self.system.lo
         self.hi = self.system.hi
         self.center = 0.5 * (self.hi + self.lo)
@@ -146,14 +149,14 @@ class Agent:
         """The actor objective J(x_k | u_1..u_N) of this agent (paper, eqs. for MPC/RQL/SQL)."""
         x = _state(state, self.system.state_names)
         return float(self._O.objective(x, x, self._actions(actions), self._P, self.pred_step,
-                                       self.params, self.method, _NOGRAD))
+                                       self.model_params, self.method, _NOGRAD))
 
     def gradient(self, state, actions) -> np.ndarray:
         """∂J/∂u (N × NU) by the adjoint of the prediction."""
         x = _state(state, self.system.state_names)
         G = np.empty((self.horizon, self.nu))
-        self._O.objective(x, x, self._actions(actions), self._P, self.pred_step, self.params,
-                          self.method, G)
+        self._O.objective(x, x, self._actions(actions), self._P, self.pred_step,
+                          self.model_params, self.method, G)
         return G
 
     def plan(self, state) -> np.ndarray:
@@ -165,7 +168,7 @@ class Agent:
         x = _state(state, self.system.state_names)
         tally = np.zeros(self._A.NTALLY, dtype=np.int64)
         it, conv, failed, J = self._A.actor_step(
-            x, x, self._plan, self._P, self.pred_step, self.params, self.method,
+            x, x, self._plan, self._P, self.pred_step, self.model_params, self.method,
             self.center, self.radius, self._scale(self.initial_action), self.warm_start,
             self.solver, self.max_iter, self.tol, self.fallback, self.slsqp_ftol,
             self.slsqp_numerical, self.slsqp_physical, tally)
@@ -175,9 +178,10 @@ class Agent:
         return self.center + self.radius * self._plan
 
     # ------------------------------------------------------------------ closed loop
-    def settings(self, cfg: DictConfig) -> tuple:
-        """The records `engine.loop.episode` takes after the start state, for one run of cfg:
-        (PlantSettings, ActorSettings, CriticSettings, RunSettings)."""
+    def settings(self, cfg: DictConfig, run_index: int = 0) -> tuple:
+        """The records `engine.loop.episode` takes after the start state, for run `run_index`
+        of cfg: (PlantSettings, ActorSettings, CriticSettings, RunSettings, Uncertainty); the
+        run's noise and disturbance are drawn here (`predrl.uncertainty.draws`)."""
         e = cfg.experiment
         n_steps = int(round(e.t_final / self.dt))
         interval = float(cfg.log.interval)
@@ -199,7 +203,11 @@ class Agent:
         run = RunSettings(n_steps=n_steps, t_final=float(e.t_final),
                                      log_every=log_every, goal=self.system.goal,
                                      max_state_norm=float(e.max_state_norm))
-        return plant, actor, self.critic_settings, run
+        samples = n_steps if plant.clock == M.CLOCK_EXACT else int(run.t_final / self.dt) + 2
+        noise, disturbance = draws(cfg, run_index, samples, self.nx, self.nu)
+        world = Uncertainty(model_params=self.model_params, noise=noise,
+                            disturbance=disturbance)
+        return plant, actor, self.critic_settings, run, world
 
     def critic_replay(self, states, actions) -> np.ndarray:
         """The critic updates of a closed loop replayed on its applied pairs (rows of states,

@@ -13,6 +13,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -92,6 +93,17 @@ class CriticConfig:
 
 
 @dataclass
+class ModelConfig:
+    """The predictor's model when it differs from the plant (predrl.uncertainty): per
+    parameter of system.params, a relative error (p̂ = p (1 + error)) or an absolute value."""
+    # relative errors: one number for every parameter, or {name: error, ...} (e.g.
+    # {mass: -0.2}: the predictor's mass 20 % low); the predictor uses p (1 + error)
+    error: Any = 0.0
+    # absolute values instead: {name: value, ...} (e.g. {mass: 8.0}); null: none
+    params: Any = None
+
+
+@dataclass
 class AgentConfig:
     name: str = "mpc"  # mpc | rql | sql
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
@@ -106,6 +118,7 @@ class AgentConfig:
     #                                   the plant state one integrator step older (rcognita)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     critic: CriticConfig = field(default_factory=CriticConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
 
 @dataclass
@@ -137,6 +150,19 @@ class PlantConfig:
     #                       on the integrator's grid (gaps of 1 or 1.5 delta)
     cost: str = "control"  # control: sum of rho(x_k, u_k) delta per sample (ours) |
     #                        integrator: rho delta after every integrator step (rcognita)
+
+
+@dataclass
+class NoiseConfig:
+    """Measurement noise on the state the agent sees (predrl.uncertainty)."""
+    std: Any = 0.0  # Gaussian std: one number for every state component, or one per component
+
+
+@dataclass
+class DisturbanceConfig:
+    """Additive actuator disturbance on the action the plant receives (predrl.uncertainty)."""
+    std: Any = 0.0  # Gaussian std, drawn per sample and held: one number or one per action
+    bias: Any = 0.0  # constant offset: one number or one per action
 
 
 @dataclass
@@ -176,6 +202,8 @@ class Config:
     system: SystemConfig = field(default_factory=SystemConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
     cost: CostConfig = field(default_factory=CostConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     log: LogConfig = field(default_factory=LogConfig)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
@@ -276,9 +304,12 @@ def validate(cfg: DictConfig) -> None:
     if p.first_step > p.max_step * cfg.sampling_time:
         _fail("plant.first_step", p.first_step,
               f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
+    from predrl import uncertainty
     from predrl.systems import check as check_system
+    from predrl.systems import module_of
 
     check_system(cfg, _fail)
+    uncertainty.check(cfg, module_of(cfg.system), _fail)
     if not (math.isfinite(e.max_state_norm) and e.max_state_norm > 0):
         _fail("experiment.max_state_norm", e.max_state_norm, "must be a finite number > 0")
     if not (math.isfinite(cfg.log.interval) and cfg.log.interval >= 0):
@@ -317,8 +348,12 @@ _NON_EXPERIMENT_KEYS = ("runner", "study", "results_dir")
 
 def config_hash(cfg: DictConfig) -> str:
     """Short hash of every setting that changes a run's numbers, except the partition keys
-    and `experiment.runs` (run j of a 30-run experiment equals run j of a 5-run one)."""
-    d = to_plain(cfg)
+    and `experiment.runs` (run j of a 30-run experiment equals run j of a 5-run one). Model
+    error, noise and disturbance enter only when they change something, so a run without them
+    keeps the hash it had before they existed (`uncertainty.without_effect`)."""
+    from predrl.uncertainty import without_effect
+
+    d = without_effect(to_plain(cfg))
     for k in _NON_EXPERIMENT_KEYS:
         d.pop(k, None)
     d["agent"] = {k: v for k, v in d["agent"].items() if k != "name"}

@@ -26,11 +26,13 @@ def start_state(radius: float, theta: float) -> np.ndarray:
     return np.array([radius * math.cos(theta), radius * math.sin(theta), theta, 0.0, 0.0])
 
 
-def simulate(cfg: DictConfig, x0) -> tuple[pd.DataFrame, dict]:
-    """Run the closed loop of cfg from state x0; returns (trajectory, summary)."""
+def simulate(cfg: DictConfig, x0, run: int = 0) -> tuple[pd.DataFrame, dict]:
+    """Run the closed loop of cfg from state x0, with run `run`'s noise and disturbance draws
+    (`predrl.uncertainty`, none by default); returns (trajectory, summary)."""
     agent = Agent(cfg)
     sysm = agent.system
-    res = sysm.engine.loop.episode(np.ascontiguousarray(x0, dtype=float), *agent.settings(cfg))
+    res = sysm.engine.loop.episode(np.ascontiguousarray(x0, dtype=float),
+                                   *agent.settings(cfg, run))
     df = pd.DataFrame(np.array(res.log[:res.n_rows]),
                       columns=list(trajectory_columns(sysm.state_names, sysm.action_names)))
 
@@ -69,5 +71,5 @@ def run_episode(cfg: DictConfig, run: int) -> tuple[pd.DataFrame, dict]:
     from predrl.systems import from_config
 
     draw = start_angle(cfg.experiment.seed, run)
-    df, summary = simulate(cfg, from_config(cfg).start_state(draw))
+    df, summary = simulate(cfg, from_config(cfg).start_state(draw), run)
     return df, {"run": int(run), "start_angle": draw, **summary}

@@ -67,6 +67,14 @@ from .rk45 import rk45_step
 RunSettings = namedtuple("RunSettings", [
     "n_steps", "t_final", "log_every", "goal", "max_state_norm"])
 
+# What separates the agent's world from the plant (docs/beyond-the-paper.md): the predictor's
+# model parameters (float array in the system's order; the plant keeps `PlantSettings.params`),
+# the measurement noise added to the state the agent sees at sample k (row k of a K × NX array)
+# and the actuator disturbance added to the action the plant receives over sample k's interval
+# (row k of a K × NU array). K = 0 switches either off; otherwise K covers every sample of the
+# run. The stage cost, the goal test and the log use the plant's state and the commanded action.
+Uncertainty = namedtuple("Uncertainty", ["model_params", "noise", "disturbance"])
+
 # The solver and critic statistics of a run (ints), and the actor's work over the run
 # (`actor.TALLY_*`: objective evaluations, Hessian builds, box QPs, their active-set
 # iterations, failed QPs; SLSQP's own evaluations are not counted).
@@ -129,16 +137,21 @@ def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows
 
 
 @njit(cache=True)
-def episode(x0, plant, actor, critic, run):
+def episode(x0, plant, actor, critic, run, world):
     """One closed-loop run from x0 (records: `PlantSettings`, `ActorSettings`,
-    `CriticSettings`, `RunSettings`).
+    `CriticSettings`, `RunSettings`, `Uncertainty`).
 
     Sample k: observe x_k; update the critic (RQL, SQL) from the TD terms of the transitions
     seen so far (then, if psd_projection, clip the critic matrix's spectrum to
     [0, eigenvalue_max]); solve the actor (warm-started from the previous plan shifted by one
     step, or from init_action); apply u_k = u_{1|k} until the next sample through the plant.
-    Returns an `EpisodeResult`."""
+    With measurement noise (`Uncertainty`) the critic and the actor see x_k + noise_k; with a
+    disturbance the plant runs under u_k + disturbance_k; the actor predicts with the model
+    parameters of `world`. Returns an `EpisodeResult`."""
     dt, params = plant.dt, plant.params
+    model_params = world.model_params
+    observe = world.noise.shape[0] > 0
+    disturb = world.disturbance.shape[0] > 0
     kind, solver, method = actor.kind, actor.solver, actor.method
     warm_start, init_action, lo, hi = actor.warm_start, actor.init_action, actor.lo, actor.hi
     R, gamma, max_iter, tol = actor.R, actor.gamma, actor.max_iter, actor.tol
@@ -174,6 +187,11 @@ def episode(x0, plant, actor, critic, run):
         # rcognita's plant holds a zero action over its first integrator step, before the
         # controller first answers (with its initial action, until its first sample)
         u[:] = 0.0
+    # the action the plant receives: the held one, plus the disturbance from the first sample
+    ua = u.copy() if disturb else u
+    # the state the agent sees (and the stale one), noisy or the plant's own
+    x_obs = np.empty(NX)
+    xp_obs = np.empty(NX)
     plan = np.empty((N, NU))  # previous plan (scaled)
     for i in range(N):
         plan[i, :] = w_init
@@ -214,7 +232,7 @@ def episode(x0, plant, actor, critic, run):
     f = np.empty(NX)
     fn = np.empty(NX)
     Kst = np.empty((7, NX))
-    dynamics(x, u, params, f)
+    dynamics(x, ua, params, f)
     last_row = np.zeros(LOG_WIDTH)  # the last sample's row (rcognita's clock)
     logged_last = False
     k = 0
@@ -229,12 +247,12 @@ def episode(x0, plant, actor, critic, run):
                 break
             if exact_plant:
                 hs = min(h_int, max_step, run.t_final - t)
-                plant_step(x, u, hs, params, xn)
+                plant_step(x, ua, hs, params, xn)
                 t_new = t + hs
                 h_int = min(10.0 * h_int, max_step)
                 okstep = True
             else:
-                t_new, h_int, okstep = rk45_step(t, x, f, h_int, u, params, max_step,
+                t_new, h_int, okstep = rk45_step(t, x, f, h_int, ua, params, max_step,
                                                  plant.rtol, plant.atol, run.t_final, Kst, xn,
                                                  fn)
                 f[:] = fn
@@ -244,6 +262,8 @@ def episode(x0, plant, actor, critic, run):
             x[:] = xn
             if t == 0.0:
                 u[:] = init_action
+                if disturb:
+                    ua[:] = init_action
             t = t_new
             if not okstep or runaway(x, max_norm):
                 status = STATUS_DIVERGED
@@ -253,6 +273,15 @@ def episode(x0, plant, actor, critic, run):
                 continue
             clock = t
         # ------------------------------------------------------------ sample k at state x
+        # what the agent sees: xo (xpo, the stale state, for the prediction)
+        xo = x
+        xpo = x_stale if stale else x
+        if observe:
+            for i in range(NX):
+                x_obs[i] = x[i] + world.noise[k, i]
+                xp_obs[i] = xpo[i] + world.noise[k, i]
+            xo = x_obs
+            xpo = xp_obs
         # --- critic
         if kind != MPC and critic.learning:
             if fast_critic:
@@ -261,8 +290,8 @@ def episode(x0, plant, actor, critic, run):
                                             emax)
             else:
                 if critic.pair == PAIR_PREVIOUS_ACTION:
-                    features(x, u, hphi[n_pushed % nh])
-                    hrho[n_pushed % nh] = stage_cost(x, u, R)
+                    features(xo, u, hphi[n_pushed % nh])
+                    hrho[n_pushed % nh] = stage_cost(xo, u, R)
                     n_pushed += 1
                 updated = False
                 ok = True
@@ -278,8 +307,7 @@ def episode(x0, plant, actor, critic, run):
                 critic_matrix(theta, PQ)
                 stage_weights(kind, R, PQ, gamma, P)
         # --- actor
-        xp = x_stale if stale else x
-        it, conv, failed, _ = actor_step(x, xp, plan, P, pred_step, params, method,
+        it, conv, failed, _ = actor_step(xo, xpo, plan, P, pred_step, model_params, method,
                                          center, radius, w_init, warm_start, solver, max_iter,
                                          tol, fallback, ftol, numer, phys, tally)
         stats[STAT_SOLVES] += 1
@@ -291,8 +319,13 @@ def episode(x0, plant, actor, critic, run):
             stats[STAT_FAILED] += 1
         for a in range(NU):
             u[a] = center[a] + radius[a] * plan[0, a]
+        if disturb:
+            for a in range(NU):
+                ua[a] = u[a] + world.disturbance[k, a]
         # --- bookkeeping for sample k
         rho = stage_cost(x, u, R)
+        # the stage cost the critic learns from: at the state it saw
+        rho_seen = stage_cost(xo, u, R) if observe else rho
         cost_ctl += rho * dt
         parked_now = goal(x, goal_params)
         if parked_now and k_park < 0:
@@ -300,11 +333,11 @@ def episode(x0, plant, actor, critic, run):
             t_park = k * dt if exact_clock else t
         if use_critic:
             if fast_critic:
-                features(x, u, bphi[k % nb])
-                brho[k % nb] = rho
+                features(xo, u, bphi[k % nb])
+                brho[k % nb] = rho_seen
             elif critic.pair == PAIR_APPLIED:
-                features(x, u, hphi[n_pushed % nh])
-                hrho[n_pushed % nh] = rho
+                features(xo, u, hphi[n_pushed % nh])
+                hrho[n_pushed % nh] = rho_seen
                 n_pushed += 1
         steps = k + 1
         t_sample = k * dt if exact_clock else t
@@ -325,7 +358,7 @@ def episode(x0, plant, actor, critic, run):
         if exact_plant:
             if stale:
                 x_stale[:] = x
-            plant_step(x, u, dt, params, xn)
+            plant_step(x, ua, dt, params, xn)
             integral += rho * dt
             stats[STAT_INTEGRATOR_STEPS] += 1
             cost_int += stage_cost(xn, u, R) * dt
@@ -336,7 +369,7 @@ def episode(x0, plant, actor, critic, run):
             okstep = True
             while ts < t_bound:
                 x_stale[:] = xn
-                t_new, h_int, okstep = rk45_step(ts, x_stale, f, h_int, u, params,
+                t_new, h_int, okstep = rk45_step(ts, x_stale, f, h_int, ua, params,
                                                  max_step, plant.rtol, plant.atol, t_bound,
                                                  Kst, xn, fn)
                 f[:] = fn
