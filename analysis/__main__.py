@@ -60,6 +60,9 @@ def main(argv=None) -> int:
                     help="also write STUDY/aggregate.csv and figures/aggregate.*: IQM, "
                          "probability of improvement over MPC and performance profiles "
                          "over the study's cells (rliable; docs/aggregate-metrics.md)")
+    ap.add_argument("--realtime", action="store_true",
+                    help="also write STUDY/realtime.csv and figures/realtime.*: µs per control "
+                         "step per cell against δ (analysis.realtime)")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when any run file is unreadable (default: report it, exit 0)")
     g = ap.add_argument_group("figure options (the defaults are the paper's style)")
@@ -119,6 +122,11 @@ def main(argv=None) -> int:
 
                 write_aggregate(study, formats=opts.formats)
                 print(f"{s}: wrote {s / 'aggregate.csv'}")
+            if args.realtime:
+                from analysis.realtime import write as write_realtime
+
+                write_realtime(study, formats=opts.formats)
+                print(f"{s}: wrote {s / 'realtime.csv'}")
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = max(code, 2)
