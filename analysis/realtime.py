@@ -30,8 +30,9 @@ from predrl.baseline import AGENTS, HP_KEYS
 
 
 def realtime_table(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per (variant if the runs have several, agent, δ, s, N): runs used (status ok or diverged, steps > 0, a wall time),
-    us_per_step, load, runs_over, steps_over_bound (see the module's docstring)."""
+    """One row per (variant if the runs have several, agent, δ, s, N): runs used (status ok
+    or diverged, steps > 0, a wall time), us_per_step, load, runs_over, steps_over_bound (see
+    the module's docstring)."""
     d = runs[runs["status"].isin(("ok", "diverged")) & (runs["steps"] > 0)
              & np.isfinite(runs["wall_time_s"])].copy()
     d["mean_step_s"] = d["wall_time_s"] / d["steps"]
