@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: docs test bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -37,6 +37,12 @@ bench: $(STAMP)
 
 bench-quick: $(STAMP)
 	$(PY) -m predrl.projection --window 3
+
+# docs: the configuration reference regenerated from the schema, then the mkdocs site into
+# site/ (--strict: a broken link or a missing page fails); `.[docs]` is in `.[dev]` too
+docs: $(STAMP)
+	$(PY) docs/hooks/config_reference.py
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check predrl analysis tests
@@ -97,5 +103,5 @@ paper-figures: $(STAMP)
 	$(PY) -m analysis --combine results/paper --only sampling,step,horizon $(ARGS)
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench
+	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -59,8 +59,8 @@ class ConfigError(ValueError):
 class CriticSlsqpConfig:
     """The critic's SLSQP (agent.critic.optimizer=slsqp), rcognita's settings by default."""
     restart: str = "initial"  # start every update from the initial weights | the previous ones
-    tol: float = 1e-7  # scipy minimize's tol
-    max_iter: int = 200
+    tol: float = 1e-7  # SLSQP's tol (scipy minimize's)
+    max_iter: int = 200  # SLSQP's iteration limit
     gradient: str = "numerical"  # numerical (scipy's finite differences) | analytic
 
 
@@ -74,20 +74,21 @@ class ActorSlsqpConfig:
 
 @dataclass
 class CriticConfig:
-    buffer_size: int = 50  # M: number of TD terms in the critic cost
+    buffer_size: int = 50  # number of TD terms in the critic cost (paper: critic stack M = 50)
     period: int = 1  # update the critic every `period` control steps
     ridge: float = 1e-6  # λ of the pull ½λ Σ (AᵀA)_ii (ϑ_i − ϑ⁻_i)² towards the previous weights
-    weight_min: float = -1e9  # box on each weight in the least squares (rcognita: [0, 1e3])
-    weight_max: float = 1e9
-    initial_weight: float = 1.0  # all weights start at this value (rcognita: ones)
+    weight_min: float = -1e9  # lower bound on each weight in the least squares (rcognita: 0)
+    weight_max: float = 1e9  # upper bound on each weight (rcognita: 1e3)
+    initial_weight: float = 1.0  # all weights start at this value (rcognita: ones; paper: ϑ₀)
     psd_projection: bool = True  # after each fit, clip the critic matrix's eigenvalues to
-    eigenvalue_max: float = 1e3  # [0, eigenvalue_max]: 0 <= Q̂ (ours; rcognita: the box only)
+    #                              [0, eigenvalue_max], so Q̂ >= 0 (ours; rcognita: the box only)
+    eigenvalue_max: float = 1e3  # upper clip of the critic matrix's eigenvalues
     learning: bool = True  # false: the critic stays at its initial weights (frozen control)
     optimizer: str = "lsq"  # lsq: exact box least squares (ours) | slsqp: scipy SLSQP (rcognita)
     slsqp: CriticSlsqpConfig = field(default_factory=CriticSlsqpConfig)
     data: str = "latest"  # latest: the last buffer_size transitions (ours) | oldest: rows
     #                       0..buffer_size-1 of a zero-initialised buffer of buffer_rows (rcognita)
-    buffer_rows: int = 200  # B of data=oldest
+    buffer_rows: int = 200  # B of data=oldest (paper: buffer 200)
     pair: str = "applied"  # applied: (x_k, u_k) (ours) | previous_action: (x_k, u_{k-1}) (rcognita)
 
 
@@ -96,11 +97,14 @@ class AgentConfig:
     name: str = "mpc"  # mpc | rql | sql
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
     warm_start: bool = True  # start from the previous plan shifted by one step
-    initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # u_min/10
-    predictor: str = "euler"  # euler | rk4
-    gamma: float = 1.0  # discount factor
+    initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # the action
+    #                                   of the first / cold-started plan (ENDI: u_min/10; set by
+    #                                   the system's YAML)
+    predictor: str = "euler"  # euler (paper: Φ, Euler) | rk4
+    gamma: float = 1.0  # discount factor, 0 < γ <= 1 (paper: γ)
     max_iter: int = 100  # actor iterations per control step
-    tol: float = 1e-4  # actor tolerance on the scaled actions (SLSQP: ftol = tol^2)
+    tol: float = 1e-4  # actor tolerance: converged when no action moves by more than tol of
+    #                    its half-range (SLSQP: ftol = tol^2)
     fallback: bool = True  # a failed solve applies the shifted previous plan (rcognita: no)
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
@@ -113,24 +117,30 @@ class SystemConfig:
     """The controlled system (conf/system/<name>.yaml; README, "Other systems")."""
     name: str = "endi"  # endi | kinematic | pendulum | your own
     module: str = "predrl.systems.endi"  # the compiled model: a module path or a .py file
-    params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS
+    params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS (ENDI: mass
+    #                                                           m [kg], inertia I [kg m²])
     action_bounds: list[list[float]] = field(default_factory=list)  # [lo, hi] per action
+    #                                                                  (ENDI: F [N], M [N m])
     start: dict[str, float] = field(default_factory=dict)  # the module's START settings
-    goal: dict[str, float] = field(default_factory=dict)  # the module's GOAL settings
+    #                                                          (ENDI: radius [m] of the circle)
+    goal: dict[str, float] = field(default_factory=dict)  # the module's GOAL settings (ENDI:
+    #                                                         within radius [m], heading within
+    #                                                         angle_deg)
 
 
 @dataclass
 class CostConfig:
-    # diagonal of R over chi = [state | action] (ENDI: x, y, alpha, v, omega, F, M)
-    R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # the
+    #   diagonal of R over χ = [state | action] (ENDI: x, y, α, v, ω, F, M), ρ = χᵀRχ; set by
+    #   the system's YAML
 
 
 @dataclass
 class PlantConfig:
     """How the plant is integrated between samples, when samples are taken, how cost is kept."""
     integrator: str = "exact"  # exact sample-and-hold (ours) | rk45: scipy's RK45 rule (rcognita)
-    rtol: float = 1e-3  # rk45 (rcognita's values)
-    atol: float = 1e-5
+    rtol: float = 1e-3  # RK45's relative tolerance (rcognita's value)
+    atol: float = 1e-5  # RK45's absolute tolerance (rcognita's value)
     max_step: float = 0.5  # rk45 and clock=rcognita: largest integrator step, in units of delta
     first_step: float = 1e-6  # [s] first integrator step (rk45, clock=rcognita)
     clock: str = "exact"  # exact: samples at k delta | rcognita: a sample when t - clock >= delta
@@ -141,9 +151,9 @@ class PlantConfig:
 
 @dataclass
 class ExperimentConfig:
-    runs: int = 30
-    t_final: float = 600.0  # [s]
-    seed: int = 0
+    runs: int = 30  # runs per experiment; run j starts at the seeded draw j (paper: 30 runs)
+    t_final: float = 600.0  # [s] length of each run (paper: 600 s)
+    seed: int = 0  # seed of the start draws (run j: from (seed, j))
     max_state_norm: float = 1e4  # runaway threshold (the system's: ENDI |(x, y, v, omega)|)
 
 
@@ -166,10 +176,12 @@ class RunnerConfig:
 @dataclass
 class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
-    # the baseline (predrl.baseline.BASELINE)
-    sampling_time: float = BASELINE["sampling_time"]  # delta [s]
-    step_multiplier: float = BASELINE["step_multiplier"]  # s: the predictor step is s * delta
-    horizon: int = BASELINE["horizon"]  # N
+    # the baseline's defaults: predrl.baseline.BASELINE
+    sampling_time: float = BASELINE["sampling_time"]  # [s] the action is held on [kδ, (k+1)δ)
+    #                                                   (paper: δ)
+    step_multiplier: float = BASELINE["step_multiplier"]  # the predictor steps by s·δ, s >= 1
+    #                                                       (paper: s)
+    horizon: int = BASELINE["horizon"]  # actions optimized per control step (paper: N)
     profile: str = "paper"  # the reproduction profile the switches were set from (conf/profile/)
     variant: str = ""  # a name for this configuration (the ablation's variants); the analysis
     #                    names config variants by it
@@ -179,8 +191,8 @@ class Config:
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     log: LogConfig = field(default_factory=LogConfig)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
-    study: str = "default"
-    results_dir: str = "results"
+    study: str = "default"  # results go to <results_dir>/<study>/; letters, digits, - and _
+    results_dir: str = "results"  # root of all results (relative: to the working directory)
 
 
 def register_configs() -> None:
