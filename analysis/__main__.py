@@ -55,6 +55,9 @@ def main(argv=None) -> int:
     ap.add_argument("--trajectories-compute", action="store_true",
                     help="recompute the raw runs the trajectory figures need when they are "
                          "absent (only those, through predrl's runner, into STUDY/runs/)")
+    ap.add_argument("--html", action="store_true",
+                    help="also write STUDY/REPORT.html (with --combine: DIR/index.html), one "
+                         "self-contained page with interactive charts (needs plotly)")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when any run file is unreadable (default: report it, exit 0)")
     g = ap.add_argument_group("figure options (the defaults are the paper's style)")
@@ -80,6 +83,13 @@ def main(argv=None) -> int:
     except OptionError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.html:
+        try:
+            import markdown  # noqa: F401
+            import plotly  # noqa: F401
+        except ImportError as exc:
+            print(f"error: --html needs {exc.name}: pip install -e '.[html]'", file=sys.stderr)
+            return 2
     if not args.studies and not args.combine and not args.all_root:
         ap.print_usage(sys.stderr)
         print("error: give a study folder, --all ROOT or --combine DIR", file=sys.stderr)
@@ -106,7 +116,8 @@ def main(argv=None) -> int:
                 print(study.note, file=sys.stderr)
             o = analyse(study, trajectories=not args.no_trajectories, options=opts,
                         compute_trajectories=args.trajectories_compute,
-                        log=lambda line: print(line, file=sys.stderr), started=started)
+                        log=lambda line: print(line, file=sys.stderr), started=started,
+                        html=args.html)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
         except AnalysisError as exc:
@@ -124,7 +135,7 @@ def main(argv=None) -> int:
         try:
             only = [x for x in (args.only or "").split(",") if x] or None
             out = combine(args.combine, only=only, reanalyze=args.reanalyze,
-                          trajectories=not args.no_trajectories, options=opts)
+                          trajectories=not args.no_trajectories, options=opts, html=args.html)
             print(f"wrote {out}")
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)

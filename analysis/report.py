@@ -189,7 +189,7 @@ def _variant_title(v: Variant) -> str:
 
 def analyse(study: str | Path | Study, trajectories: bool = True,
             options: FigureOptions | None = None, compute_trajectories: bool = False,
-            log=None, started: float | None = None) -> Outcome:
+            log=None, started: float | None = None, html: bool = False) -> Outcome:
     """Analyse one study folder, or an already loaded Study (see the module docstring).
     Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
     are in `Outcome.study.bad_files`. `log(line)` gets progress lines of a recomputation.
@@ -299,6 +299,13 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
     written.append(out / "claims.json")
     (out / "REPORT.md").write_text(report_markdown(outcome))
     written.append(out / "REPORT.md")
+    (out / "CLAIMS.md").write_text(claims_markdown(outcome))
+    written.append(out / "CLAIMS.md")
+    if html:  # REPORT.html: one self-contained page (analysis.html)
+        from analysis.html import study_page
+
+        (out / "REPORT.html").write_text(study_page(outcome))
+        written.append(out / "REPORT.html")
     return outcome
 
 
@@ -326,11 +333,11 @@ def _figure_links(paths: list[Path], base: Path) -> list[str]:
     others = [p for p in paths if p.suffix not in (emb, ".csv")]
     if others:
         kinds = "/".join(dict.fromkeys(p.suffix[1:].upper() for p in others))
-        lines.append(f"{kinds} versions: " + ", ".join(
+        lines += wrap(f"{kinds} versions: " + ", ".join(
             f"[{p.name}]({_rel(p, base)})" for p in others) + ".")
     data = [p for p in paths if p.suffix == ".csv"]
     if data:
-        lines.append("Plotted data: " + ", ".join(
+        lines += wrap("Plotted data: " + ", ".join(
             f"[{p.name}]({_rel(p, base)})" for p in data) + ".")
     lines.append("")
     return lines
@@ -400,26 +407,155 @@ def _rel(p: Path, base: Path) -> str:
     return p.relative_to(base).as_posix()
 
 
+PROSE_WIDTH = 100  # prose lines are wrapped here (markdown joins them); tables are not
+
+
+def wrap(text: str, indent: str = "") -> list[str]:
+    """A paragraph or list item as lines of at most PROSE_WIDTH characters (a word longer than
+    that stays whole); continuation lines get `indent` (e.g. two spaces under "- ")."""
+    import textwrap
+
+    return textwrap.wrap(text, PROSE_WIDTH, subsequent_indent=indent, break_long_words=False,
+                         break_on_hyphens=False) or [""]
+
+
+def _bullets(items: list[str]) -> list[str]:
+    return [ln for it in items for ln in wrap(f"- {it}", "  ")]
+
+
+def _median_cell(costs) -> str:
+    from analysis.curves import median_ci
+    from analysis.options import FigureOptions as _Opts
+
+    n, m, lo, hi = median_ci(costs, _Opts().seed)
+    if n == 0:
+        return "–"
+    return _num(m, 3) + (f" [{_num(lo, 3)}, {_num(hi, 3)}]" if math.isfinite(lo) else "")
+
+
+def answer_rows(v: Variant) -> list[tuple]:
+    """What the study shows, first: per swept key (None: no key swept), (key, levels, header,
+    rows) of agent × value: the median cost of the ok runs with its 95 % bootstrap CI, and
+    parked / runs."""
+    runs = v.runs
+    out = []
+    for key in swept_keys(runs) or [None]:
+        levels = fixed_levels(runs, key) if key else {}
+        sl = on_slice(runs, levels) if key else runs
+        values = sorted(sl[key].unique()) if key else [None]
+        header = ["agent", *([f"{SYMBOLS[key]} = {fmt_value(key, x)}" for x in values]
+                            if key else ["median cost [95 % CI]; parked / runs"])]
+        rows = []
+        for a in sorted(sl["agent"].unique()):
+            row = [a.upper()]
+            for x in values:
+                g = sl[(sl["agent"] == a) & ((sl[key] == x) if key else True)]
+                ok = g[g["status"] == "ok"]["total_cost"]
+                row.append(f"{_median_cell(ok)}; {int(g['parked'].sum())} / {len(g)}"
+                           if len(g) else "–")
+            rows.append(row)
+        out.append((key, levels, header, rows))
+    return out
+
+
+def answer_caption(key, levels) -> str:
+    if key is None:
+        return "Median cost of the ok runs [95 % BCa bootstrap CI]; parked / runs."
+    return (f"Over {NAMES[key]} {SYMBOLS[key]}, at {describe_levels(levels)}: median cost of "
+            "the ok runs [95 % BCa bootstrap CI]; parked / runs.")
+
+
+def answer_tables(v: Variant) -> list[str]:
+    lines = []
+    for key, levels, header, rows in answer_rows(v):
+        if key:
+            lines += wrap(answer_caption(key, levels)) + [""]
+        lines += [md_table(rows, header, "l" + "r" * (len(header) - 1)), ""]
+    return lines
+
+
+def _short(text: str, width: int = 160) -> str:
+    """One short line of a verdict's summary: its bracketed details dropped when it is long,
+    then cut at a word before `width`."""
+    import re
+
+    if len(text) <= width:
+        return text
+    text = re.sub(r" \[[^\[\]]*\]", "", text)
+    if len(text) <= width:
+        return text
+    cut = text.rfind(" ", 0, width - 2)
+    return text[:cut if cut > 0 else width - 2].rstrip(" ,;:(") + " …"
+
+
+def claims_table(claims: list, link: str = "CLAIMS.md", anchor: str = "") -> list[str]:
+    """The claims this study can judge, one short line per verdict (the deciding numbers and
+    rule sensitivity are in CLAIMS.md), and those it cannot as one line."""
+    judged = [c for c in claims if c.verdict != C.NA]
+    na = [c for c in claims if c.verdict == C.NA]
+    lines = []
+    if judged:
+        lines += [md_table([[str(c.number), c.claim, f"**{c.verdict}**",
+                             f"{_short(c.summary)} ([numbers]({link}#claim-{anchor}{c.number}))"]
+                            for c in judged], ["#", "claim (paper)", "verdict", "in short"],
+                           "rlll"), ""]
+    if na:
+        reasons = {}
+        for c in na:
+            reasons.setdefault(c.summary, []).append(str(c.number))
+        lines += wrap("Not applicable to this study: " + "; ".join(
+            f"claim{'s' if len(n) > 1 else ''} {', '.join(n)} ({r})"
+            for r, n in reasons.items()) + ".")
+        lines.append("")
+    return lines
+
+
 def sensitivity_markdown(rows: list[dict], robustness: str) -> list[str]:
     """The rule-sensitivity table of one claim and its robustness line."""
     if not rows:
         return []
     return ["Rule sensitivity:", "",
             md_table([[r["rule"], f"**{r['verdict']}**", r["numbers"]] for r in rows],
-                     ["rule", "verdict", "deciding numbers"]), "", f"*{robustness}*", ""]
+                     ["rule", "verdict", "deciding numbers"]), "", *wrap(f"*{robustness}*"), ""]
 
 
-def _claims_markdown(claims: list, level: str = "###") -> list[str]:
-    lines = [md_table([[str(c.number), c.claim, f"**{c.verdict}**", c.summary] for c in claims],
-                      ["#", "claim (paper)", "verdict", "deciding numbers"], "rlll"), ""]
+def _claims_markdown(claims: list, level: str = "##", anchor: str = "") -> list[str]:
+    """Each claim the study can judge: its rule, deciding numbers and rule sensitivity."""
+    lines = []
     for c in claims:
-        lines += [f"{level} Claim {c.number}: {c.verdict}", "", f"*{c.claim}*", "",
-                  f"Rule: {c.rule}", ""]
-        lines += [f"- {e}" for e in c.evidence] or ["- (no numbers: " + c.summary + ")"]
+        if c.verdict == C.NA:
+            continue
+        lines += [f'<a id="claim-{anchor}{c.number}"></a>', "",
+                  f"{level} Claim {c.number}: {c.verdict}", "", *wrap(f"*{c.claim}*"), "",
+                  *wrap(f"Rule: {c.rule}"), ""]
+        lines += _bullets([*c.evidence, f"In short: {c.summary}"])
         lines.append("")
-        if c.verdict != C.NA:
-            lines += sensitivity_markdown(c.sensitivity, c.robustness)
+        lines += sensitivity_markdown(c.sensitivity, c.robustness)
+    na = [str(c.number) for c in claims if c.verdict == C.NA]
+    if na:
+        lines += [f"Not applicable to this study: claim{'s' if len(na) > 1 else ''} "
+                  f"{', '.join(na)}.", ""]
     return lines
+
+
+def claims_markdown(o: Outcome) -> str:
+    """CLAIMS.md: how each verdict of REPORT.md was reached (rule, deciding numbers, rule
+    sensitivity), per config variant."""
+    lines = [f"# Claims: study `{o.study.name}`", "",
+             *wrap("The verdicts of [REPORT.md](REPORT.md), each with its decision rule "
+                   "(`analysis/claims.py`), the numbers that decide it and its verdict under "
+                   "alternative rules. *Undecidable*: the data cannot decide (too few runs for "
+                   "the test to reach p < 0.05, a part not applicable, runs missing). Paired "
+                   "comparisons take direction and size from the Hodges–Lehmann estimate and "
+                   "significance from Wilcoxon / McNemar; pooled cells are "
+                   f"{C.MULTIPLICITY}-adjusted; degenerate cells (flat objective) are left out "
+                   "of the comparisons between agents."), ""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"## Variant {_variant_title(v)}", ""]
+        lines += _claims_markdown(v.claims, "###" if v.label else "##",
+                                  f"{v.config_hash}-" if v.label else "")
+    return "\n".join(lines)
 
 
 def _config_markdown(study: Study, runs: pd.DataFrame) -> list[str]:
@@ -445,6 +581,9 @@ def _config_markdown(study: Study, runs: pd.DataFrame) -> list[str]:
 
 
 def report_markdown(o: Outcome) -> str:
+    """REPORT.md: what the study shows first (summary table, figures, paired comparisons), then
+    the claims it can judge (one short line each; CLAIMS.md has the deciding numbers), then the
+    full tables, wall time, configuration and statistics."""
     study, runs = o.study, o.study.runs
     base = study.path
     mi = machine_info()
@@ -454,63 +593,45 @@ def report_markdown(o: Outcome) -> str:
     lines = [f"# Study `{study.name}`" + (f" on the {system} system" if system != "endi" else ""),
              ""]
     if system != "endi":
-        lines += [f"System: **{system}** (README, \"Other systems\"); the claims are the "
-                  "paper's, about ENDI, checked on this system's runs.", ""]
+        lines += wrap(f"System: **{system}** (docs/systems.md); the claims are the paper's, "
+                      "about ENDI, checked on this system's runs.") + [""]
     if study.source == SUMMARY_FILE:
-        lines += [f"Generated by `python -m analysis {study.path}` from "
-                  f"[{SUMMARY_FILE}]({SUMMARY_FILE}), the run summaries of {len(runs)} runs "
-                  f"(one row each), because "
-                  + ("the raw runs/ folder is absent" if not (study.path / "runs").is_dir()
-                     else "runs/ holds only some of its runs (with the same results)")
-                  + f" (schema version {SCHEMA_VERSION}).", ""]
+        lines += wrap(f"Generated by `python -m analysis {study.path}` from "
+                      f"[{SUMMARY_FILE}]({SUMMARY_FILE}), the run summaries of {len(runs)} runs "
+                      f"(one row each), because "
+                      + ("the raw runs/ folder is absent" if not (study.path / "runs").is_dir()
+                         else "runs/ holds only some of its runs (with the same results)")
+                      + f" (schema version {SCHEMA_VERSION}).") + [""]
     else:
-        lines += [f"Generated by `python -m analysis {study.path}` from the run summaries "
-                  f"stored in the metadata of {len(runs)} run files (schema version "
-                  f"{SCHEMA_VERSION}).", ""]
+        lines += wrap(f"Generated by `python -m analysis {study.path}` from the run summaries "
+                      f"stored in the metadata of {len(runs)} run files (schema version "
+                      f"{SCHEMA_VERSION}).") + [""]
     warn = warning_lines(o)
     if warn:
-        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
-    lines += ["## Overview", ""]
-    lines.append(f"- Runs: {len(runs)} ({int(st.get('ok', 0))} ok, "
-                 f"{int(st.get('diverged', 0))} diverged, {int(st.get('failed', 0))} failed); "
-                 f"unreadable files: {len(study.bad_files)}"
-                 + (" (listed at the end)" if study.bad_files else "") + ".")
-    lines.append(f"- Agents: {', '.join(a.upper() for a in sorted(runs['agent'].unique()))}.")
+        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
+
+    overview = [f"Runs: {len(runs)} ({int(st.get('ok', 0))} ok, {int(st.get('diverged', 0))} "
+                f"diverged, {int(st.get('failed', 0))} failed); unreadable files: "
+                f"{len(study.bad_files)}" + (" (listed at the end)" if study.bad_files else "")
+                + ".",
+                f"Agents: {', '.join(a.upper() for a in sorted(runs['agent'].unique()))}."]
     if swept:
         for k in swept:
-            lv = fixed_levels(runs, k)
             vals = ", ".join(fmt_value(k, v) for v in sorted(runs[k].unique()))
-            lines.append(f"- Swept: {NAMES[k]} {SYMBOLS[k]} ∈ {{{vals}}}, read at "
-                         f"{describe_levels(lv)}.")
+            overview.append(f"Swept: {NAMES[k]} {SYMBOLS[k]} ∈ {{{vals}}}, read at "
+                            f"{describe_levels(fixed_levels(runs, k))}.")
     else:
         one = runs.iloc[0]
-        lines.append("- No hyper-parameter varies: one configuration, "
-                     + describe_levels({k: one[k] for k in HP_KEYS}) + ".")
+        overview.append("No hyper-parameter varies: one configuration, "
+                        + describe_levels({k: one[k] for k in HP_KEYS}) + ".")
     if len(o.variants) > 1:
-        lines.append("- Config variants (each analysed separately): "
-                     + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
-    wall = float(np.nansum(runs["wall_time_s"]))
-    lines.append(f"- Total wall time: {_hours(wall)} (sum of the runs' `wall_time_s`; with "
-                 f"parallel workers the elapsed time is about this divided by their number).")
-    lines.append(f"- Machine running this analysis: {mi['nproc']} usable cores (nproc), "
-                 f"CPU {mi['cpu_model']}, {mi['platform']}, Python {mi['python']}.")
-    vers = sorted({str(v) for v in runs["predrl_version"].dropna()})
-    lines.append(f"- predrl version in the run files: {', '.join(vers) or 'unknown'}.")
-    lines.append("")
-
-    lines += ["## The paper's claims checked on this study", "",
-              "Each verdict comes from the decision rule in `analysis/claims.py` (given below each "
-              "claim), applied to the numbers of this study. *Not applicable*: the study does "
-              "not sweep the hyper-parameter the claim is about. *Undecidable*: the data cannot "
-              "decide (too few runs for the test to reach p < 0.05, a part not applicable, runs "
-              "missing). Paired comparisons take direction and size from the Hodges–Lehmann "
-              f"estimate and significance from Wilcoxon / McNemar; pooled cells are "
-              f"{C.MULTIPLICITY}-adjusted; degenerate cells (flat objective) are left out of the "
-              "comparisons between agents. Each claim ends with its rule-sensitivity table.", ""]
+        overview.append("Config variants (each analysed separately): "
+                        + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
+    lines += ["## Summary", ""] + _bullets(overview) + [""]
     for v in o.variants:
         if v.label:
-            lines += [f"### Variant {_variant_title(v)}", ""]
-        lines += _claims_markdown(v.claims, "####" if v.label else "###")
+            lines += [f"### {_variant_title(v)}", ""]
+        lines += answer_tables(v)
 
     lines += ["## Figures", ""]
     for v in o.variants:
@@ -523,35 +644,28 @@ def report_markdown(o: Outcome) -> str:
     if o.trajectory_figures:
         lines += ["### Trajectories", ""]
         if o.trajectory_note:
-            lines += [o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".", ""]
-        lines += ["Left: x–y paths of all runs of one configuration (dashed: start circle; green "
-                  "disc: goal; white dots: starts). Right: time series of one run (dotted green "
-                  "line: first parking). Other configurations: `python -m analysis.trajectories "
-                  f"{study.path} --agent A --sampling-time δ --step-multiplier s --horizon N`.", ""]
+            lines += wrap(o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".") + [""]
+        lines += wrap("Left: x–y paths of all runs of one configuration (dashed: start circle; "
+                      "green disc: goal; white dots: starts). Right: time series of one run "
+                      "(dotted green line: first parking). Other configurations: `python -m "
+                      f"analysis.trajectories {study.path} --agent A --sampling-time δ "
+                      "--step-multiplier s --horizon N`.") + [""]
         for p in o.trajectory_figures:
             if p.suffix == _embedded(o.trajectory_figures):
                 lines += [f"![{p.stem}]({_rel(p, base)})", ""]
     elif o.trajectory_note:
-        lines += ["### Trajectories", "", o.trajectory_note[0].upper() + o.trajectory_note[1:]
-                  + ".", ""]
+        lines += ["### Trajectories", ""] + wrap(o.trajectory_note[0].upper()
+                                                 + o.trajectory_note[1:] + ".") + [""]
 
-    lines += ["## Summary table", "",
-              "Per agent and configuration. *runs*: run files; *n*: runs in the cost statistics "
-              "(status ok); *95 % CI*: Student-t interval of the mean cost with n − 1 degrees of "
-              "freedom; *parked*: runs that entered the goal disc within the angle tolerance at "
-              "some time; *parked at end*: parked at the final time; *solver iter.*: mean actor "
-              "iterations per control step; *failed solves*: Σ failed / Σ solves. Also in "
-              "[summary.csv](summary.csv).", ""]
-    lines += [summary_markdown(o.summary, {v.config_hash: v.label for v in o.variants}), ""]
-
-    lines += ["## Paired comparisons", "",
-              "Run j starts in the same state for every agent, so runs are paired by run index "
-              "within each configuration. *mean diff*: mean of cost(A) − cost(B) over the pairs "
-              "where both runs are ok (negative: A cheaper), with its Student-t 95 % CI; "
-              "*rel.*: mean diff in % of B's mean cost; *Wilcoxon p*: two-sided signed-rank test "
-              "(scipy.stats.wilcoxon; zero differences discarded, p = 1 if all are zero); "
-              "*wins*: pairs where A (B) is cheaper; *McNemar p*: exact test on the pairs where "
-              "exactly one agent parked. Also in [paired.csv](paired.csv).", ""]
+    lines += ["## Paired comparisons", ""]
+    lines += wrap("Run j starts in the same state for every agent, so runs are paired by run "
+                  "index within each configuration. *mean diff*: mean of cost(A) − cost(B) over "
+                  "the pairs where both runs are ok (negative: A cheaper), with its Student-t "
+                  "95 % CI; *rel.*: mean diff in % of B's mean cost; *Wilcoxon p*: two-sided "
+                  "signed-rank test (scipy.stats.wilcoxon; zero differences discarded, p = 1 if "
+                  "all are zero); *wins*: pairs where A (B) is cheaper; *McNemar p*: exact test "
+                  "on the pairs where exactly one agent parked. Also in "
+                  "[paired.csv](paired.csv).") + [""]
     if o.paired.empty:
         lines += ["No pair of agents to compare.", ""]
     else:
@@ -559,6 +673,35 @@ def report_markdown(o: Outcome) -> str:
             if v.label:
                 lines += [f"### {_variant_title(v)}", ""]
             lines += [paired_markdown(v.paired), ""]
+
+    lines += ["## The paper's claims", ""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"### Variant {_variant_title(v)}", ""]
+        lines += claims_table(v.claims, anchor=f"{v.config_hash}-" if v.label else "")
+    lines += wrap("Each verdict comes from the decision rule in `analysis/claims.py`; the "
+                  "deciding numbers and each claim's rule-sensitivity table are in "
+                  "[CLAIMS.md](CLAIMS.md). *Undecidable*: the data cannot decide (too few runs "
+                  "for the test to reach p < 0.05, a part not applicable, runs missing).") + [""]
+
+    lines += ["## Summary table", ""]
+    lines += wrap("Per agent and configuration. *runs*: run files; *n*: runs in the cost "
+                  "statistics (status ok); *95 % CI*: Student-t interval of the mean cost with "
+                  "n − 1 degrees of freedom; *parked*: runs that entered the goal disc within the "
+                  "angle tolerance at some time; *parked at end*: parked at the final time; "
+                  "*solver iter.*: mean actor iterations per control step; *failed solves*: "
+                  "Σ failed / Σ solves. Also in [summary.csv](summary.csv).") + [""]
+    lines += [summary_markdown(o.summary, {v.config_hash: v.label for v in o.variants}), ""]
+    lines += ["## Overview", ""]
+    wall = float(np.nansum(runs["wall_time_s"]))
+    vers = sorted({str(v) for v in runs["predrl_version"].dropna()})
+    lines += _bullets([f"Total wall time: {_hours(wall)} (sum of the runs' `wall_time_s`; with "
+                       f"parallel workers the elapsed time is about this divided by their "
+                       f"number).",
+                       f"Machine running this analysis: {mi['nproc']} usable cores (nproc), "
+                       f"CPU {mi['cpu_model']}, {mi['platform']}, Python {mi['python']}.",
+                       f"predrl version in the run files: {', '.join(vers) or 'unknown'}."])
+    lines.append("")
 
     lines += ["## Wall time", ""]
     rows = []
@@ -571,25 +714,28 @@ def report_markdown(o: Outcome) -> str:
     lines += [md_table(rows, ["agent", "runs", "total", "mean per run [s]",
                               "per control step, median over runs [µs]",
                               "Σ wall / Σ steps [µs]"], "lrrrrr"), "",
-              "Wall time per run includes the whole episode (simulation, actor, critic). The "
-              "first run of each worker process also includes loading the compiled kernels "
-              "(numba's compile or cache load, up to a few seconds), which inflates Σ wall / "
-              "Σ steps for short studies; the median over runs of each run's wall time per "
-              "control step leaves it out and is the figure to quote.", ""]
+              *wrap("Wall time per run includes the whole episode (simulation, actor, critic). "
+                    "The first run of each worker process also includes loading the compiled "
+                    "kernels (numba's compile or cache load, up to a few seconds), which inflates "
+                    "Σ wall / Σ steps for short studies; the median over runs of each run's wall "
+                    "time per control step leaves it out and is the figure to quote."), ""]
 
     lines += ["## Configuration", ""] + _config_markdown(study, runs)
-    lines += ["## Statistics used", "",
-              f"- Confidence intervals: Student t at {LEVEL:.0%}, n − 1 degrees of freedom, "
-              f"mean ± t·sd/√n (sd with ddof = 1); no interval for n < 2.",
-              "- Costs: runs with status ok only; diverged and failed runs are counted in the "
-              "tables and marked in the figures. Parking counts are over all runs, as recorded "
-              "in each run's metadata.",
-              "- Paired tests: Wilcoxon signed-rank (costs; direction and size: Hodges–Lehmann "
-              "estimate), exact McNemar (parking), significance level 0.05; Holm correction "
-              "over the cells a claim pools; a test whose smallest attainable p (2·2⁻ⁿ with n "
-              "pairs) is not below the level is undecidable.",
-              "- Degenerate cell: every run ended with solver.iterations_max = 0 (the optimizer "
-              "never moved: flat objective); flagged in the tables and figures.", ""]
+    lines += ["## Statistics used", ""]
+    lines += _bullets([
+        f"Confidence intervals: Student t at {LEVEL:.0%}, n − 1 degrees of freedom, mean ± "
+        "t·sd/√n (sd with ddof = 1); no interval for n < 2. The summary's median CI: BCa "
+        "bootstrap (scipy.stats.bootstrap, seeded).",
+        "Costs: runs with status ok only; diverged and failed runs are counted in the tables and "
+        "marked in the figures. Parking counts are over all runs, as recorded in each run's "
+        "metadata.",
+        "Paired tests: Wilcoxon signed-rank (costs; direction and size: Hodges–Lehmann "
+        "estimate), exact McNemar (parking), significance level 0.05; Holm correction over the "
+        "cells a claim pools; a test whose smallest attainable p (2·2⁻ⁿ with n pairs) is not "
+        "below the level is undecidable.",
+        "Degenerate cell: every run ended with solver.iterations_max = 0 (the optimizer never "
+        "moved: flat objective); flagged in the tables and figures."])
+    lines.append("")
     if study.bad_files:
         lines += ["## Unreadable files", "",
                   f"{len(study.bad_files)} file(s) under runs/ could not be used; they are not "
@@ -658,14 +804,15 @@ def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
     sizes = [f"{n}: " + " / ".join(str(d.get("runs", 0)) for _, d in docs) + " runs ("
              + " / ".join(st for st, _ in docs) + ")" for n, docs in systems]
     return ["## Claims per system", "",
-            "The overall verdicts of the paper's studies run on other systems (sub-folders, "
-            "`python -m predrl.paper --system <name>`; README, \"Other systems\"), beside this "
-            "report's. Studies: " + "; ".join(sizes) + ".", "",
+            *wrap("The overall verdicts of the paper's studies run on other systems "
+                  "(sub-folders, `python -m predrl.paper --system <name>`; docs/systems.md), "
+                  "beside this report's. Studies: " + "; ".join(sizes) + "."), "",
             md_table(rows, header, "rl" + "l" * (len(systems) + 1)), ""]
 
 
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
-            trajectories: bool = True, options: FigureOptions | None = None) -> Path:
+            trajectories: bool = True, options: FigureOptions | None = None,
+            html: bool = False) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
     study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
     The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
@@ -691,7 +838,8 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                 print(b.line(), file=sys.stderr)
             if study.note:
                 print(study.note, file=sys.stderr)
-            o = analyse(study, trajectories=trajectories, options=options, started=started)
+            o = analyse(study, trajectories=trajectories, options=options, started=started,
+                        html=html)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
         try:
@@ -700,8 +848,8 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             raise AnalysisError(f"cannot read {s / 'claims.json'}: {exc}") from None
     mi = machine_info()
     lines = [f"# Combined report: {paper_dir.name}", "",
-             f"Studies: {', '.join(f'[{s.name}]({s.name}/REPORT.md)' for s, _ in docs)}. "
-             f"Generated by `python -m analysis --combine {paper_dir}`.", ""]
+             *wrap(f"Studies: {', '.join(f'[{s.name}]({s.name}/REPORT.md)' for s, _ in docs)}. "
+                   f"Generated by `python -m analysis --combine {paper_dir}`."), ""]
     rows = []
     total = 0.0
     for s, d in docs:
@@ -712,11 +860,12 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                      d.get("runs", 0), st.get("ok", 0), st.get("diverged", 0),
                      st.get("failed", 0), len(d.get("unreadable_files", [])),
                      _hours(d.get("wall_time_s", math.nan))])
-    lines += [md_table(rows, ["study", "swept", "runs", "ok", "diverged", "failed",
-                              "unreadable", "wall time (sum)"], "llrrrrrr"), "",
-              f"Total wall time (sum over runs): {_hours(total)}. Machine running the analysis: "
-              f"{mi['nproc']} cores, {mi['cpu_model']}.", ""]
-    lines += _timings_section(paper_dir / "timings.json", mi, [p.name for p, _ in docs])
+    studies_lines = ["## Studies", "",
+                     md_table(rows, ["study", "swept", "runs", "ok", "diverged", "failed",
+                                     "unreadable", "wall time (sum)"], "llrrrrrr"), "",
+                     *wrap(f"Total wall time (sum over runs): {_hours(total)}. Machine running "
+                           f"the analysis: {mi['nproc']} cores, {mi['cpu_model']}."), ""]
+    studies_lines += _timings_section(paper_dir / "timings.json", mi, [p.name for p, _ in docs])
     cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
             for s, d in docs for v in d["variants"]]
     header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
@@ -730,25 +879,32 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
         rows.append([str(i), text, *verdicts, f"**{overall[i]}**"])
     warn = [w for _, d in docs for w in d.get("warnings", [])]
     if warn:
-        lines += ["## Warnings", ""] + [f"- {w.strip()}" for w in warn] + [""]
+        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
     lines += ["## Claims", "",
-              "Overall: each part of a claim is joined over the studies where it applies (they "
-              "must agree, else mixed), then the parts are combined (holds if every part holds, "
-              "does not hold if none does, mixed otherwise); undecidable when an undecided part "
-              "or study could change that; not applicable if no study has what the claim "
-              "needs. A study column reads *undecidable* for a claim whose other parts belong "
-              "to other studies.", "",
               md_table(rows, header, "rl" + "l" * (len(cols) + 1)), ""]
+    lines += wrap("Overall: each part of a claim is joined over the studies where it applies "
+                  "(they must agree, else mixed), then the parts are combined (holds if every "
+                  "part holds, does not hold if none does, mixed otherwise); undecidable when an "
+                  "undecided part or study could change that; not applicable if no study has "
+                  "what the claim needs. A study column reads *undecidable* for a claim whose "
+                  "other parts belong to other studies. Each study's deciding numbers and "
+                  "rule-sensitivity tables: [CLAIMS.md](CLAIMS.md).") + [""]
+    claims_lines = [f"# Claims: {paper_dir.name}", "",
+                    *wrap("Per claim, each study's verdict, its parts and deciding numbers, and "
+                          "its rule-sensitivity table; the overall verdicts are in "
+                          "[REPORT.md](REPORT.md)."), ""]
     for i, _text in C.CLAIM_TEXTS.items():
-        lines += [f"### Claim {i}", ""]
+        claims_lines += [f"## Claim {i}: {overall[i]}", "", *wrap(f"*{_text}*"), ""]
         for name, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             if c and c["verdict"] != C.NA:
                 parts = ", ".join(f"{k}: {x}" for k, x in (c.get("parts") or {}).items() if k)
-                lines += [f"- {name}: **{c['verdict']}**" + (f" ({parts})" if parts else "")
-                          + f" — {c['summary']}", ""]
-                lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
-        lines.append("")
+                claims_lines += wrap(f"- {name}: **{c['verdict']}**"
+                                     + (f" ({parts})" if parts else "")
+                                     + f" — {c['summary']}", "  ") + [""]
+                claims_lines += sensitivity_markdown(c.get("sensitivity", []),
+                                                     c.get("robustness", ""))
+        claims_lines.append("")
     lines += _systems_section(paper_dir, overall)
     lines += ["## Figures", ""]
     for s, _ in docs:
@@ -756,7 +912,13 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
         ext = "png" if list(fd.glob("cost_vs_*.png")) else "svg"  # what REPORT.md can embed
         for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
             lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
+    lines += studies_lines
     out = paper_dir / "REPORT.md"
     out.write_text("\n".join(lines))
+    (paper_dir / "CLAIMS.md").write_text("\n".join(claims_lines))
+    if html:  # index.html: every study, the ablation and the other systems (analysis.html)
+        from analysis.html import index_page
+
+        (paper_dir / "index.html").write_text(index_page(paper_dir, docs, overall))
     return out
 

@@ -52,7 +52,7 @@ def sampling(tmp_path_factory):
 def test_outputs_written(sampling):
     st, o = sampling
     for name in ("summary.csv", "summary.md", "paired.csv", "runs.parquet", "claims.json",
-                 "REPORT.md"):
+                 "REPORT.md", "CLAIMS.md"):
         assert (st / name).is_file() and (st / name).stat().st_size > 0, name
     figs = {p.name for p in (st / "figures").iterdir()}
     expected = {f"{k}_vs_sampling_time.{e}" for k in ("cost", "parking", "paired")
@@ -100,6 +100,51 @@ def test_report_embeds_figures_and_decides_claims(sampling):
     assert verdicts[4] == "not applicable" and verdicts[7] == "not applicable"
     assert "| 1 |" in rep and "**undecidable**" in rep
     assert doc["wall_time_s"] == pytest.approx(90 * 0.5)
+
+
+def long_prose_lines(text: str, limit: int = 300) -> list[str]:
+    """Lines of a markdown report longer than `limit` that are not table rows."""
+    return [ln for ln in text.splitlines() if len(ln) > limit and not ln.startswith("|")]
+
+
+def test_report_leads_with_the_answer(sampling):
+    """REPORT.md: summary table, figures, paired comparisons, then the claims in one short line
+    each; the deciding numbers in CLAIMS.md; no prose line over 300 characters."""
+    st, o = sampling
+    rep = (st / "REPORT.md").read_text()
+    order = ["## Summary\n", "## Figures", "## Paired comparisons", "## The paper's claims",
+             "## Summary table"]
+    at = [rep.index(h) for h in order]
+    assert at == sorted(at)
+    # the summary: agent × δ, median cost of the ok runs [CI]; parked / runs
+    header = next(ln for ln in rep.splitlines() if ln.startswith("| agent | δ = 0.001"))
+    assert header.count("δ = ") == 5
+    row = next(ln for ln in rep.splitlines() if ln.startswith("| MPC |"))
+    cell = [c.strip() for c in row.strip("|").split("|")][5]  # δ = 0.02
+    runs = o.study.runs
+    g = runs[(runs.agent == "mpc") & (runs.sampling_time == 0.02)]
+    ok = g[g.status == "ok"].total_cost.to_numpy()
+    m = re.fullmatch(r"(\S+) \[(\S+), (\S+)\]; (\d+) / (\d+)", cell)
+    assert m, cell
+    med, lo, hi = (float(x) for x in m.groups()[:3])
+    assert med == pytest.approx(np.median(ok), rel=5e-3)  # shown to 3 digits
+    assert ok.min() <= lo <= med <= hi <= ok.max()
+    assert (int(m.group(4)), int(m.group(5))) == (int(g.parked.sum()), 6)
+    # claims: the decided ones in the table, those that cannot apply on one line
+    assert "### Claim" not in rep and "Rule sensitivity" not in rep
+    na = [ln for ln in rep.splitlines() if ln.startswith("Not applicable to this study")]
+    assert len(na) == 1
+    named = {int(x) for x in re.findall(r"claims? ([\d, ]+) \(", na[0])
+             for x in x.split(",") if x.strip()}
+    verdicts = {c.number: c.verdict for c in o.variants[0].claims}
+    assert named == {i for i, v in verdicts.items() if v == "not applicable"} == {3, 4, 6, 7}
+    table = [ln for ln in rep.splitlines() if re.match(r"\| \d \| ", ln)]
+    assert [int(ln.split("|")[1]) for ln in table] == [1, 2, 5]
+    assert "[numbers](CLAIMS.md#claim-1)" in rep
+    claims = (st / "CLAIMS.md").read_text()
+    assert '<a id="claim-1"></a>' in claims and "## Claim 1: undecidable" in claims
+    assert "Rule sensitivity" in claims and "## Claim 4" not in claims
+    assert not long_prose_lines(rep) and not long_prose_lines(claims)
 
 
 def test_log_scale_rule():
@@ -161,6 +206,10 @@ def test_combine_studies(tmp_path, capsys):
     row = next(line for line in rep.splitlines() if line.startswith("| 1 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[2:] == ["not applicable", "holds", "**holds**"]
+    claims = (root / "CLAIMS.md").read_text()
+    assert "## Claim 1: holds" in claims and "Rule sensitivity" in claims
+    assert "Rule sensitivity" not in rep and rep.index("## Claims") < rep.index("## Studies")
+    assert not long_prose_lines(rep) and not long_prose_lines(claims)
     assert main(["--combine", str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert combine(root, only=["horizon"]).is_file()
