@@ -95,12 +95,12 @@ figures: $(STAMP)
 	fi
 
 paper-figures: $(STAMP)
-	$(PY) -m analysis $(addprefix results/paper/,$(PAPER_STUDIES)) \
+	$(PY) -m analysis --html $(addprefix results/paper/,$(PAPER_STUDIES)) \
 	    $(foreach s,$(OTHER_SYSTEMS),$(addprefix results/paper/$(s)/,$(STUDIES))) $(ARGS)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon $(ARGS) \
+	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon --html $(ARGS) \
 	    || exit $$?; done
-	$(PY) -m analysis --combine results/paper --only sampling,step,horizon $(ARGS)
+	$(PY) -m analysis --combine results/paper --only sampling,step,horizon --html $(ARGS)
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench
