@@ -22,7 +22,7 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from predrl import limits, preflight, runner
+from predrl import limits, preflight, progress, runner
 from predrl.config import CONF_DIR, ConfigError
 from predrl.lock import LockHeld
 
@@ -169,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     previous = runner.install_signal_handlers()
     saved_argv = sys.argv
     sys.argv = [saved_argv[0], *argv]
+    if checked:
+        progress.start_sweep(checked[0])
     try:
         app()
     except runner.Interrupted as e:
@@ -176,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
               "to resume", file=sys.stderr)
         return 128 + e.signum
     finally:
+        progress.end_sweep()
         sys.argv = saved_argv
         runner.restore_signal_handlers(previous)
     if not checked or not checked[0]:

@@ -22,7 +22,8 @@ import subprocess
 import sys
 import time
 
-from predrl.baseline import AGENTS
+from predrl import progress
+from predrl.baseline import AGENTS, BASELINE
 from predrl.config import load_config
 
 # Each reproduction switch as the overrides that give rcognita's behaviour (README,
@@ -156,6 +157,14 @@ def main(argv=None) -> int:
               "runner.progress=false", *a.overrides]
     t0 = time.perf_counter()
     failed = 0
+
+    def steps(cell):  # control steps of one experiment, for the overall progress bar
+        dt = next((float(c.split("=", 1)[1]) for c in cell if c.startswith("sampling_time=")),
+                  float(BASELINE["sampling_time"]))
+        return runs * max(1, round(t_final / dt))
+
+    overall = progress.Overall(len(a.names) * len(a.agent_list)
+                               * sum(map(steps, a.cell_list)), desc="ablation")
     for name in a.names:
         tv = time.perf_counter()
         for agent in a.agent_list:
@@ -164,7 +173,9 @@ def main(argv=None) -> int:
                                    f"variant={name}"])
                 res = run_experiment(cfg)
                 failed += sum(1 for r in res.runs if r.get("status") == "failed")
-        print(f"{name}: {time.perf_counter() - tv:.1f} s", flush=True)
+                overall.advance(steps(cell))
+        overall.bar.write(f"{name}: {time.perf_counter() - tv:.1f} s")
+    overall.close()
     print(f"ablation: {time.perf_counter() - t0:.1f} s, {failed} failed runs", flush=True)
     root = f"{a.root}/{study}"
     rc = subprocess.call([sys.executable, "-m", "analysis", root, "--no-trajectories"])

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -185,38 +186,43 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     work = []
     fast_mpc = {}
-    for agent in args.agents:
-        for N in args.horizons:
-            common = base + [f"agent={agent}", f"horizon={N}"]
-            window = common + [f"experiment.t_final={args.window}"]
-            fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
-            if agent == "mpc":
-                fast_mpc[N] = {"us": round(fast_us, 2),
-                               "iters": round(fs["solver"]["iterations_mean"], 2)}
-            slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
-            full_us, _, s = _time_loop(common + ["agent.solver=fast",
-                                                 f"experiment.t_final={args.long}"], repeats=1)
-            row = {
-                "agent": agent, "N": N,
-                "fast_us": round(fast_us, 2), "slsqp_us": round(slsqp_us, 1),
-                "slsqp/fast": round(slsqp_us / fast_us, 1),
-                "critic_us": None, "actor slsqp/fast": None,
-                "fast_long_us": round(full_us, 2),
-                "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
-                "status_long": s["status"], "setup_ms": round(setup_ms, 2),
-            }
-            if agent != "mpc":
-                critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
-                row["critic_us"] = round(critic_us, 2)
-                if fast_us > critic_us:
-                    row["actor slsqp/fast"] = round(
-                        (slsqp_us - critic_us) / (fast_us - critic_us), 1)
-            else:
-                row["actor slsqp/fast"] = row["slsqp/fast"]
-            rows.append(row)
-            work.append({"agent": agent, "N": N, "iterations": row["fast_long_iters"],
-                         **{k: round(v, 2) for k, v in s["work"].items()}})
-            print(rows[-1], flush=True)
+    from tqdm.auto import tqdm
+
+    cells = [(agent, N) for agent in args.agents for N in args.horizons]
+    bar = tqdm(cells, desc="bench", unit="cell", file=sys.stderr, dynamic_ncols=True,
+               bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
+                          "[{elapsed} elapsed, {remaining} left]")
+    for agent, N in bar:
+        common = base + [f"agent={agent}", f"horizon={N}"]
+        window = common + [f"experiment.t_final={args.window}"]
+        fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
+        if agent == "mpc":
+            fast_mpc[N] = {"us": round(fast_us, 2),
+                           "iters": round(fs["solver"]["iterations_mean"], 2)}
+        slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
+        full_us, _, s = _time_loop(common + ["agent.solver=fast",
+                                             f"experiment.t_final={args.long}"], repeats=1)
+        row = {
+            "agent": agent, "N": N,
+            "fast_us": round(fast_us, 2), "slsqp_us": round(slsqp_us, 1),
+            "slsqp/fast": round(slsqp_us / fast_us, 1),
+            "critic_us": None, "actor slsqp/fast": None,
+            "fast_long_us": round(full_us, 2),
+            "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
+            "status_long": s["status"], "setup_ms": round(setup_ms, 2),
+        }
+        if agent != "mpc":
+            critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
+            row["critic_us"] = round(critic_us, 2)
+            if fast_us > critic_us:
+                row["actor slsqp/fast"] = round(
+                    (slsqp_us - critic_us) / (fast_us - critic_us), 1)
+        else:
+            row["actor slsqp/fast"] = row["slsqp/fast"]
+        rows.append(row)
+        work.append({"agent": agent, "N": N, "iterations": row["fast_long_iters"],
+                     **{k: round(v, 2) for k, v in s["work"].items()}})
+        bar.write(str(rows[-1]))
     df = pd.DataFrame(rows)
     head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; µs per "
             f"control step of the compiled loop, fast and slsqp over the first {args.window:g} s "
@@ -249,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     systems = None
     if args.systems:
         systems = pd.DataFrame(_system_rows(args, base))
-        text += ("\nOther systems (README, \"Other systems\"): µs per control step of the fast "
+        text += ("\nOther systems (docs/systems.md): µs per control step of the fast "
                  f"solver at N = 5, over the first {args.window:g} s of run 0 (best of 10) and "
                  "over the whole run of the system's committed studies (STUDY_SIZE t_final; "
                  "*_long), with the solver's iterations per step\n\n" + _markdown(systems) + "\n")

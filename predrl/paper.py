@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from predrl import progress
 from predrl.config import SWEEPS_DIR
 
 STUDIES = ("sampling", "step", "horizon", "sensitivity")
@@ -61,6 +63,23 @@ def _study_size(system: str) -> dict:
     return option(module_of(load_config([f"system={system}"]).system), "STUDY_SIZE")
 
 
+def _study_steps(cmds: dict[str, list[str]]) -> dict[str, int]:
+    """Control steps of each study's experiments (composed as `python -m predrl` will), for
+    the overall progress bar; {} when a study does not compose (its process then says why)."""
+    from predrl.__main__ import precheck
+    from predrl.config import ConfigError
+    from predrl.lock import LockHeld
+
+    out = {}
+    for study, argv in cmds.items():
+        try:
+            checked = precheck(argv)
+        except (ConfigError, LockHeld):
+            return {}
+        out[study] = sum(progress.steps(j) for j in checked[0]) if checked else 0
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     root = Path(args.root)
@@ -74,12 +93,18 @@ def main(argv: list[str] | None = None) -> int:
     tfile = root / "timings.json"
     timings = json.loads(tfile.read_text()) if tfile.is_file() else {}
     worst = 0
+    cmds = {study: ["--config-dir", str(SWEEPS), "--config-name", study, f"results_dir={root}",
+                    *(QUICK if args.quick else []), *args.overrides] for study in args.studies}
+    sizes = _study_steps(cmds)
+    done, total = 0, sum(sizes.values())
     for study in args.studies:
-        cmd = [sys.executable, "-m", "predrl", "--config-dir", str(SWEEPS), "--config-name",
-               study, f"results_dir={root}", *(QUICK if args.quick else []), *args.overrides]
+        cmd = [sys.executable, "-m", "predrl", *cmds[study]]
         print("+", " ".join(cmd), flush=True)
         t0 = time.perf_counter()
-        rc = subprocess.call(cmd)
+        # the overall bar of the study's process counts towards all the studies of this job
+        env = {**os.environ, progress.ENV: f"{done} {total}"} if total else None
+        rc = subprocess.call(cmd, env=env)
+        done += sizes.get(study, 0)
         timings[study] = {"wall_time_s": round(time.perf_counter() - t0, 1), "exit_code": rc,
                           "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
         tfile.write_text(json.dumps(timings, indent=2) + "\n")

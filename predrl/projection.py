@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from predrl import progress
 from predrl.bench import time_episode
 from predrl.config import CONF_DIR, SWEEPS_DIR, validate
 from predrl.episode import simulate, start_angle
@@ -116,32 +117,45 @@ def project(window: float | None, n_jobs: int | None, paper: Path, overrides: li
     are timed (`time_cell`)."""
     timed: dict[tuple, dict] = {}
     rows = []
-    for study in studies:
-        measured = measured_cells(paper, study)
-        for cfg in study_cells(study, list(overrides)):
-            key = cell_key(cfg)
-            shared = key in timed
-            if not shared:
-                timed[key] = time_cell(cfg, window, repeats=1 if window is None else 3,
-                                       runs=timed_runs)
-            t = timed[key]
-            runs = int(cfg.experiment.runs)
-            steps = int(round(float(cfg.experiment.t_final) / float(cfg.sampling_time)))
-            run_s = steps * t["us_step"] * 1e-6 + t["setup_ms"] * 1e-3
-            jobs = effective_n_jobs(int(cfg.runner.n_jobs if n_jobs is None else n_jobs))
-            row = dict(zip(CELL, key, strict=True), study=study, runs=runs, steps=runs * steps,
-                       us_step=round(t["us_step"], 2), iters=round(t["iters"], 2),
-                       cpu_s=runs * run_s, wall_s=math.ceil(runs / min(jobs, runs)) * run_s,
-                       n_jobs=jobs, shared=shared, measured_cpu_s=np.nan)
-            if measured is not None:
-                want = pd.Series(dict(zip(CELL, key, strict=True)))
-                m = measured[(measured[CELL] == want).all(axis=1)]
-                if len(m):
-                    row["measured_cpu_s"] = float(m["measured_cpu_s"].iloc[0])
-            rows.append(row)
-            log(f"{study}: {', '.join(f'{k}={v}' for k, v in zip(CELL, key, strict=True))}: "
-                f"{t['us_step']:.2f} µs/step{' (timed in an earlier study)' if shared else ''}",
-                flush=True)
+    todo = [(study, cfg) for study in studies for cfg in study_cells(study, list(overrides))]
+
+    def weight(cfg):  # the control steps a cell's timing runs, for the overall progress bar
+        t = float(cfg.experiment.t_final) if window is None else min(window, cfg.experiment.t_final)
+        return max(1, round(t / float(cfg.sampling_time)))
+
+    unique = {cell_key(cfg): cfg for _, cfg in todo}
+    bar = progress.Overall(sum(map(weight, unique.values())), desc="projection")
+    if log is print:  # lines above the bar
+        def log(line, **_):
+            bar.bar.write(line)
+    measured_by = {study: measured_cells(paper, study) for study in studies}
+    for study, cfg in todo:
+        measured = measured_by[study]
+        key = cell_key(cfg)
+        shared = key in timed
+        if not shared:
+            timed[key] = time_cell(cfg, window, repeats=1 if window is None else 3,
+                                   runs=timed_runs)
+            bar.advance(weight(cfg))
+        t = timed[key]
+        runs = int(cfg.experiment.runs)
+        steps = int(round(float(cfg.experiment.t_final) / float(cfg.sampling_time)))
+        run_s = steps * t["us_step"] * 1e-6 + t["setup_ms"] * 1e-3
+        jobs = effective_n_jobs(int(cfg.runner.n_jobs if n_jobs is None else n_jobs))
+        row = dict(zip(CELL, key, strict=True), study=study, runs=runs, steps=runs * steps,
+                   us_step=round(t["us_step"], 2), iters=round(t["iters"], 2),
+                   cpu_s=runs * run_s, wall_s=math.ceil(runs / min(jobs, runs)) * run_s,
+                   n_jobs=jobs, shared=shared, measured_cpu_s=np.nan)
+        if measured is not None:
+            want = pd.Series(dict(zip(CELL, key, strict=True)))
+            m = measured[(measured[CELL] == want).all(axis=1)]
+            if len(m):
+                row["measured_cpu_s"] = float(m["measured_cpu_s"].iloc[0])
+        rows.append(row)
+        log(f"{study}: {', '.join(f'{k}={v}' for k, v in zip(CELL, key, strict=True))}: "
+            f"{t['us_step']:.2f} µs/step{' (timed in an earlier study)' if shared else ''}",
+            flush=True)
+    bar.close()
     cells = pd.DataFrame(rows)
     timings = {}
     tfile = paper / "timings.json"

@@ -36,7 +36,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 import predrl
-from predrl import limits, storage
+from predrl import limits, progress, storage
 from predrl.config import Config, ConfigError, config_hash, to_plain, validate
 from predrl.lock import ExperimentLock, LockHeld
 from predrl.runformat import format_value, system_meta, trajectory_columns
@@ -415,7 +415,9 @@ def hydra_task(cfg: DictConfig) -> int:
     try:
         validate(cfg)
         check_schema(cfg)
-        return run_experiment(cfg).failed
+        failed = run_experiment(cfg).failed
+        progress.experiment_done(cfg)
+        return failed
     except (ConfigError, LockHeld) as e:
         print(str(e).replace("\n", " "), file=sys.stderr)
         sys.exit(2)
