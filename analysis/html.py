@@ -288,7 +288,9 @@ def index_page(folder: Path, docs: list, overall: dict[int, str]) -> str:
         body.append("<h2>Ablation</h2>")
         for p in ablations:
             text = (p / "ABLATION.md").read_text()
-            body.append(f'<h3><a href="{p.name}/ABLATION.md">{esc(p.name)}</a></h3>')
+            study = (f' (the study: {_link(folder, p, "report")})'
+                     if (p / "REPORT.md").is_file() else "")
+            body.append(f'<h3><a href="{p.name}/ABLATION.md">{esc(p.name)}</a>{study}</h3>')
             rendered = markdown.markdown(text, extensions=["tables"])
             # its relative links and images are relative to its own folder
             body.append(re.sub(r'(src|href)="(?![a-z]+:|#|/)', rf'\1="{p.name}/', rendered))
