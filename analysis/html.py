@@ -147,7 +147,7 @@ def claims_html(claims: list, link: str) -> str:
 
         out += table(["#", "claim (paper)", "verdict", "in short"],
                      [[c.number, esc(c.claim), badge(c.verdict), esc(_short(c.summary))]
-                      for c in judged], left=2, raw=True)
+                      for c in judged], left=4, raw=True)
     if na:
         out += f'<p class="note">Not applicable to this study: claims {", ".join(na)}.</p>'
     return out + (f'<p class="note">Deciding numbers and rule sensitivity: '
