@@ -407,7 +407,7 @@ def _rel(p: Path, base: Path) -> str:
     return p.relative_to(base).as_posix()
 
 
-PROSE_WIDTH = 100  # prose lines are wrapped here (markdown joins them); tables are not
+PROSE_WIDTH = 300  # longer prose lines are wrapped (markdown joins them); tables are not
 
 
 def wrap(text: str, indent: str = "") -> list[str]:
