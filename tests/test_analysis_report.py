@@ -128,7 +128,7 @@ def test_report_leads_with_the_answer(sampling):
     assert m, cell
     med, lo, hi = (float(x) for x in m.groups()[:3])
     assert med == pytest.approx(np.median(ok), rel=5e-3)  # shown to 3 digits
-    assert ok.min() <= lo <= med <= hi <= ok.max()
+    assert ok.min() * (1 - 5e-3) <= lo <= med <= hi <= ok.max() * (1 + 5e-3)  # 3 digits
     assert (int(m.group(4)), int(m.group(5))) == (int(g.parked.sum()), 6)
     # claims: the decided ones in the table, those that cannot apply on one line
     assert "### Claim" not in rep and "Rule sensitivity" not in rep
