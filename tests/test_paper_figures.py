@@ -20,7 +20,7 @@ PAPER = Path(__file__).resolve().parent.parent / "results" / "paper"
 STUDIES = ("sampling", "step", "horizon", "sensitivity", "kinematic/horizon", "pendulum/step")
 KEYS = ("sampling_time", "step_multiplier", "horizon")
 BASE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
-COMPARED = ("summary.csv", "summary.md", "paired.csv", "claims.json")
+COMPARED = ("summary.csv", "summary.md", "paired.csv", "claims.json", "CLAIMS.md")
 
 
 def regenerate(tmp: Path, study: str, *flags: str) -> Path:
