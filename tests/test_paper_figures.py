@@ -207,3 +207,12 @@ def test_column_preset_and_figsize(tmp_path):
     d2 = regenerate(tmp_path / "big", "step", "--figsize", "12,8", "--format", "png")
     w2, h2 = Image.open(d2 / "figures" / "cost_vs_step_multiplier.png").size
     assert w2 > 11 * 200 and h2 > 6.5 * 200 and w2 > 2 * w
+
+
+def test_committed_reports_have_no_prose_line_over_300_characters():
+    files = sorted(PAPER.rglob("REPORT.md")) + sorted(PAPER.rglob("CLAIMS.md"))
+    assert len(files) >= 26
+    for f in files:
+        long = [ln for ln in f.read_text().splitlines()
+                if len(ln) > 300 and not ln.startswith("|")]
+        assert not long, f"{f}: {long[0][:80]}…"
