@@ -15,7 +15,7 @@ QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
-.PHONY: test check-bounds bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
+.PHONY: docs test chromium check-bounds bench bench-quick lint clean install sweeps figures paper-figures paper paper-systems paper-ablation paper-sensitivity $(addprefix sweep-,$(STUDIES))
 
 install: $(STAMP)
 
@@ -25,8 +25,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-test: $(STAMP)
+# the HTML report's browser test (tests/test_html_report.py) needs Debian's headless chromium
+test: $(STAMP) chromium
 	$(PY) -m pytest -q
+
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
 # check-bounds: short closed loops of every agent x solver on each built-in system, compiled
 # with numba's bounds checking in a fresh numba cache (python -m predrl.check; about 2 min of
@@ -47,6 +52,12 @@ bench: $(STAMP)
 
 bench-quick: $(STAMP)
 	$(PY) -m predrl.projection --window 3
+
+# docs: the configuration reference regenerated from the schema, then the mkdocs site into
+# site/ (--strict: a broken link or a missing page fails); `.[docs]` is in `.[dev]` too
+docs: $(STAMP)
+	$(PY) docs/hooks/config_reference.py
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check predrl analysis tests
@@ -99,13 +110,13 @@ figures: $(STAMP)
 	fi
 
 paper-figures: $(STAMP)
-	$(PY) -m analysis $(addprefix results/paper/,$(PAPER_STUDIES)) \
+	$(PY) -m analysis --html $(addprefix results/paper/,$(PAPER_STUDIES)) \
 	    $(foreach s,$(OTHER_SYSTEMS),$(addprefix results/paper/$(s)/,$(STUDIES))) $(ARGS)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon $(ARGS) \
+	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon --html $(ARGS) \
 	    || exit $$?; done
-	$(PY) -m analysis --combine results/paper --only sampling,step,horizon $(ARGS)
+	$(PY) -m analysis --combine results/paper --only sampling,step,horizon --html $(ARGS)
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench
+	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

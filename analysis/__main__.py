@@ -67,6 +67,9 @@ def main(argv=None) -> int:
     ap.add_argument("--realtime", action="store_true",
                     help="also write STUDY/realtime.csv and figures/realtime.*: µs per control "
                          "step per cell against δ (analysis.realtime)")
+    ap.add_argument("--html", action="store_true",
+                    help="also write STUDY/REPORT.html (with --combine: DIR/index.html), one "
+                         "self-contained page with interactive charts (needs plotly)")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when any run file is unreadable (default: report it, exit 0)")
     g = ap.add_argument_group("figure options (the defaults are the paper's style)")
@@ -92,6 +95,13 @@ def main(argv=None) -> int:
     except OptionError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.html:
+        try:
+            import markdown  # noqa: F401
+            import plotly  # noqa: F401
+        except ImportError as exc:
+            print(f"error: --html needs {exc.name}: pip install -e '.[html]'", file=sys.stderr)
+            return 2
     if not args.studies and not args.combine and not args.all_root:
         ap.print_usage(sys.stderr)
         print("error: give a study folder, --all ROOT or --combine DIR", file=sys.stderr)
@@ -118,7 +128,8 @@ def main(argv=None) -> int:
                 print(study.note, file=sys.stderr)
             o = analyse(study, trajectories=not args.no_trajectories, options=opts,
                         compute_trajectories=args.trajectories_compute,
-                        log=lambda line: print(line, file=sys.stderr), started=started)
+                        log=lambda line: print(line, file=sys.stderr), started=started,
+                        html=args.html)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
             if args.aggregate:
@@ -151,7 +162,7 @@ def main(argv=None) -> int:
         try:
             only = [x for x in (args.only or "").split(",") if x] or None
             out = combine(args.combine, only=only, reanalyze=args.reanalyze,
-                          trajectories=not args.no_trajectories, options=opts)
+                          trajectories=not args.no_trajectories, options=opts, html=args.html)
             print(f"wrote {out}")
         except AnalysisError as exc:
             print(f"error: {exc}", file=sys.stderr)

@@ -20,7 +20,7 @@ PAPER = Path(__file__).resolve().parent.parent / "results" / "paper"
 STUDIES = ("sampling", "step", "horizon", "sensitivity", "kinematic/horizon", "pendulum/step")
 KEYS = ("sampling_time", "step_multiplier", "horizon")
 BASE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
-COMPARED = ("summary.csv", "summary.md", "paired.csv", "claims.json")
+COMPARED = ("summary.csv", "summary.md", "paired.csv", "claims.json", "CLAIMS.md")
 
 
 def regenerate(tmp: Path, study: str, *flags: str) -> Path:
@@ -208,3 +208,12 @@ def test_column_preset_and_figsize(tmp_path):
     d2 = regenerate(tmp_path / "big", "step", "--figsize", "12,8", "--format", "png")
     w2, h2 = Image.open(d2 / "figures" / "cost_vs_step_multiplier.png").size
     assert w2 > 11 * 200 and h2 > 6.5 * 200 and w2 > 2 * w
+
+
+def test_committed_reports_have_no_prose_line_over_300_characters():
+    files = sorted(PAPER.rglob("REPORT.md")) + sorted(PAPER.rglob("CLAIMS.md"))
+    assert len(files) >= 26
+    for f in files:
+        long = [ln for ln in f.read_text().splitlines()
+                if len(ln) > 300 and not ln.startswith("|")]
+        assert not long, f"{f}: {long[0][:80]}…"
