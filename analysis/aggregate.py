@@ -139,7 +139,7 @@ def write(study, out_dir: Path | None = None, formats=("png", "pdf"), reps: int 
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
-    from analysis.figures import DPI, agent_color
+    from analysis.figures import agent_color, save
     from analysis.load import AnalysisError
 
     out_dir = Path(out_dir or study.path)
@@ -185,11 +185,5 @@ def write(study, out_dir: Path | None = None, formats=("png", "pdf"), reps: int 
     fig.suptitle(f"{study.name}: {len(cells)} cells, {next(iter(sd.values())).shape[0]} runs "
                  "per cell and agent (rliable, stratified bootstrap)")
     fig.tight_layout()
-    fig_dir = out_dir / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    written = [out_dir / "aggregate.csv"]
-    for f in formats:
-        fig.savefig(fig_dir / f"aggregate.{f}", dpi=DPI)
-        written.append(fig_dir / f"aggregate.{f}")
-    plt.close(fig)
+    written = [out_dir / "aggregate.csv", *save(fig, out_dir / "figures", "aggregate", formats)]
     return table, written

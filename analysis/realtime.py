@@ -68,7 +68,7 @@ def write(study, formats=("png", "pdf")) -> tuple[pd.DataFrame, list[Path]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from analysis.figures import DPI, agent_color
+    from analysis.figures import agent_color, save
 
     t = realtime_table(study.runs)
     out = Path(study.path)
@@ -91,9 +91,5 @@ def write(study, formats=("png", "pdf")) -> tuple[pd.DataFrame, list[Path]]:
                  fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    for f in formats:
-        fig.savefig(out / "figures" / f"realtime.{f}", dpi=DPI)
-        written.append(out / "figures" / f"realtime.{f}")
-    plt.close(fig)
+    written += save(fig, out / "figures", "realtime", formats)
     return t, written

@@ -99,7 +99,7 @@ def time_axis_figures(cells: pd.DataFrame, out_dir: Path, formats=("png", "pdf")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from analysis.figures import DPI, agent_color
+    from analysis.figures import agent_color, save
 
     out_dir.mkdir(parents=True, exist_ok=True)
     markers = {"sampling": "o", "step": "s", "horizon": "^"}
@@ -123,13 +123,7 @@ def time_axis_figures(cells: pd.DataFrame, out_dir: Path, formats=("png", "pdf")
         ax2.set_ylabel("share parked")
         ax2.set_xlabel("prediction time T = N·s·δ [s]")
         fig.tight_layout()
-        stem = out_dir / f"timeaxis_{agent}"
-        for f in formats:
-            fig.savefig(stem.with_suffix(f".{f}"), dpi=DPI)
-            written.append(stem.with_suffix(f".{f}"))
-        plt.close(fig)
-        g.to_csv(stem.with_suffix(".csv"), index=False)
-        written.append(stem.with_suffix(".csv"))
+        written += save(fig, out_dir, f"timeaxis_{agent}", formats, data=g)
     return written
 
 

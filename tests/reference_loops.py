@@ -2,10 +2,11 @@
 
 The engine's last bits depend on the machine, most likely through its Cholesky and
 eigen-decompositions, which are LAPACK's (the OpenBLAS that scipy ships, whose kernels are
-chosen for the processor at run time; not isolated further). The same engine on an Intel Xeon and an AMD EPYC differs by 5e-13 in an MPC loop and, the
-RL loops being chaotic, by tens of percent in total cost after 5 s. So the stored loops are kept
-per machine (`machine_key`: the processor's model name), and a loop is compared bit for bit with
-the one stored for the machine it runs on.
+chosen for the processor at run time; not isolated further). The same engine on an Intel Xeon
+and an AMD EPYC differs by 5e-13 in an MPC loop and, the RL loops being chaotic, by tens of
+percent in total cost after 5 s. So the stored loops are kept per machine (`machine_key`: the
+processor's model name), and a loop is compared bit for bit with the one stored for the
+machine it runs on.
 
 `python -m tests.reference_loops` (from the repository root) rewrites this machine's entry in
 tests/data/reference_loops.json from the current engine; do that only when a change is meant

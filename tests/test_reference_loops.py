@@ -2,8 +2,15 @@
 them stored; on another machine their early rows agree with every stored machine's
 (tests/reference_loops.py says why the last bits depend on the machine and how to regenerate)."""
 
-from tests.reference_loops import (CASES, EARLY_ROW, compute, differences, early_differences,
-                                   load, machine_key)
+from tests.reference_loops import (
+    CASES,
+    EARLY_ROW,
+    compute,
+    differences,
+    early_differences,
+    load,
+    machine_key,
+)
 
 
 def test_reference_loops_bit_identical():
