@@ -160,10 +160,11 @@ def report_section(paper_dir: str | Path, formats=("png", "pdf")) -> list[str]:
             "residual spread [decades] | shared T: max cost ratio |")
     lines = ["## One time axis: T = N·s·δ", "",
              f"The {', '.join(runs)} studies together, one point per cell (agent, δ, s, N), "
-             "against the prediction time T = N·s·δ. Spearman ρ: rank correlation of the "
-             "cell median cost with T. R² and residual spread: a quadratic fit of log10 "
-             "median cost in log10 T; the spread is the std of the residuals in decades. "
-             "Shared T: cells of different (δ, s, N) with equal T; the ratio of their median "
+             "against the prediction time T = N·s·δ.",
+             "- Spearman ρ: rank correlation of the cell median cost with T.",
+             "- R² and residual spread: a quadratic fit of log10 median cost in log10 T; the "
+             "spread is the std of the residuals in decades.",
+             "- Shared T: cells of different (δ, s, N) with equal T; the ratio of their median "
              "costs is 1 where T alone decides the cost (analysis/timeaxis.py).", "",
              head, "|" + "---|" * 7]
     for r in measures.itertuples():

@@ -90,4 +90,5 @@ def _write_study(d, df):
     full["t_park"] = 1.0
     full["error"] = None
     full["file"] = ""
+    full["parked_at_end"] = full["parked"].astype(bool)
     full[list(RUN_COLUMNS)].to_parquet(d / "runs.parquet")
