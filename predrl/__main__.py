@@ -30,6 +30,7 @@ EXIT_CONFIG = 2
 EXIT_FAILED_BASE = 10
 MAX_FAILED_CODE = 100
 _BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+_OPTUNA_SWEEPER = "hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper"
 _DEFAULT_CONFIG_PATH = str(CONF_DIR)  # absolute: found in a checkout and when installed
 _DEFAULT_CONFIG_NAME = "config"
 
@@ -106,6 +107,10 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
             parsed = OverridesParser.create(config_loader=h.config_loader).parse_overrides(lines)
             jobs = [h.config_loader.load_sweep_config(cfg, list(ov))
                     for batch in BasicSweeper.split_arguments(parsed, None) for ov in batch]
+        elif cfg.hydra.sweeper.get("_target_") == _OPTUNA_SWEEPER:
+            for j in _search_candidates(cfg, h):  # the search space's ends, checked
+                preflight.check_job(_strip_hydra(j))
+            jobs = []  # the sampler decides the jobs as it goes
         else:  # another sweeper decides the jobs: each job validates itself when it starts
             jobs = []
         jobs = [_strip_hydra(j) for j in jobs]
@@ -120,6 +125,43 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
     if print_only:
         return None
     return jobs, mode == RunMode.MULTIRUN
+
+
+def _search_candidates(cfg: DictConfig, h) -> list[DictConfig]:
+    """Under the Optuna sweeper (sweeps/search.yaml): configs that put each searched key in
+    turn at each of its choices or at both ends of its interval or range (Optuna includes a
+    range's stop), the other keys at their first, so that a search space reaching outside the
+    validated values is refused before any trial runs. The task must return a cost
+    (runner.objective=median_cost), or the search would minimise the number of failed runs."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    if OmegaConf.select(cfg, "runner.objective") == "failed":
+        raise ConfigError(
+            "invalid config: runner.objective=failed under the Optuna sweeper, which minimises "
+            "the task's return value: set runner.objective=median_cost (docs/search.md)")
+    params = cfg.hydra.sweeper.get("params") or {}
+    lines = [f"{k}={v}" for k, v in params.items()]
+    lines += OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
+    check_overrides(lines)
+    parsed = OverridesParser.create(config_loader=h.config_loader).parse_overrides(lines)
+    values = []  # per override: (key, [candidate values as override strings])
+    for o in parsed:
+        key = o.get_key_element()
+        if not o.is_sweep_override():
+            values.append((key, [o.get_value_element_as_str()]))
+        elif o.is_choice_sweep():
+            values.append((key, list(o.sweep_string_iterator())))
+        elif o.is_interval_sweep():
+            values.append((key, [str(o.value().start), str(o.value().end)]))
+        elif o.is_range_sweep():
+            values.append((key, [str(o.value().start), str(o.value().stop)]))
+        else:
+            raise ConfigError(f"invalid command line: {key}: a sweep the Optuna sweeper does "
+                              "not take (choice, interval or range)")
+    first = [f"{k}={v[0]}" for k, v in values]
+    variants = [first] + [first[:i] + [f"{k}={x}"] + first[i + 1:]
+                          for i, (k, v) in enumerate(values) for x in v[1:]]
+    return [h.config_loader.load_sweep_config(cfg, ov) for ov in variants]
 
 
 # ----------------------------------------------------------------------------- entry point

@@ -49,6 +49,7 @@ CHOICES = {
     "plant.integrator": ("exact", "rk45"),
     "plant.clock": ("exact", "rcognita"),
     "plant.cost": ("control", "integrator"),
+    "runner.objective": ("failed", "median_cost"),
 }
 
 
@@ -197,6 +198,9 @@ class RunnerConfig:
     share_runs: bool = True  # take a run another study under results_dir already holds
     max_horizon: int = 200  # refuse larger horizons (solver memory and time grow as N^2 .. N^3)
     max_steps: int = 10_000_000  # refuse runs of more control steps (t_final / sampling_time)
+    objective: str = "failed"  # what the Hydra task returns, which a search minimises
+    #                            (docs/search.md): failed (the number of failed runs) |
+    #                            median_cost (the median total cost, a run not ended ok = +inf)
 
 
 @dataclass
@@ -457,7 +461,9 @@ NOT_AFFECTING_RESULTS = {
     "experiment.runs": "how many runs: run j is the same in an experiment of 5 or 30 runs (its "
                        "start is seeded by experiment.seed and j; j is in the file name)",
     "runner": "how the runs are scheduled and stored: workers, progress bar, lock waiting, "
-              "recompute/reuse/share, and the limits that refuse a config before it runs",
+              "recompute/reuse/share, the limits that refuse a config before it runs, and "
+              "what the Hydra task returns to a searching sweeper (runner.objective: a number "
+              "computed from the stored runs)",
     "study": "the study folder the runs go to (runner.share_runs takes a run from another "
              "study when its path below runs/ is the same)",
     "results_dir": "the folder the studies are in",

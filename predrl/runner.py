@@ -281,6 +281,19 @@ class ExperimentResult:
                  if r["status"] == "ok" and r["total_cost"] is not None]
         return sum(costs) / len(costs) if costs else math.nan
 
+    @property
+    def median_cost(self) -> float:
+        """The median total cost over all runs, a run that did not end ok (diverged, failed,
+        or without a cost) counting as +inf: finite exactly when fewer than half the runs did
+        not end ok. What a search minimises (`runner.objective=median_cost`): a diverged run's
+        cost is that of a cut-short run, and is not rewarded."""
+        costs = sorted(r["total_cost"] if r["status"] == "ok" and r["total_cost"] is not None
+                       else math.inf for r in self.runs)
+        if not costs:
+            return math.inf
+        mid = len(costs) // 2
+        return costs[mid] if len(costs) % 2 else (costs[mid - 1] + costs[mid]) / 2
+
 
 def describe(cfg: DictConfig) -> str:
     return (f"agent={cfg.agent.name} sampling_time={format_value(cfg.sampling_time)} "
@@ -468,14 +481,20 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
 
 # ----------------------------------------------------------------------------- Hydra task
 
-def hydra_task(cfg: DictConfig) -> int:
-    """Body of the Hydra app: one job = one experiment. Returns the number of failed runs."""
+def hydra_task(cfg: DictConfig) -> int | float:
+    """Body of the Hydra app: one job = one experiment. Returns `runner.objective`: the number
+    of failed runs (`failed`) or the median total cost (`median_cost`, see
+    ExperimentResult.median_cost), the value a searching sweeper (Optuna) minimises."""
     try:
         validate(cfg)
         check_schema(cfg)
-        failed = run_experiment(cfg).failed
+        res = run_experiment(cfg)
         progress.experiment_done(cfg)
-        return failed
+        if cfg.runner.objective == "median_cost":
+            log.info("%s: objective median cost %.12g over %d runs (a run that did not end ok "
+                     "counts as +inf)", describe(cfg), res.median_cost, len(res.runs))
+            return res.median_cost
+        return res.failed
     except (ConfigError, LockHeld, LockLost) as e:
         print(str(e).replace("\n", " "), file=sys.stderr)
         sys.exit(2)
