@@ -14,7 +14,8 @@ import yaml
 
 import predrl
 from predrl.runner import ExperimentResult
-from tests.test_cli import all_files, predrl as run_cli, stats
+from tests.test_cli import all_files, stats
+from tests.test_cli import predrl as run_cli
 
 SEARCH = ["--config-name", "search", "agent=mpc", "experiment.runs=3", "experiment.t_final=1",
           "runner.progress=false"]
