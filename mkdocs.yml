@@ -44,6 +44,7 @@ nav:
   - More:
       - Beyond the paper: beyond-the-paper.md
       - Aggregate metrics: aggregate-metrics.md
+      - Search instead of grid: search.md
       - Equivalence of two result sets: equivalence.md
       - Checking your own system: plugin-checks.md
       - The config hash: config-hash.md

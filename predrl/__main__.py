@@ -144,23 +144,23 @@ def _search_candidates(cfg: DictConfig, h) -> list[DictConfig]:
     lines += OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
     check_overrides(lines)
     parsed = OverridesParser.create(config_loader=h.config_loader).parse_overrides(lines)
-    values = []  # per override: (key, [candidate values as override strings])
+    values = {}  # per key (the last override of a key wins, as in the sweeper): candidates
     for o in parsed:
         key = o.get_key_element()
         if not o.is_sweep_override():
-            values.append((key, [o.get_value_element_as_str()]))
+            values[key] = [o.get_value_element_as_str()]
         elif o.is_choice_sweep():
-            values.append((key, list(o.sweep_string_iterator())))
+            values[key] = list(o.sweep_string_iterator())
         elif o.is_interval_sweep():
-            values.append((key, [str(o.value().start), str(o.value().end)]))
+            values[key] = [str(o.value().start), str(o.value().end)]
         elif o.is_range_sweep():
-            values.append((key, [str(o.value().start), str(o.value().stop)]))
+            values[key] = [str(o.value().start), str(o.value().stop)]
         else:
             raise ConfigError(f"invalid command line: {key}: a sweep the Optuna sweeper does "
                               "not take (choice, interval or range)")
-    first = [f"{k}={v[0]}" for k, v in values]
+    first = [f"{k}={v[0]}" for k, v in values.items()]
     variants = [first] + [first[:i] + [f"{k}={x}"] + first[i + 1:]
-                          for i, (k, v) in enumerate(values) for x in v[1:]]
+                          for i, (k, v) in enumerate(values.items()) for x in v[1:]]
     return [h.config_loader.load_sweep_config(cfg, ov) for ov in variants]
 
 
