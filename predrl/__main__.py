@@ -10,7 +10,8 @@ file. Exit codes:
     1        unexpected error outside the runs (traceback printed)
     2        invalid configuration or command line, a limit exceeded, results_dir unusable, or
              the experiment locked by another process; nothing ran, nothing written
-    10 + n   n runs failed or are missing (n capped at 100, so 11..110)
+    10 + n   n runs failed or are missing (n capped at 100, so 11..110); not under the Optuna
+             sweeper (sweeps/search.yaml), where a failed run counts as +inf in its trial
     130/143  interrupted by SIGINT / SIGTERM (finished runs are kept; rerun to resume)
 """
 
