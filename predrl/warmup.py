@@ -55,7 +55,14 @@ def main(argv: list[str] | None = None) -> int:
 
     # in the order the test suite needs them (the first engine tests, test_own_system,
     # test_readme, test_systems)
-    names = ((argv if argv is not None else sys.argv[1:])
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m predrl.warmup",
+                                 description="compile (and cache) the engine of each system")
+    ap.add_argument("systems", nargs="*", metavar="system",
+                    help=f"{', '.join(BUILTIN)} or example (default: all, in the order the "
+                         "test suite needs them)")
+    names = (ap.parse_args(argv if argv is not None else sys.argv[1:]).systems
              or ["endi", "example", *(s for s in reversed(BUILTIN) if s != "endi")])
     for s in names:
         warm(s)

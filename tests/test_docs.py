@@ -113,6 +113,7 @@ def quick_study(tmp_path_factory):
                                         f"agent={agent}", f"sampling_time={dt}",
                                         "experiment.runs=2", "experiment.t_final=0.5",
                                         "runner.progress=false"]))
+    (cwd / "results" / "paper").symlink_to(ROOT / "results" / "paper")  # blocks that read it
     return cwd
 
 
@@ -223,7 +224,12 @@ def check_module(module: str, args: list[str], monkeypatch) -> None:
         ns = original(self, argv, namespace)
         raise Parsed(ns)
 
+    def parse_intermixed(self, argv=None, namespace=None):
+        raise Parsed(original_intermixed(self, argv, namespace))
+
+    original_intermixed = argparse.ArgumentParser.parse_intermixed_args
     monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse)
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_intermixed_args", parse_intermixed)
     monkeypatch.setattr(sys, "argv", [module, *args])
     with pytest.raises(Parsed):
         runpy.run_module(module, run_name="__main__", alter_sys=True)
@@ -245,11 +251,24 @@ def check_command(where: str, argv: list[str], expected, workdir: Path, monkeypa
                                    monkeypatch)
         assert n or argv[1:2] in (["docs"], ["lint"], ["test"]), f"{where}: runs no python"
         return n
+    if argv[0] in ("python", ".venv/bin/python") and argv[1] == "-c":  # run as it is
+        p = subprocess.run([sys.executable, "-c", argv[2]], cwd=ROOT, capture_output=True,
+                           text=True, timeout=300)
+        assert p.returncode == 0, f"{where}: {p.stderr.strip().splitlines()[-1:]}"
+        return 1
     assert argv[0] in ("python", ".venv/bin/python") and argv[1] == "-m", \
         f"{where}: not a command this test knows how to check"
     if argv[2] == "predrl":
         with monkeypatch.context() as m:
             check_predrl(argv[3:], expected, workdir, m)
+    elif argv[2] == "pytest":  # the test files named exist
+        files = [a.split("::")[0] for a in argv[3:] if not a.startswith("-")]
+        assert files and all((ROOT / f).is_file() for f in files), f"{where}: no such test file"
+    elif argv[2].startswith("tests."):  # a test module's own script (its `__main__` block)
+        src = ROOT / (argv[2].replace(".", "/") + ".py")
+        assert src.is_file() and 'if __name__ == "__main__":' in src.read_text(), \
+            f"{where}: {argv[2]} is not a runnable test module"
+        assert not argv[3:] or argv[3:] == ["--compare"], f"{where}: unknown arguments"
     else:
         assert expected is None, f"{where}: an expected output is checked for predrl only"
         with monkeypatch.context() as m:
