@@ -51,11 +51,11 @@ def warm(system: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from predrl.systems import BUILTIN
-
     # in the order the test suite needs them (the first engine tests, test_own_system,
     # test_readme, test_systems)
     import argparse
+
+    from predrl.systems import BUILTIN
 
     ap = argparse.ArgumentParser(prog="python -m predrl.warmup",
                                  description="compile (and cache) the engine of each system")
