@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -34,13 +33,9 @@ EARLY_RTOL = 1e-9  # its largest relative difference allowed across machines
 
 def machine_key() -> str:
     """The processor's model name (what decides LAPACK's kernels here)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    from predrl.bench import _cpu_model
+
+    return _cpu_model()
 
 
 def versions() -> dict:

@@ -27,6 +27,7 @@ from predrl.config import ConfigError, config_hash, load_config
 from predrl.runformat import trajectory_columns
 from predrl.runner import ExperimentResult, LockLost, run_experiment, summary_line
 from predrl.systems import module_of
+from tests.test_robustness import session_alive
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -83,20 +84,6 @@ def lock_stealing_episode(cfg, run):
 
 
 # ----------------------------------------------------------------------------- 1. workers
-
-def session_alive(sid: int) -> list[int]:
-    """Processes of session `sid` that are not zombies."""
-    alive = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[3]) == sid and fields[0] != "Z":
-                alive.append(int(d.name))
-    return alive
-
 
 def test_killed_main_process_leaves_no_worker_and_no_new_run_file(tmp_path):
     """A real sweep (ENDI, 2 workers, 8 runs of ~1 s each), the main process killed with
