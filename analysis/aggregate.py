@@ -22,6 +22,7 @@ writes <study>/aggregate.csv and <study>/figures/aggregate.png (and the other fo
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -86,9 +87,21 @@ def aggregates(score_dict: dict[str, np.ndarray], reps: int = REPS, seed: int = 
         return _aggregates(score_dict, reps, seed, base)
 
 
+def _rliable():
+    """rliable's library and metrics modules. Importing rliable imports absl.logging, whose
+    handler keeps the sys.stderr of that moment and closes it when logging's handlers are
+    closed (Hydra's logging set-up does that): where sys.stderr is redirected (a notebook,
+    pytest's capture) the redirected stream was closed under its owner. The handler is pointed
+    at the process's own stderr, which it never closes."""
+    import absl.logging
+    from rliable import library, metrics
+
+    absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
+    return library, metrics
+
+
 def _aggregates(score_dict, reps, seed, base) -> pd.DataFrame:
-    from rliable import library as rly
-    from rliable import metrics
+    rly, metrics = _rliable()
 
     def iqm(x):
         return np.array([metrics.aggregate_iqm(x)])
@@ -120,7 +133,7 @@ def profiles(score_dict: dict[str, np.ndarray], reps: int = REPS, seed: int = SE
     """Performance profiles (share of runs over all cells with score > τ, τ in TAUS) with
     their 95 % stratified bootstrap bands (rliable; `write` uses reps / 4 for them: a profile
     bootstraps every τ)."""
-    from rliable import library as rly
+    rly, _ = _rliable()
 
     with _seeded(seed):
         return rly.create_performance_profile(score_dict, TAUS, reps=reps)

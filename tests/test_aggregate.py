@@ -1,5 +1,7 @@
 """Aggregate metrics (analysis.aggregate, through rliable) against hand computations."""
 
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -53,3 +55,22 @@ def test_performance_profile_is_the_share_of_scores_above_tau():
     assert prof["mpc"][i] == pytest.approx(0.5) and prof["rql"][i] == pytest.approx(0.25)
     j = int(np.argmin(np.abs(ag.TAUS - 0.05)))  # τ = 0.05: all of mpc, 3 of 4 of rql
     assert prof["mpc"][j] == pytest.approx(1.0) and prof["rql"][j] == pytest.approx(0.75)
+
+
+def test_rliable_leaves_a_redirected_stderr_open(monkeypatch):
+    """absl's handler (imported with rliable) holding a redirected stderr closed it when
+    logging's handlers were closed, as Hydra's logging set-up closes them."""
+    import io
+    import logging.config
+
+    import absl.logging
+
+    from analysis import aggregate
+
+    buf = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", buf)
+    handler = absl.logging.get_absl_handler().python_handler
+    monkeypatch.setattr(handler, "stream", buf)  # as if rliable had been imported right now
+    aggregate._rliable()
+    logging.config.dictConfig({"version": 1, "disable_existing_loggers": False})
+    assert not buf.closed
