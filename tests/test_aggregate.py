@@ -67,10 +67,10 @@ def test_rliable_leaves_a_redirected_stderr_open(monkeypatch):
 
     from analysis import aggregate
 
-    buf = io.StringIO()
-    monkeypatch.setattr(sys, "stderr", buf)
+    buf = io.StringIO()  # the stderr redirected when rliable was imported
     handler = absl.logging.get_absl_handler().python_handler
-    monkeypatch.setattr(handler, "stream", buf)  # as if rliable had been imported right now
+    monkeypatch.setattr(handler, "stream", buf)
     aggregate._rliable()
+    monkeypatch.setattr(sys, "stderr", io.StringIO())  # redirected elsewhere later on
     logging.config.dictConfig({"version": 1, "disable_existing_loggers": False})
     assert not buf.closed
