@@ -1,5 +1,6 @@
-"""The robustness study's table in docs/beyond-the-paper.md is the committed runs' (median cost
-and runs parked per agent, model error and noise level), each setting found by its config hash."""
+"""The tables of the robustness and wide-δ studies in docs/beyond-the-paper.md are the
+committed runs' (median cost and runs parked per agent and setting; the robustness settings
+found by their config hash)."""
 
 import re
 from pathlib import Path
@@ -33,3 +34,22 @@ def test_the_documented_table_is_the_committed_runs():
             assert _rounded(float(median)) == _rounded(g.total_cost.median()) or \
                 float(median) == float(f"{g.total_cost.median():.2g}"), (agent, label, noise)
             assert int(parked) == int(g.parked.sum()), (agent, label, noise)
+
+
+def test_the_documented_wide_sampling_table_is_the_committed_runs():
+    runs = pd.read_parquet(ROOT / "results/paper/sampling-wide/runs.parquet")
+    text = (ROOT / "docs/beyond-the-paper.md").read_text()
+    section = text[text.index("## The sampling study on a wide δ range"):
+                   text.index("## One time axis")]
+    head = next(r for r in section.splitlines() if r.startswith("| agent | δ = "))
+    dts = [float(c.strip().removeprefix("δ = ")) for c in head.strip("|").split("|")[1:]]
+    rows = [r for r in section.splitlines() if re.match(r"\| (MPC|RQL|SQL) \| ", r)]
+    assert len(rows) == 3 and dts == sorted(runs.sampling_time.unique())
+    for row in rows:
+        agent, *cells = [c.strip() for c in row.strip("|").split("|")]
+        for dt, cell in zip(dts, cells, strict=True):
+            g = runs[(runs.agent == agent.lower()) & (runs.sampling_time == dt)]
+            median, parked = cell.split(" / ")
+            assert len(g) == 20
+            assert _rounded(float(median)) == _rounded(g.total_cost.median()), (agent, dt)
+            assert int(parked) == int(g.parked.sum()), (agent, dt)
