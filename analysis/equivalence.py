@@ -67,7 +67,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from analysis import claims as C
+from analysis import paper as C
 from analysis.completeness import missing_runs
 from analysis.design import fmt_value
 from analysis.load import (

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis import claims as C
+from analysis import paper as C
 from analysis.design import NAMES, SYMBOLS, fmt_value
 
 COLORS = {"holds": "#1a7f37", "mixed": "#b26b00", "does not hold": "#c62828",

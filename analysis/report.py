@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis import claims as C
 from analysis import figures as F
+from analysis import paper as C
 from analysis import recompute as R
 from analysis import trajectories as T
 from analysis.completeness import missing_runs, newer_files

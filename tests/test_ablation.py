@@ -7,8 +7,8 @@ import json
 import pandas as pd
 import pytest
 
-from analysis import ablation as AB
-from analysis.claims import ClaimResult
+from analysis.paper import ClaimResult
+from analysis.paper import ablation as AB
 from predrl import ablation
 from predrl.config import load_config, to_plain
 

@@ -142,7 +142,7 @@ def test_the_outputs_the_analysis_did_not_write_again_stay(analysed, capsys):
 
 
 def test_the_ablation_table_is_written_as_a_set_too(analysed, capsys, monkeypatch):
-    from analysis import ablation as AB
+    from analysis.paper import ablation as AB
 
     st, _ = analysed
     assert AB.main([str(st)]) == 0

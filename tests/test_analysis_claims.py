@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis import claims as C
+from analysis import paper as C
 from analysis.load import load_study
 from analysis.stats import paired_comparisons, summarize
 

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from analysis import claims as C
+from analysis import paper as C
 from analysis import stats as S
 from analysis.__main__ import main
 from analysis.load import load_study
@@ -91,7 +91,8 @@ def test_direction_comes_from_the_paired_statistic_not_the_mean(tmp_path):
 # ------------------------------------------------------------------ symmetric cells
 
 def test_five_five_split_is_mixed():
-    from analysis.verdicts import cells_verdict, old_cells_verdict
+    from analysis.paper.claim5_rl_beats_mpc import earlier_cells_verdict as old_cells_verdict
+    from analysis.paper.verdicts import cells_verdict
 
     assert cells_verdict(["a"] * 5 + ["b"] * 5) == C.MIXED
     assert old_cells_verdict(["a"] * 5 + ["b"] * 5) == C.NOT_HOLD

@@ -291,7 +291,7 @@ def test_every_shell_command_is_valid(tmp_path, monkeypatch):
 def overall_verdicts(folder: Path) -> dict[int, str]:
     """The overall verdict of each claim over the sampling, step and horizon studies in
     `folder`, as the combined report joins them (claims.overall_verdict)."""
-    from analysis.claims import CLAIM_TEXTS, overall_verdict
+    from analysis.paper import CLAIM_TEXTS, overall_verdict
 
     found = {i: [] for i in CLAIM_TEXTS}
     for st in ("sampling", "step", "horizon"):

@@ -1,4 +1,4 @@
-"""Verdict words and how verdicts combine.
+"""The claims' verdict words and how verdicts combine (over agents, cells, parts, studies).
 
 A result that the data cannot decide is `None` (an agent or cell) or UNDECIDABLE (a part). A
 combination is decided only when every way of filling in the undecided results gives the same
@@ -84,20 +84,6 @@ def cells_verdict(outcomes: list[str]) -> str:
     outs = {rule(dec + ["a"] * wa + ["b"] * wb + ["="] * (k - wa - wb))
             for wa in range(k + 1) for wb in range(k + 1 - wa)}
     return outs.pop() if len(outs) == 1 else UNDECIDABLE
-
-
-def old_cells_verdict(outcomes: list[str]) -> str:
-    """The rule used before (kept as a sensitivity alternative): holds if A wins more than half
-    the decidable cells and loses none; does not hold if A wins none or no more than B."""
-    dec = [o for o in outcomes if o != "?"]
-    if not dec:
-        return NA
-    w, lose = dec.count("a"), dec.count("b")
-    if w > len(dec) / 2 and lose == 0:
-        return HOLDS
-    if w == 0 or w <= lose:
-        return NOT_HOLD
-    return MIXED
 
 
 def robustness_line(rows: list[dict]) -> str:
