@@ -35,7 +35,7 @@ Per cell (A = reference, B = candidate; costs of the runs with status ok and a f
   steps, solver and critic counters; not wall time, file or version) is equal, NaN equal to
   NaN, bit for bit.
 
-Claims: every claim (analysis.claims.evaluate_claims, per config variant, with the runs missing
+Claims: every claim (analysis.paper.evaluate_claims, per config variant, with the runs missing
 compared with the configs) is decided on A and on B; a claim *moved* when its verdict, the
 verdict of one of its parts, or the verdict of one of its rule-sensitivity rows differs.
 

@@ -210,3 +210,53 @@ def test_evaluate_claims_returns_all_seven(tmp_path):
     res = C.evaluate_claims(ctx(tmp_path, "all", "horizon", rl_better_short))
     assert [r.number for r in res] == [1, 2, 3, 4, 5, 6, 7]
     assert all(r.verdict in C.VERDICTS and r.rule for r in res)
+
+
+# ------------------------------------------------------------------ agents the paper lacks
+
+FOURTH = "xql"  # an agent name the paper does not have
+STUDIES = {  # key: (cost of the paper's agents, parked of the paper's agents, verdict decided)
+    "sampling_time": (v_shape, lambda dt, j: j < {0.001: 3, 0.005: 8, 0.01: 10, 0.015: 8,
+                                                   0.02: 4}[dt], (1, C.HOLDS)),
+    "step_multiplier": (lambda a, s: 100.0 * (1 - 0.03 * s), lambda s, j: True, (3, C.HOLDS)),
+    "horizon": (rl_better_short, lambda n, j: True, (7, C.HOLDS)),
+}
+
+
+@pytest.mark.parametrize("key", list(STUDIES))
+def test_claims_are_judged_on_the_papers_agents_only(tmp_path, key):
+    """A fourth agent that contradicts every claim (costlier at the paper's sweet spot and
+    short horizons, never parking, a run missing) and its paired comparisons leave every
+    verdict, summary and sensitivity row as they are without it; the claim text says so."""
+    from analysis.completeness import missing_runs
+    from analysis.stats import COMPARISONS
+
+    base, park, (number, expected) = STUDIES[key]
+    idx = {"sampling_time": 0, "step_multiplier": 1, "horizon": 2}[key]
+
+    def cost(a, dt, s, n):
+        v = (dt, s, n)[idx]
+        return 50.0 * (1 + (3 - idx) * v) if a == FOURTH else base(a, v)
+
+    def parked(a, dt, s, n, j):
+        return a != FOURTH and park((dt, s, n)[idx], j)
+
+    path = make_study(tmp_path, "four", {key: KEYS[key]}, 10, noisy(cost), parked=parked,
+                      agents=("mpc", "rql", "sql", FOURTH), rows=2)
+    next((path / "runs" / f"agent-{FOURTH}").rglob("run=00.parquet")).unlink()
+    study = load_study(path)
+    pairs = (*COMPARISONS, (FOURTH, "mpc"), ("sql", FOURTH))
+
+    def claims(runs):
+        c = C.Context(runs, summarize(runs), paired_comparisons(runs, pairs),
+                      missing_runs(runs, study.configs))
+        return C.evaluate_claims(c)
+
+    assert FOURTH in set(study.runs["agent"])
+    with_it = claims(study.runs)
+    without = claims(study.runs[study.runs["agent"] != FOURTH].reset_index(drop=True))
+    for w, o in zip(with_it, without, strict=True):
+        assert o.claim == C.CLAIM_TEXTS[o.number]
+        assert w.claim == f"{o.claim} (judged on MPC, RQL and SQL; left out: XQL)"
+        assert {**w.to_dict(), "claim": ""} == {**o.to_dict(), "claim": ""}
+    assert with_it[number - 1].verdict == expected

@@ -91,11 +91,11 @@ def test_direction_comes_from_the_paired_statistic_not_the_mean(tmp_path):
 # ------------------------------------------------------------------ symmetric cells
 
 def test_five_five_split_is_mixed():
-    from analysis.paper.claim5_rl_beats_mpc import earlier_cells_verdict as old_cells_verdict
+    from analysis.paper.claim5_rl_beats_mpc import earlier_cells_verdict
     from analysis.paper.verdicts import cells_verdict
 
     assert cells_verdict(["a"] * 5 + ["b"] * 5) == C.MIXED
-    assert old_cells_verdict(["a"] * 5 + ["b"] * 5) == C.NOT_HOLD
+    assert earlier_cells_verdict(["a"] * 5 + ["b"] * 5) == C.NOT_HOLD
     assert cells_verdict(["a"] * 3 + ["="]) == C.HOLDS
     assert cells_verdict(["="] * 4) == C.NOT_HOLD
     # an undecidable cell that could turn a win into a majority → undecidable
