@@ -14,23 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.design import fmt_value
-from analysis.paper.base import (
-    MULTIPLICITY,
-    ClaimResult,
-    Context,
-    adjust,
-    agent,
-    alt,
-    better,
-    count_line,
-    curve,
-    finish,
-    not_applicable,
-    num,
-    paired_cost,
-    points,
-    table,
-)
+from analysis.paper import base
+from analysis.paper.base import ClaimResult, Context
 from analysis.paper.verdicts import verdict_from
 from analysis.stats import geo_mean_ci, mean_ci, median_boot_ci
 
@@ -50,7 +35,7 @@ def _plan(ctx: Context):
     the tests are None when i* is an end. Returns the plan and every test made."""
     tests, plan = [], {}
     for a in ctx.agents:
-        tab = table(ctx, KEY, a)
+        tab = base.table(ctx, KEY, a)
         med = tab.median().to_numpy(float) if tab.shape[1] >= MIN_VALUES else None
         if med is None or not np.isfinite(med).all():
             plan[a] = None
@@ -60,8 +45,8 @@ def _plan(ctx: Context):
         if not 0 < i < len(vals) - 1:
             plan[a] = (vals, i, None, None)
             continue
-        t0 = paired_cost(tab[vals[0]], tab[vals[i]])
-        t1 = paired_cost(tab[vals[-1]], tab[vals[i]])
+        t0 = base.paired_cost(tab[vals[0]], tab[vals[i]])
+        t1 = base.paired_cost(tab[vals[-1]], tab[vals[i]])
         tests += [t0, t1]
         plan[a] = (vals, i, t0, t1)
     return plan, tests
@@ -70,48 +55,48 @@ def _plan(ctx: Context):
 def _judge(ctx: Context, a: str, pl, m: int):
     """(sweet spot: True / False / None, evidence line) of one agent's plan."""
     if pl is None:
-        return None, f"{agent(a)}: fewer than {MIN_VALUES} δ values with a median cost"
-    c = curve(ctx, KEY, a)
+        return None, f"{base.agent(a)}: fewer than {MIN_VALUES} δ values with a median cost"
+    c = base.curve(ctx, KEY, a)
     vals, i, t0, t1 = pl
     at = fmt_value(KEY, vals[i])
     if t0 is None:
-        return False, (f"{agent(a)}: lowest median at the "
+        return False, (f"{base.agent(a)}: lowest median at the "
                        f"{'smallest' if i == 0 else 'largest'} δ ({at}); mean cost ± CI "
-                       f"half-width: {points(c, KEY)}")
+                       f"half-width: {base.points(c, KEY)}")
     # the end costs more: x − y > 0, i.e. the end is "worse"; `better` says 'b' then
-    o0, o1 = better(t0, m), better(t1, m)
+    o0, o1 = base.better(t0, m), base.better(t1, m)
     res = None if "?" in (o0, o1) else (o0 == "b" and o1 == "b")
-    return res, (f"{agent(a)}: lowest median at δ = {at}; smallest δ − δ*: {t0.text()}; "
-                 f"largest δ − δ*: {t1.text()}; mean cost ± CI half-width: {points(c, KEY)}")
+    return res, (f"{base.agent(a)}: lowest median at δ = {at}; smallest δ − δ*: {t0.text()}; "
+                 f"largest δ − δ*: {t1.text()}; mean cost ± CI half-width: {base.points(c, KEY)}")
 
 
 def claim_1(ctx: Context) -> ClaimResult:
     """Sweet spot in δ (module docstring). Needs δ swept with at least MIN_VALUES values."""
     if len(ctx.values(KEY)) < MIN_VALUES:
-        return not_applicable(ctx, NUMBER, TEXT, f"δ is not swept over ≥ {MIN_VALUES} values "
+        return base.not_applicable(ctx, NUMBER, TEXT, f"δ is not swept over ≥ {MIN_VALUES} values "
                               f"in this study", RULE)
     plan, tests = _plan(ctx)
-    adjust(tests)
+    base.adjust(tests)
     m = len(tests)
     res, ev = {}, []
     for a, pl in plan.items():
         res[a], line = _judge(ctx, a, pl, m)
         ev.append(line)
     v = verdict_from(res.values())
-    out = ClaimResult(NUMBER, ctx.text(TEXT), v, count_line(res, "sweet spot")
-                      + (f" ({MULTIPLICITY} over {m} tests)" if m else ""), RULE, ev, {"": v})
-    alts = [alt("means, non-overlapping t-CIs (earlier rule)", *_by_interval(ctx, "mean")),
-            alt("geometric means, t-CIs of the mean log", *_by_interval(ctx, "geo")),
-            alt("medians, bootstrap 95 % CIs (seed 0)", *_by_interval(ctx, "median"))]
-    return finish(out, alts)
+    out = ClaimResult(NUMBER, ctx.text(TEXT), v, base.count_line(res, "sweet spot")
+                      + (f" ({base.MULTIPLICITY} over {m} tests)" if m else ""), RULE, ev, {"": v})
+    alts = [base.alt("means, non-overlapping t-CIs (earlier rule)", *_by_interval(ctx, "mean")),
+            base.alt("geometric means, t-CIs of the mean log", *_by_interval(ctx, "geo")),
+            base.alt("medians, bootstrap 95 % CIs (seed 0)", *_by_interval(ctx, "median"))]
+    return base.finish(out, alts)
 
 
 # ------------------------------------------------------------------ sensitivity alternatives
 
 def _centres(ctx: Context, a: str, stat: str):
     """Per δ: (centre, low, high) of the agent's costs under `stat` (mean, geo, median)."""
-    c = curve(ctx, KEY, a)
-    tab = table(ctx, KEY, a)
+    c = base.curve(ctx, KEY, a)
+    tab = base.table(ctx, KEY, a)
     out = []
     for v in c[KEY]:
         x = tab[v].to_numpy(float) if v in tab else np.array([])
@@ -142,7 +127,8 @@ def _by_interval(ctx: Context, stat: str):
             ok = [st[j][1] > st[i][2] if np.isfinite(st[j][1]) and np.isfinite(st[i][2])
                   else None for j in (0, last)]
             res[a] = None if None in ok else all(ok)
-        ends = ", ".join(f"{fmt_value(KEY, vals[j])}: {num(st[j][0])} "
-                         f"[{num(st[j][1])}, {num(st[j][2])}]" for j in sorted({0, i, last}))
-        nums.append(f"{agent(a)} min at δ = {fmt_value(KEY, vals[i])} " + ends)
-    return verdict_from(res.values()), count_line(res, "sweet spot") + "; " + ", ".join(nums)
+        ends = ", ".join(f"{fmt_value(KEY, vals[j])}: {base.num(st[j][0])} "
+                         f"[{base.num(st[j][1])}, {base.num(st[j][2])}]"
+                         for j in sorted({0, i, last}))
+        nums.append(f"{base.agent(a)} min at δ = {fmt_value(KEY, vals[i])} " + ends)
+    return verdict_from(res.values()), base.count_line(res, "sweet spot") + "; " + ", ".join(nums)

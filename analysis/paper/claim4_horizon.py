@@ -18,24 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.design import fixed_levels, fmt_value, on_slice
-from analysis.paper.base import (
-    ClaimResult,
-    Context,
-    adjust,
-    agent,
-    alt,
-    better,
-    ci_text,
-    count_line,
-    curve,
-    finish,
-    not_applicable,
-    num,
-    p_text,
-    paired_cost,
-    table,
-    trend,
-)
+from analysis.paper import base
+from analysis.paper.base import ClaimResult, Context
 from analysis.paper.verdicts import HOLDS, NA, NOT_HOLD, UNDECIDABLE, combine_parts, verdict_from
 from analysis.stats import ALPHA
 
@@ -63,13 +47,13 @@ def _plan(ctx: Context, stat: str):
     """Per agent: None (too few N) or (costs, parked at N_min, at N_max, paired test or None)."""
     plan, tests = {}, []
     for a in ctx.agents:
-        tab = table(ctx, KEY, a)
-        park = table(ctx, KEY, a, "parked")
+        tab = base.table(ctx, KEY, a)
+        park = base.table(ctx, KEY, a, "parked")
         if tab.shape[1] < MIN_VALUES:
             plan[a] = None
             continue
         p0, p1 = int(park.iloc[:, 0].sum()), int(park.iloc[:, -1].sum())
-        t = paired_cost(tab.iloc[:, -1], tab.iloc[:, 0]) if stat == "paired" else None
+        t = base.paired_cost(tab.iloc[:, -1], tab.iloc[:, 0]) if stat == "paired" else None
         if t is not None:
             tests.append(t)
         plan[a] = (tab, p0, p1, t)
@@ -80,34 +64,34 @@ def _one(ctx: Context, a: str, pl, stat: str, m: int):
     """(improves: True / False / None, what decides it) of one agent's plan."""
     tab, p0, p1, t = pl
     if stat == "paired":  # the project's rule
-        o = better(t, m)
+        o = base.better(t, m)
         return None if o == "?" else bool(o == "a" and p1 >= p0), t.text()
     if stat == "page":
-        L, p = trend(tab)
+        L, p = base.trend(tab)
         return (None if not np.isfinite(p) else bool(p < ALPHA and p1 >= p0),
-                f"Page L = {num(L)}, p = {p_text(p)}")
-    c = curve(ctx, KEY, a)  # "mean": the earlier rule
+                f"Page L = {base.num(L)}, p = {base.p_text(p)}")
+    c = base.curve(ctx, KEY, a)  # "mean": the earlier rule
     m0, half0, m1, half1 = (c["mean_cost"].iloc[0], c["ci_half"].iloc[0],
                             c["mean_cost"].iloc[-1], c["ci_half"].iloc[-1])
     sep = _separated(m0, half0, m1, half1)
     return (None if sep is None else bool(sep and p1 >= p0),
-            f"mean {ci_text(m0, half0)} → {ci_text(m1, half1)}")
+            f"mean {base.ci_text(m0, half0)} → {base.ci_text(m1, half1)}")
 
 
 def _part_a(ctx: Context, stat: str):
     plan, tests = _plan(ctx, stat)
-    adjust(tests)
+    base.adjust(tests)
     res, ev = {}, []
     for a, pl in plan.items():
         if pl is None:
             res[a] = None
-            ev.append(f"(a) {agent(a)}: fewer than {MIN_VALUES} N values")
+            ev.append(f"(a) {base.agent(a)}: fewer than {MIN_VALUES} N values")
             continue
         res[a], what = _one(ctx, a, pl, stat, len(tests))
         tab, p0, p1, _ = pl
         n0, n1 = fmt_value(KEY, tab.columns[0]), fmt_value(KEY, tab.columns[-1])
-        ev.append(f"(a) {agent(a)}: N = {n0} → {n1}: {what}; parked {p0} → {p1}")
-    return verdict_from(res.values()), count_line(res, "clear improvement"), ev
+        ev.append(f"(a) {base.agent(a)}: N = {n0} → {n1}: {what}; parked {p0} → {p1}")
+    return verdict_from(res.values()), base.count_line(res, "clear improvement"), ev
 
 
 def _part_b(ctx: Context, col: str):
@@ -118,12 +102,12 @@ def _part_b(ctx: Context, col: str):
         return NA, f"N = {n} not in the study"
     full = {a: (int(g[col].sum()), len(g)) for a, g in at.groupby("agent")}
     lacking = [a for a in ctx.agents if a not in full]
-    counts = ", ".join(f"{agent(a)} {p}/{k}" for a, (p, k) in full.items())
+    counts = ", ".join(f"{base.agent(a)} {p}/{k}" for a, (p, k) in full.items())
     if any(p < k for p, k in full.values()):
         return NOT_HOLD, f"at N = {n} parked {counts}"
     if lacking:
         return UNDECIDABLE, (f"at N = {n} parked {counts}; no runs at N = {n} for "
-                             f"{', '.join(map(agent, lacking))}")
+                             f"{', '.join(map(base.agent, lacking))}")
     return HOLDS, f"at N = {n} parked {counts}"
 
 
@@ -134,7 +118,7 @@ def _summary(va: str, sa: str, ev: list[str], vb: str, sb: str) -> str:
 def claim_4(ctx: Context) -> ClaimResult:
     """Performance improves with N; all park at N = ALL_PARK_HORIZON (module docstring)."""
     if len(ctx.values(KEY)) < MIN_VALUES:
-        return not_applicable(ctx, NUMBER, TEXT, "N is not swept in this study", RULE)
+        return base.not_applicable(ctx, NUMBER, TEXT, "N is not swept in this study", RULE)
     va, sa, ev = _part_a(ctx, "paired")
     if va == NA:
         va = UNDECIDABLE
@@ -149,7 +133,7 @@ def claim_4(ctx: Context) -> ClaimResult:
         b_, sb_ = _part_b(ctx, col)
         return combine_parts([a_, b_]), _summary(a_, sa_, ea_, b_, sb_)
 
-    alts = [alt("(a) means, non-overlapping t-CIs (earlier rule)", *reading("mean", "parked")),
-            alt("(a) Page's trend test over all N", *reading("page", "parked")),
-            alt("(b) parked at the end", *reading("paired", "parked_at_end"))]
-    return finish(res, alts)
+    alts = [base.alt("(a) means, non-overlapping t-CIs (earlier rule)", *reading("mean", "parked")),
+            base.alt("(a) Page's trend test over all N", *reading("page", "parked")),
+            base.alt("(b) parked at the end", *reading("paired", "parked_at_end"))]
+    return base.finish(res, alts)

@@ -18,21 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from analysis.design import SYMBOLS, fmt_value, split_short_long
-from analysis.paper.base import (
-    RL_AGENTS,
-    ClaimResult,
-    Context,
-    adjust,
-    agent,
-    alt,
-    better,
-    finish,
-    not_applicable,
-    num,
-    paired_slice,
-    record,
-    row_test,
-)
+from analysis.paper import base
+from analysis.paper.base import ClaimResult, Context
 from analysis.paper.verdicts import (
     HOLDS,
     MIXED,
@@ -110,26 +97,26 @@ def _rows(ctx: Context, key: str, kind: str, rd: Reading):
     """The part's cells: (RL agent, paired row, test), and the degenerate ones left out."""
     cells = _cells(ctx, key, kind, rd)
     rows, left_out = [], []
-    for a in (a for a in RL_AGENTS if a in ctx.agents):
-        ps = paired_slice(ctx, key, a, "mpc")
+    for a in (a for a in base.RL_AGENTS if a in ctx.agents):
+        ps = base.paired_slice(ctx, key, a, "mpc")
         for r in ps[ps[key].isin(cells)].itertuples():
             if not rd.degenerate and (r.degenerate_a or r.degenerate_b):
-                who = agent(a) if r.degenerate_a else "MPC"
-                left_out.append(f"{agent(a)} − MPC at {SYMBOLS[key]} = "
+                who = base.agent(a) if r.degenerate_a else "MPC"
+                left_out.append(f"{base.agent(a)} − MPC at {SYMBOLS[key]} = "
                                 f"{fmt_value(key, getattr(r, key))} ({who} degenerate)")
                 continue
-            rows.append((a, r, row_test(r, kind, rd.col)))
+            rows.append((a, r, base.row_test(r, kind, rd.col)))
     return rows, left_out
 
 
 def _evidence(key: str, kind: str, a: str, r, t, o: str) -> str:
     v = fmt_value(key, getattr(r, key))
     if kind == "cost":
-        return (f"{SYMBOLS[key]} = {v}, {agent(a)} − MPC: {t.text()}; mean diff "
-                f"{num(r.mean_diff)}, median diff {num(r.median_diff)} → "
-                f"{_OUT[o].format(a=agent(a))}")
-    return (f"s = {v}, parked {agent(a)} {r.a_parked} vs MPC {r.b_parked}: "
-            f"{t.text(False)} → {_OUT[o].format(a=agent(a))}")
+        return (f"{SYMBOLS[key]} = {v}, {base.agent(a)} − MPC: {t.text()}; mean diff "
+                f"{base.num(r.mean_diff)}, median diff {base.num(r.median_diff)} → "
+                f"{_OUT[o].format(a=base.agent(a))}")
+    return (f"s = {v}, parked {base.agent(a)} {r.a_parked} vs MPC {r.b_parked}: "
+            f"{t.text(False)} → {_OUT[o].format(a=base.agent(a))}")
 
 
 def _part(ctx: Context, key: str, kind: str, rd: Reading):
@@ -140,14 +127,14 @@ def _part(ctx: Context, key: str, kind: str, rd: Reading):
         for t in tests:
             t.p_adj = t.p
     else:
-        adjust(tests, rd.correct)
+        base.adjust(tests, rd.correct)
     m = len(tests) if (rd.correct and not rd.earlier) else 1
     outs, ev = [], []
     for a, r, t in rows:
-        o = _earlier_outcome(r, t, kind) if rd.earlier else better(t, m, kind == "cost")
+        o = _earlier_outcome(r, t, kind) if rd.earlier else base.better(t, m, kind == "cost")
         outs.append(o)
         if rd.record:
-            record(ctx, a, r, kind, t.p_adj, f"claim 5 ({SYMBOLS[key]} part)")
+            base.record(ctx, a, r, kind, t.p_adj, f"claim 5 ({SYMBOLS[key]} part)")
         ev.append(_evidence(key, kind, a, r, t, o))
     pv = (earlier_cells_verdict if rd.earlier else cells_verdict)(outs)
     if pv == NA and left_out:
@@ -179,11 +166,12 @@ def _present(parts: dict) -> str:
 
 def claim_5(ctx: Context) -> ClaimResult:
     """RL beats MPC at short δ and N, parks more over s (module docstring)."""
-    if "mpc" not in ctx.agents or not any(a in ctx.agents for a in RL_AGENTS):
-        return not_applicable(ctx, NUMBER, TEXT, "needs MPC and at least one of RQL, SQL", RULE)
+    if "mpc" not in ctx.agents or not any(a in ctx.agents for a in base.RL_AGENTS):
+        return base.not_applicable(ctx, NUMBER, TEXT, "needs MPC and at least one of RQL, SQL",
+                                   RULE)
     parts, sums, ev = _read(ctx, Reading(record=True))
     if all(v == NA for v in parts.values()):
-        return not_applicable(ctx, NUMBER, TEXT, "no hyper-parameter is swept in this study",
+        return base.not_applicable(ctx, NUMBER, TEXT, "no hyper-parameter is swept in this study",
                               RULE)
     absent = [k for k, x in parts.items() if x == NA]
     if absent:
@@ -195,10 +183,10 @@ def claim_5(ctx: Context) -> ClaimResult:
         p, s, _ = _read(ctx, Reading(**kw))
         return _present(p), "; ".join(s) or "–"
 
-    alts = [alt("earlier rule (mean sign, no correction, asymmetric, degenerate counted)",
+    alts = [base.alt("earlier rule (mean sign, no correction, asymmetric, degenerate counted)",
                 *reading(earlier=True, degenerate=True)),
-            alt(f"short N = N ≤ {SHORT_N_ALTERNATIVE}", *reading(short="le3")),
-            alt("no multiplicity correction", *reading(correct=False)),
-            alt("degenerate cells counted", *reading(degenerate=True)),
-            alt("parking read at the end", *reading(col="parked_at_end"))]
-    return finish(res, alts, _present(parts))
+            base.alt(f"short N = N ≤ {SHORT_N_ALTERNATIVE}", *reading(short="le3")),
+            base.alt("no multiplicity correction", *reading(correct=False)),
+            base.alt("degenerate cells counted", *reading(degenerate=True)),
+            base.alt("parking read at the end", *reading(col="parked_at_end"))]
+    return base.finish(res, alts, _present(parts))

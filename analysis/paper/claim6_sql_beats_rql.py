@@ -13,19 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from analysis.paper.base import (
-    ClaimResult,
-    Context,
-    alt,
-    better,
-    finish,
-    not_applicable,
-    num,
-    p_text,
-    paired_slice,
-    row_test,
-    table,
-)
+from analysis.paper import base
+from analysis.paper.base import ClaimResult, Context
 from analysis.paper.verdicts import HOLDS, NOT_HOLD, UNDECIDABLE, verdict_from
 from analysis.stats import ALPHA
 
@@ -42,16 +31,16 @@ _PART = {True: HOLDS, False: NOT_HOLD, None: UNDECIDABLE}
 
 def _log_t(ctx: Context):
     """(cost part, text) by the paired t-test on log costs (a sensitivity alternative)."""
-    tab_s = table(ctx, "horizon", "sql")[HORIZON]
-    tab_r = table(ctx, "horizon", "rql")[HORIZON]
+    tab_s = base.table(ctx, "horizon", "sql")[HORIZON]
+    tab_r = base.table(ctx, "horizon", "rql")[HORIZON]
     ok = np.isfinite(tab_s) & np.isfinite(tab_r) & (tab_s > 0) & (tab_r > 0)
     d = np.log(tab_s[ok].to_numpy(float)) - np.log(tab_r[ok].to_numpy(float))
     if d.size < 2:
         return None, "log-ratio t-test: fewer than 2 pairs"
     t = stats.ttest_1samp(d, 0.0)
     return bool(t.pvalue < ALPHA and d.mean() < 0), (
-        f"geometric mean ratio {num(float(np.exp(d.mean())))}, paired t-test on log costs "
-        f"p = {p_text(float(t.pvalue))}")
+        f"geometric mean ratio {base.num(float(np.exp(d.mean())))}, paired t-test on log costs "
+        f"p = {base.p_text(float(t.pvalue))}")
 
 
 def _cost(ctx: Context, r, stat: str):
@@ -59,12 +48,12 @@ def _cost(ctx: Context, r, stat: str):
     old (the earlier rule: sign of the mean difference) or log-t."""
     if stat == "log-t":
         return _log_t(ctx)
-    tc = row_test(r, "cost")
+    tc = base.row_test(r, "cost")
     tc.p_adj = tc.p
     if stat == "old":
         return (None if r.n_pairs < 2 else bool(r.mean_diff < 0 and r.wilcoxon_p < ALPHA),
-                f"mean diff {num(r.mean_diff)}, Wilcoxon p = {p_text(r.wilcoxon_p)}")
-    o = better(tc, 1)
+                f"mean diff {base.num(r.mean_diff)}, Wilcoxon p = {base.p_text(r.wilcoxon_p)}")
+    o = base.better(tc, 1)
     return None if o == "?" else o == "a", tc.text()
 
 
@@ -73,9 +62,9 @@ def _read(ctx: Context, r, stat: str, col: str):
     if r.degenerate_a or r.degenerate_b:
         return None, None, "degenerate cell (flat objective): left out"
     cost, ctext = _cost(ctx, r, stat)
-    tp = row_test(r, "park", col)
+    tp = base.row_test(r, "park", col)
     tp.p_adj = tp.p
-    o = better(tp, 1, False) if stat != "old" else ("a" if tp.p < ALPHA and tp.wins > tp.losses
+    o = base.better(tp, 1, False) if stat != "old" else ("a" if tp.p < ALPHA and tp.wins > tp.losses
                                                     else "=")
     park = None if o == "?" else o == "a"
     return cost, park, f"cost: {ctext}; parking ({col}): {tp.text(False)}"
@@ -84,17 +73,17 @@ def _read(ctx: Context, r, stat: str, col: str):
 def claim_6(ctx: Context) -> ClaimResult:
     """SQL beats RQL at N = HORIZON in cost and parking (module docstring)."""
     if "sql" not in ctx.agents or "rql" not in ctx.agents:
-        return not_applicable(ctx, NUMBER, TEXT, "needs SQL and RQL", RULE)
-    ps = paired_slice(ctx, "horizon", "sql", "rql")
+        return base.not_applicable(ctx, NUMBER, TEXT, "needs SQL and RQL", RULE)
+    ps = base.paired_slice(ctx, "horizon", "sql", "rql")
     ps = ps[ps["horizon"] == HORIZON]
     if ps.empty:
-        return not_applicable(ctx, NUMBER, TEXT, f"N = {HORIZON} is not in this study", RULE)
+        return base.not_applicable(ctx, NUMBER, TEXT, f"N = {HORIZON} is not in this study", RULE)
     r = next(ps.itertuples())
     cost, park, text = _read(ctx, r, "paired", "parked")
     v = verdict_from([cost, park]) if cost is not None or park is not None else UNDECIDABLE
     ev = [f"{text} → cost: {_WORDS[cost]}, parking: {_WORDS[park]}",
-          f"parked SQL {r.a_parked} vs RQL {r.b_parked}; mean diff {num(r.mean_diff)}, "
-          f"median diff {num(r.median_diff)}"]
+          f"parked SQL {r.a_parked} vs RQL {r.b_parked}; mean diff {base.num(r.mean_diff)}, "
+          f"median diff {base.num(r.median_diff)}"]
     res = ClaimResult(NUMBER, ctx.text(TEXT), v, text, RULE, ev,
                       {"cost": _PART[cost], "parking": _PART[park]})
 
@@ -102,7 +91,7 @@ def claim_6(ctx: Context) -> ClaimResult:
         c, p, t = _read(ctx, r, stat, col)
         return verdict_from([c, p]), t
 
-    alts = [alt("sign of the mean difference (earlier rule)", *reading("old", "parked")),
-            alt("paired t-test on log costs", *reading("log-t", "parked")),
-            alt("parked at the end", *reading("paired", "parked_at_end"))]
-    return finish(res, alts)
+    alts = [base.alt("sign of the mean difference (earlier rule)", *reading("old", "parked")),
+            base.alt("paired t-test on log costs", *reading("log-t", "parked")),
+            base.alt("parked at the end", *reading("paired", "parked_at_end"))]
+    return base.finish(res, alts)

@@ -17,24 +17,8 @@ import numpy as np
 from scipy import stats
 
 from analysis.design import split_short_long
-from analysis.paper.base import (
-    MULTIPLICITY,
-    RL_AGENTS,
-    ClaimResult,
-    Context,
-    Paired,
-    adjust,
-    agent,
-    alt,
-    finish,
-    median,
-    not_applicable,
-    num,
-    p_text,
-    paired_slice,
-    record,
-    table,
-)
+from analysis.paper import base
+from analysis.paper.base import ClaimResult, Context
 from analysis.paper.verdicts import NA, UNDECIDABLE, verdict_from
 from analysis.stats import ALPHA, tost_log_ratio
 
@@ -56,11 +40,11 @@ _WORD = {True: "indistinguishable", False: "distinguishable", None: "undecidable
 def _cells(ctx: Context, long: list):
     """(RL agent, paired row vs MPC) at each long N, and the degenerate cells left out."""
     out, left = [], []
-    for a in (a for a in RL_AGENTS if a in ctx.agents):
-        ps = paired_slice(ctx, "horizon", a, "mpc")
+    for a in (a for a in base.RL_AGENTS if a in ctx.agents):
+        ps = base.paired_slice(ctx, "horizon", a, "mpc")
         for r in ps[ps["horizon"].isin(long)].itertuples():
             if r.degenerate_a or r.degenerate_b:
-                left.append(f"{agent(a)} N = {r.horizon}")
+                left.append(f"{base.agent(a)} N = {r.horizon}")
                 continue
             out.append((a, r))
     return out, left
@@ -68,33 +52,34 @@ def _cells(ctx: Context, long: list):
 
 def _ratio(ctx: Context, a: str, n) -> float:
     """The median over runs of the paired cost ratio a / MPC at N = n."""
-    return median(table(ctx, "horizon", a)[n] / table(ctx, "horizon", "mpc")[n])
+    return base.median(base.table(ctx, "horizon", a)[n] / base.table(ctx, "horizon", "mpc")[n])
 
 
-def _tost(ctx: Context, cells: list, record_p: bool) -> list[Paired]:
+def _tost(ctx: Context, cells: list, record_p: bool) -> list[base.Paired]:
     """One TOST per cell, Holm-adjusted over the cells."""
     teq = []
     for a, r in cells:
-        x, y = table(ctx, "horizon", a)[r.horizon], table(ctx, "horizon", "mpc")[r.horizon]
+        x = base.table(ctx, "horizon", a)[r.horizon]
+        y = base.table(ctx, "horizon", "mpc")[r.horizon]
         p = tost_log_ratio(x, y, EQUIVALENCE_MARGIN)
-        teq.append(Paired(int(r.n_pairs), math.nan, p, 0.5 ** int(r.n_pairs), 0, 0, 0))
+        teq.append(base.Paired(int(r.n_pairs), math.nan, p, 0.5 ** int(r.n_pairs), 0, 0, 0))
     if teq:
-        adjust(teq)
+        base.adjust(teq)
         if record_p:
             for (a, r), t in zip(cells, teq, strict=True):
-                record(ctx, a, r, "tost", t.p_adj, "claim 7 (TOST)")
+                base.record(ctx, a, r, "tost", t.p_adj, "claim 7 (TOST)")
     return teq
 
 
-def _by_tost(ctx: Context, a: str, r, t: Paired, m: int, park_same: bool):
+def _by_tost(ctx: Context, a: str, r, t: base.Paired, m: int, park_same: bool):
     """(indistinguishable, why, median ratio or None) of one cell by the project's rule."""
     if not t.min_p < ALPHA / max(m, 1):
         return None, f"TOST cannot reach p < 0.05 with {t.n} pairs", None
     ratio = _ratio(ctx, a, r.horizon)
     return bool(t.p_adj < ALPHA and park_same), (
-        f"median ratio {num(ratio)}, TOST p = {p_text(t.p)}, {MULTIPLICITY} p = "
-        f"{p_text(t.p_adj)}; parked {r.a_parked} vs {r.b_parked} (McNemar p = "
-        f"{p_text(r.parking_p)})"), ratio
+        f"median ratio {base.num(ratio)}, TOST p = {base.p_text(t.p)}, {base.MULTIPLICITY} p = "
+        f"{base.p_text(t.p_adj)}; parked {r.a_parked} vs {r.b_parked} (McNemar p = "
+        f"{base.p_text(r.parking_p)})"), ratio
 
 
 def _by_mean_ci(r, park_same: bool):
@@ -103,7 +88,7 @@ def _by_mean_ci(r, park_same: bool):
         return None, "fewer than 2 pairs"
     tol = EQUIVALENCE_MARGIN * abs(r.mean_cost_b)
     return (bool(r.ci_low >= -tol and r.ci_high <= tol and park_same),
-            f"mean diff CI [{num(r.ci_low)}, {num(r.ci_high)}] vs ±{num(tol)}")
+            f"mean diff CI [{base.num(r.ci_low)}, {base.num(r.ci_high)}] vs ±{base.num(tol)}")
 
 
 def _summary(res: list, long: list, left: list, ratios: list, teq: list) -> str:
@@ -112,8 +97,9 @@ def _summary(res: list, long: list, left: list, ratios: list, teq: list) -> str:
             f"{{{', '.join(str(int(v)) for v in long)}}})"
             + (f"; undecidable {len(res) - len(dec)}" if len(res) > len(dec) else "")
             + (f"; left out, degenerate: {', '.join(left)}" if left else "")
-            + (f"; median cost ratio RL / MPC {num(min(ratios))} … {num(max(ratios))}, TOST "
-               f"{MULTIPLICITY} p ≥ {p_text(min(t.p_adj for t in teq))}" if ratios else ""))
+            + (f"; median cost ratio RL / MPC {base.num(min(ratios))} … "
+               f"{base.num(max(ratios))}, TOST {base.MULTIPLICITY} p ≥ "
+               f"{base.p_text(min(t.p_adj for t in teq))}" if ratios else ""))
 
 
 def _read(ctx: Context, long: list, mode: str, record_p: bool = False):
@@ -125,7 +111,8 @@ def _read(ctx: Context, long: list, mode: str, record_p: bool = False):
     for k, (a, r) in enumerate(cells):
         park_same = bool(r.parking_p >= ALPHA)
         if mode == "parking":
-            eq, why = park_same, f"parked {r.a_parked} vs {r.b_parked} (p = {p_text(r.parking_p)})"
+            eq = park_same
+            why = f"parked {r.a_parked} vs {r.b_parked} (p = {base.p_text(r.parking_p)})"
         elif mode == "old":
             eq, why = _by_mean_ci(r, park_same)
         else:
@@ -133,7 +120,7 @@ def _read(ctx: Context, long: list, mode: str, record_p: bool = False):
             if ratio is not None:
                 ratios.append(ratio)
         res.append(eq)
-        ev.append(f"N = {r.horizon}, {agent(a)} vs MPC: {why} → {_WORD[eq]}")
+        ev.append(f"N = {r.horizon}, {base.agent(a)} vs MPC: {why} → {_WORD[eq]}")
     v = verdict_from(res) if res else (UNDECIDABLE if left else NA)
     return v, _summary(res, long, left, ratios, teq), ev
 
@@ -142,18 +129,18 @@ def _by_trend(ctx: Context, long: list):
     """(verdict, summary) of the alternative: the gap shrinks with N (Kendall's τ)."""
     cells, _ = _cells(ctx, long)
     res, ev = [], []
-    for a in sorted({a for a, _ in cells}, key=RL_AGENTS.index):
-        tab_a, tab_m = table(ctx, "horizon", a), table(ctx, "horizon", "mpc")
+    for a in sorted({a for a, _ in cells}, key=base.RL_AGENTS.index):
+        tab_a, tab_m = base.table(ctx, "horizon", a), base.table(ctx, "horizon", "mpc")
         ns = [n for n in long if n in tab_a and n in tab_m]
-        ratio = [median(tab_a[n] / tab_m[n]) for n in ns]
+        ratio = [base.median(tab_a[n] / tab_m[n]) for n in ns]
         if len(ns) < MIN_TREND_VALUES:
             res.append(None)
             continue
         tau, p = stats.kendalltau(ns, ratio)
         res.append(bool(tau < 0 and p < ALPHA))
-        ev.append(f"{agent(a)}: median ratio RL/MPC "
-                  + ", ".join(f"N = {n}: {num(x)}" for n, x in zip(ns, ratio, strict=True))
-                  + f"; Kendall τ = {num(tau)}, p = {p_text(p)}")
+        ev.append(f"{base.agent(a)}: median ratio RL/MPC "
+                  + ", ".join(f"N = {n}: {base.num(x)}" for n, x in zip(ns, ratio, strict=True))
+                  + f"; Kendall τ = {base.num(tau)}, p = {base.p_text(p)}")
     dec = [x for x in res if x is not None]
     return (verdict_from(res), f"gap shrinks with N for {sum(dec)} of {len(dec)} RL agents"
             + (" — " + "; ".join(ev) if ev else ""))
@@ -161,15 +148,16 @@ def _by_trend(ctx: Context, long: list):
 
 def claim_7(ctx: Context) -> ClaimResult:
     """At long N, RQL and SQL are indistinguishable from MPC (module docstring)."""
-    if "mpc" not in ctx.agents or not any(a in ctx.agents for a in RL_AGENTS):
-        return not_applicable(ctx, NUMBER, TEXT, "needs MPC and at least one of RQL, SQL", RULE)
+    if "mpc" not in ctx.agents or not any(a in ctx.agents for a in base.RL_AGENTS):
+        return base.not_applicable(ctx, NUMBER, TEXT, "needs MPC and at least one of RQL, SQL",
+                                   RULE)
     long = split_short_long(ctx.values("horizon"))[1]
     if not long:
-        return not_applicable(ctx, NUMBER, TEXT, "N is not swept in this study", RULE)
+        return base.not_applicable(ctx, NUMBER, TEXT, "N is not swept in this study", RULE)
     v, s, ev = _read(ctx, long, "tost", record_p=True)
     res = ClaimResult(NUMBER, ctx.text(TEXT), v, s, RULE, ev, {"": v})
-    alts = [alt(f"mean difference t-CI within ±{EQUIVALENCE_MARGIN:.0%} (earlier rule)",
+    alts = [base.alt(f"mean difference t-CI within ±{EQUIVALENCE_MARGIN:.0%} (earlier rule)",
                 *_read(ctx, long, "old")[:2]),
-            alt("the gap shrinks with N (Kendall's τ)", *_by_trend(ctx, long)),
-            alt("parking alone (McNemar p ≥ 0.05)", *_read(ctx, long, "parking")[:2])]
-    return finish(res, alts)
+            base.alt("the gap shrinks with N (Kendall's τ)", *_by_trend(ctx, long)),
+            base.alt("parking alone (McNemar p ≥ 0.05)", *_read(ctx, long, "parking")[:2])]
+    return base.finish(res, alts)
