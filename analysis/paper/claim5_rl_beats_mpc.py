@@ -50,7 +50,7 @@ _OUT = {"a": "{a} better", "b": "MPC better", "=": "no significant difference",
 class Reading:
     """One reading of the claim: the project's rule by default, an alternative otherwise."""
 
-    short: str = "median"  # short values: below the median; "le3": N ≤ SHORT_N_ALTERNATIVE
+    short: str = "median"  # short values: below the median; "at most": N ≤ SHORT_N_ALTERNATIVE
     correct: bool = True  # Holm over the part's cells
     degenerate: bool = False  # count degenerate cells
     earlier: bool = False  # the earlier rule's cell outcome and part verdict
@@ -88,7 +88,7 @@ def _cells(ctx: Context, key: str, kind: str, rd: Reading) -> list:
     vals = ctx.values(key)
     if kind == "park":
         return vals
-    if rd.short == "le3" and key == "horizon":
+    if rd.short == "at most" and key == "horizon":
         return [v for v in vals if v <= SHORT_N_ALTERNATIVE]
     return split_short_long(vals)[0]
 
@@ -185,7 +185,7 @@ def claim_5(ctx: Context) -> ClaimResult:
 
     alts = [base.alt("earlier rule (mean sign, no correction, asymmetric, degenerate counted)",
                 *reading(earlier=True, degenerate=True)),
-            base.alt(f"short N = N ≤ {SHORT_N_ALTERNATIVE}", *reading(short="le3")),
+            base.alt(f"short N = N ≤ {SHORT_N_ALTERNATIVE}", *reading(short="at most")),
             base.alt("no multiplicity correction", *reading(correct=False)),
             base.alt("degenerate cells counted", *reading(degenerate=True)),
             base.alt("parking read at the end", *reading(col="parked_at_end"))]
