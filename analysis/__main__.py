@@ -1,6 +1,7 @@
 """CLI: `python -m analysis STUDY [STUDY ...]`, `--all ROOT` (every study under ROOT), or
 `--combine DIR` (DIR/REPORT.md over the studies in DIR's sub-folders); `--aggregate` adds the
-rliable metrics of each study (analysis.aggregate). A study is a folder
+rliable metrics of each study (analysis.aggregate); `--baseline NAME` names the agent every
+other is compared with in every cell (analysis.comparison; default mpc). A study is a folder
 holding runs/ (the raw run files) or runs.parquet (one row per run). Figure options:
 analysis.options.
 
@@ -40,8 +41,7 @@ def study_folders(root: Path) -> list[Path]:
     return sorted(out)
 
 
-def main(argv=None) -> int:
-    started = time.time()
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m analysis",
         description="Summaries, figures and REPORT.md of predrl studies.")
@@ -55,6 +55,10 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="with --combine: comma-separated sub-folders to use")
     ap.add_argument("--reanalyze", action="store_true",
                     help="with --combine: analyse every study again first")
+    ap.add_argument("--baseline", metavar="NAME",
+                    help="the agent every other agent is compared with, cell by cell "
+                         "(analysis.comparison; default: mpc when the study has it; a study "
+                         "without a run of NAME is an error)")
     ap.add_argument("--no-trajectories", action="store_true",
                     help="skip the default trajectory figures (they read trajectories)")
     ap.add_argument("--trajectories-compute", action="store_true",
@@ -84,7 +88,11 @@ def main(argv=None) -> int:
                    help="size of the cost, parking and paired figures in inches")
     g.add_argument("--column", action="store_true",
                    help="one-column paper figure: 3.4 x 2.6 in, small fonts, legend below")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _checked(ap: argparse.ArgumentParser, args):
+    """The figure options of `args`, or an exit code (2) after one error line."""
     from analysis.options import FigureOptions, OptionError, parse_figsize, parse_formats
 
     try:
@@ -110,67 +118,85 @@ def main(argv=None) -> int:
         found = study_folders(args.all_root)
         if not found:
             print(f"error: no study folder (holding runs/ or runs.parquet) under "
-                  f"{args.all_root}",
-                  file=sys.stderr)
+                  f"{args.all_root}", file=sys.stderr)
             return 2
         args.studies = [*args.studies, *found]
+    return opts
 
+
+def _one_study(s: Path, args, opts, started: float) -> int:
+    """Analyse one study folder (and its extras); the exit code it asks for."""
     from analysis.load import load_study
-    from analysis.report import analyse, combine
+    from analysis.report import analyse
 
+    try:
+        study = load_study(s)
+        for b in study.bad_files:
+            print(b.line(), file=sys.stderr)
+        if study.note:
+            print(study.note, file=sys.stderr)
+        o = analyse(study, trajectories=not args.no_trajectories, options=opts,
+                    compute_trajectories=args.trajectories_compute,
+                    log=lambda line: print(line, file=sys.stderr), started=started,
+                    html=args.html, baseline=args.baseline)
+        if o.trajectory_note:
+            print(o.trajectory_note, file=sys.stderr)
+        if args.aggregate:
+            from analysis.aggregate import write as write_aggregate
+
+            write_aggregate(study, formats=opts.formats)
+            print(f"{s}: wrote {s / 'aggregate.csv'}")
+        if args.realtime:
+            from analysis.realtime import write as write_realtime
+
+            write_realtime(study, formats=opts.formats)
+            print(f"{s}: wrote {s / 'realtime.csv'}")
+    except AnalysisError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: {s}: {error_text(exc)} (the previous outputs are left as they were)",
+              file=sys.stderr)
+        return 3
+    print(f"{s}: {len(o.study.runs)} runs, {len(o.study.bad_files)} unreadable; "
+          f"wrote {s / 'REPORT.md'}")
+    for v in o.variants:
+        verdicts = ", ".join(f"{c.number}: {c.verdict}" for c in v.claims)
+        print(f"  claims{f' [{v.config_hash}]' if v.label else ''}: {verdicts}")
+    return 1 if o.study.bad_files and args.strict else 0
+
+
+def _combined(args, opts) -> int:
+    from analysis.report import combine
+
+    try:
+        only = [x for x in (args.only or "").split(",") if x] or None
+        out = combine(args.combine, only=only, reanalyze=args.reanalyze,
+                      trajectories=not args.no_trajectories, options=opts, html=args.html,
+                      baseline=args.baseline)
+        print(f"wrote {out}")
+    except AnalysisError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: {args.combine}: {error_text(exc)} (the previous outputs are left as "
+              f"they were)", file=sys.stderr)
+        return 3
+    return 0
+
+
+def main(argv=None) -> int:
+    started = time.time()
+    ap = parser()
+    args = ap.parse_args(argv)
+    opts = _checked(ap, args)
+    if isinstance(opts, int):
+        return opts
     code = 0
     for s in args.studies:
-        try:
-            study = load_study(s)
-            for b in study.bad_files:
-                print(b.line(), file=sys.stderr)
-            if study.note:
-                print(study.note, file=sys.stderr)
-            o = analyse(study, trajectories=not args.no_trajectories, options=opts,
-                        compute_trajectories=args.trajectories_compute,
-                        log=lambda line: print(line, file=sys.stderr), started=started,
-                        html=args.html)
-            if o.trajectory_note:
-                print(o.trajectory_note, file=sys.stderr)
-            if args.aggregate:
-                from analysis.aggregate import write as write_aggregate
-
-                write_aggregate(study, formats=opts.formats)
-                print(f"{s}: wrote {s / 'aggregate.csv'}")
-            if args.realtime:
-                from analysis.realtime import write as write_realtime
-
-                write_realtime(study, formats=opts.formats)
-                print(f"{s}: wrote {s / 'realtime.csv'}")
-        except AnalysisError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            code = max(code, 2)
-            continue
-        except OSError as exc:
-            print(f"error: {s}: {error_text(exc)} (the previous outputs are left as they were)",
-                  file=sys.stderr)
-            code = max(code, 3)
-            continue
-        if o.study.bad_files and args.strict:
-            code = max(code, 1)
-        print(f"{s}: {len(o.study.runs)} runs, {len(o.study.bad_files)} unreadable; "
-              f"wrote {s / 'REPORT.md'}")
-        for v in o.variants:
-            verdicts = ", ".join(f"{c.number}: {c.verdict}" for c in v.claims)
-            print(f"  claims{f' [{v.config_hash}]' if v.label else ''}: {verdicts}")
+        code = max(code, _one_study(s, args, opts, started))
     if args.combine:
-        try:
-            only = [x for x in (args.only or "").split(",") if x] or None
-            out = combine(args.combine, only=only, reanalyze=args.reanalyze,
-                          trajectories=not args.no_trajectories, options=opts, html=args.html)
-            print(f"wrote {out}")
-        except AnalysisError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            code = max(code, 2)
-        except OSError as exc:
-            print(f"error: {args.combine}: {error_text(exc)} (the previous outputs are left as "
-                  f"they were)", file=sys.stderr)
-            code = max(code, 3)
+        code = max(code, _combined(args, opts))
     return code
 
 

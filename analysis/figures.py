@@ -25,23 +25,47 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from analysis.curves import cost_curve, paired_curve, parking_bars  # noqa: E402
 from analysis.curves import spans_decades as spans_decades  # noqa: E402
 from analysis.design import AXIS_LABELS, NAMES, describe_levels, fmt_value  # noqa: E402
-from analysis.load import agents_in  # noqa: E402
+from analysis.load import agent_slots, agent_sort_key, agents_in  # noqa: E402
 from analysis.options import FigureOptions  # noqa: E402
-from predrl.baseline import AGENTS  # noqa: E402
 
 DEFAULT = FigureOptions()
 
 DPI = 200
 CSV_FLOAT_FORMAT = "%.12g"  # the figure CSVs' floats: 12 significant digits
 _PALETTE = sns.color_palette("colorblind", 10)
-AGENT_COLORS = {a: _PALETTE[i] for i, a in enumerate(AGENTS)}
-AGENT_MARKERS = {"mpc": "o", "rql": "s", "sql": "^"}
+# agent markers by slot ("X" is left for degenerate cells)
+MARKERS = ("o", "s", "^", "D", "v", "P", "*", "h", "<", ">", "p", "d")
+# line styles of the paired comparisons A − B, by B's slot
+DASHES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)),
+          (0, (3, 1, 3, 1, 1, 1)))
 
 
-def agent_color(agent: str):
-    if agent in AGENT_COLORS:
-        return AGENT_COLORS[agent]
-    return _PALETTE[(len(AGENTS) + sum(map(ord, agent))) % len(_PALETTE)]
+def _slot(agent: str, agents=None) -> int:
+    agents = list(agents) if agents is not None else []
+    return agent_slots(agents if agent in agents else [*agents, agent])[agent]
+
+
+def agent_style(agent: str, agents=None) -> tuple:
+    """(colour, marker) of `agent` among the study's `agents` (`analysis.load.agent_slots`):
+    slot i has colour i mod 10 of the colour-blind palette and marker (i + i // 10) mod 12, so
+    every agent of a study has its own pair (for up to 120 agents); a built-in agent has the
+    same pair in every study."""
+    i = _slot(agent, agents)
+    return _PALETTE[i % len(_PALETTE)], MARKERS[(i + i // len(_PALETTE)) % len(MARKERS)]
+
+
+def agent_color(agent: str, agents=None):
+    return agent_style(agent, agents)[0]
+
+
+def agent_marker(agent: str, agents=None) -> str:
+    return agent_style(agent, agents)[1]
+
+
+def pair_dash(b: str, agents=None):
+    """The line style of a paired comparison A − B: by B's slot among `agents` (with A's colour,
+    every pair of a study has its own line)."""
+    return DASHES[_slot(b, agents) % len(DASHES)]
 
 
 def agent_label(agent: str) -> str:
@@ -111,19 +135,21 @@ def _nonok_text(diverged, failed) -> str:
 
 def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
                 title_suffix: str = "", *, runs: pd.DataFrame,
-                opts: FigureOptions = DEFAULT) -> list[Path]:
+                opts: FigureOptions = DEFAULT, agents=None) -> list[Path]:
     """Accumulated cost vs `key` with its 95 % band, one line per agent: the mean with the
     Student-t interval, or (opts.stat == "median") the median with a bootstrap interval.
     `summary` holds the rows of the slice (other keys at `levels`), `runs` the runs of the same
-    slice (needed for the median and for the band cut at 0)."""
+    slice (needed for the median and for the band cut at 0); `agents`: the study's agents (their
+    colours and markers; default: those of `summary`)."""
     _theme(opts)
+    agents = agents_in(summary) if agents is None else agents
     curve, log = cost_curve(summary, runs, key, opts)
     fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
     values = sorted(summary[key].unique())
     any_nonok = clipped_log = clipped_zero = any_flat = False
     for k, a in enumerate(agents_in(summary)):
         c = curve[curve["agent"] == a]
-        col = agent_color(a)
+        col, marker = agent_style(a, agents)
         x = c[key].to_numpy(float)
         lo = c["ci_low"].to_numpy(float)
         if log:
@@ -131,7 +157,7 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
         else:
             clipped_zero |= bool(np.any(c["band_low"].to_numpy(float) > lo))
         ax.fill_between(x, c["band_low"], c["band_high"], color=col, alpha=0.2, linewidth=0)
-        ax.plot(x, c["center"], color=col, marker=AGENT_MARKERS.get(a, "o"), markersize=5,
+        ax.plot(x, c["center"], color=col, marker=marker, markersize=5,
                 linewidth=1.8, label=f"{agent_label(a)}")
         for r in c.itertuples():
             if r.degenerate and np.isfinite(r.center):
@@ -187,12 +213,15 @@ def cost_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, st
 
 
 def parking_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
-                   title_suffix: str = "", opts: FigureOptions = DEFAULT) -> list[Path]:
+                   title_suffix: str = "", opts: FigureOptions = DEFAULT,
+                   agents=None) -> list[Path]:
     """Parking counts vs `key`: grouped bars per agent (runs that parked at some time), a dot for
-    the runs parked at the end, and the number of runs drawn as a black ceiling over each bar."""
+    the runs parked at the end, and the number of runs drawn as a black ceiling over each bar;
+    `agents`: the study's agents (their colours; default: those of `summary`)."""
     _theme(opts)
     bars = parking_bars(summary, key)
     values = sorted(summary[key].unique())
+    study_agents = agents_in(summary) if agents is None else agents
     agents = agents_in(summary)
     wide = min(12.0, max(6.0, 0.5 * len(values) * len(agents) + 2.5))
     fig, ax = plt.subplots(figsize=opts.size((wide, 4.4)))
@@ -201,7 +230,7 @@ def parking_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path,
     ceiling_drawn = end_drawn = False
     for j, a in enumerate(agents):
         c = bars[bars["agent"] == a].set_index(key)
-        col = agent_color(a)
+        col = agent_color(a, study_agents)
         for i, v in enumerate(values):
             if v not in c.index:
                 continue
@@ -239,34 +268,10 @@ def parking_figure(summary: pd.DataFrame, key: str, levels: dict, out_dir: Path,
     return save(fig, out_dir, stem, opts.formats, bars)
 
 
-_COMP_STYLE = {"sql-mpc": "-", "rql-mpc": "-", "sql-rql": "--"}
-
-
-def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
-                  title_suffix: str = "", opts: FigureOptions = DEFAULT) -> list[Path]:
-    """Paired cost difference A − B relative to B's mean cost [%], with its 95 % CI."""
-    _theme(opts)
-    curve = paired_curve(paired, key)
-    fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
-    values = sorted(paired[key].unique())
-    rel_all = []
-    any_flat = False
-    for comp, c in curve.groupby("comparison", sort=False):
-        rel, lo, hi = (c[k].to_numpy(float) for k in ("rel", "rel_low", "rel_high"))
-        rel_all.extend([*lo, *hi, *rel])
-        a = c["a"].iloc[0]
-        col = agent_color(a)
-        x = c[key].to_numpy(float)
-        ax.fill_between(x, lo, hi, color=col, alpha=0.15, linewidth=0)
-        ax.plot(x, rel, color=col, linestyle=_COMP_STYLE.get(comp, ":"), marker="o",
-                markersize=4, label=f"{a.upper()} − {c['b'].iloc[0].upper()}")
-        flat = c["degenerate"].to_numpy(bool)
-        if flat.any():
-            any_flat = True
-            ax.plot(x[flat], rel[flat], marker="X", markersize=8, color="black",
-                    linestyle="none")
-    ax.axhline(0, color="black", linewidth=0.8)
-    r = np.asarray(rel_all, float)
+def symlog_if_wide(ax, values) -> None:
+    """A symmetric log y axis (linear within ±10, ticks at decades) when the finite `values`
+    (relative differences in %) reach beyond ±300 %."""
+    r = np.asarray(values, float)
     r = r[np.isfinite(r)]
     if r.size and np.abs(r).max() > 300:
         ax.set_yscale("symlog", linthresh=10)
@@ -276,6 +281,37 @@ def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, s
         ax.set_yticks([-d for d in dec[::-1]] + [0.0] + dec)
         ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.margins(y=0.06)
+
+
+def paired_figure(paired: pd.DataFrame, key: str, levels: dict, out_dir: Path, stem: str,
+                  title_suffix: str = "", opts: FigureOptions = DEFAULT,
+                  agents=None) -> list[Path]:
+    """Paired cost difference A − B relative to B's mean cost [%], with its 95 % CI: A's colour,
+    B's line style (`pair_dash`); `agents`: the study's agents (default: those compared)."""
+    _theme(opts)
+    if agents is None:
+        agents = sorted({*paired["a"], *paired["b"]}, key=agent_sort_key)
+    curve = paired_curve(paired, key)
+    fig, ax = plt.subplots(figsize=opts.size((7.2, 4.4)))
+    values = sorted(paired[key].unique())
+    rel_all = []
+    any_flat = False
+    for _comp, c in curve.groupby("comparison", sort=False):
+        rel, lo, hi = (c[k].to_numpy(float) for k in ("rel", "rel_low", "rel_high"))
+        rel_all.extend([*lo, *hi, *rel])
+        a = c["a"].iloc[0]
+        col = agent_color(a, agents)
+        x = c[key].to_numpy(float)
+        ax.fill_between(x, lo, hi, color=col, alpha=0.15, linewidth=0)
+        ax.plot(x, rel, color=col, linestyle=pair_dash(c["b"].iloc[0], agents), marker="o",
+                markersize=4, label=f"{a.upper()} − {c['b'].iloc[0].upper()}")
+        flat = c["degenerate"].to_numpy(bool)
+        if flat.any():
+            any_flat = True
+            ax.plot(x[flat], rel[flat], marker="X", markersize=8, color="black",
+                    linestyle="none")
+    ax.axhline(0, color="black", linewidth=0.8)
+    symlog_if_wide(ax, rel_all)
     _x_ticks(ax, key, values)
     ax.set_xlabel(AXIS_LABELS[key])
     ax.set_ylabel("paired cost difference [% of the 2nd agent]"

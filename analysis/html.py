@@ -25,10 +25,26 @@ import pandas as pd
 
 from analysis import claims as C
 from analysis.design import NAMES, SYMBOLS, fmt_value
+from analysis.load import agent_slots, agents_in
 
 COLORS = {"holds": "#1a7f37", "mixed": "#b26b00", "does not hold": "#c62828",
           "undecidable": "#57606a", "not applicable": "#8c959f"}
-AGENT_COLORS = {"mpc": "#1f77b4", "rql": "#ff7f0e", "sql": "#2ca02c"}
+# the charts' agent colours by slot (analysis.load.agent_slots), plotly's default sequence; from
+# the 11th slot on, colours repeat and the marker symbol tells the agents apart
+CHART_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+                "#7f7f7f", "#bcbd22", "#17becf")
+CHART_SYMBOLS = ("circle", "square", "diamond", "cross", "x", "triangle-up", "triangle-down",
+                 "star", "hexagon", "pentagon", "hourglass", "bowtie")
+
+
+def agent_trace_style(agent: str, agents) -> dict:
+    """Plotly trace properties of `agent` among the study's `agents`: its colour and, when
+    colours repeat (slot 10 on), a marker symbol of its own."""
+    i = agent_slots(agents)[agent]
+    style = {"color": CHART_COLORS[i % len(CHART_COLORS)]}
+    if i >= len(CHART_COLORS):
+        style["symbol"] = CHART_SYMBOLS[(i // len(CHART_COLORS)) % len(CHART_SYMBOLS)]
+    return style
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #1f2328;
@@ -100,13 +116,16 @@ def cost_chart(df: pd.DataFrame, key: str, title: str, div_id: str) -> str:
     import plotly.graph_objects as go
 
     fig = go.Figure()
+    agents = agents_in(df)
     for a, g in df.groupby("agent", sort=False):
         g = g.sort_values(key)
         up = (g["ci_high"] - g["center"]).fillna(0).clip(lower=0)
         down = (g["center"] - g["ci_low"]).fillna(0).clip(lower=0)
+        style = agent_trace_style(a, agents)
         fig.add_trace(go.Scatter(
             x=g[key], y=g["center"], name=a.upper(), mode="lines+markers",
-            line={"color": AGENT_COLORS.get(a)},
+            line={"color": style["color"]},
+            **({"marker": {"symbol": style["symbol"]}} if "symbol" in style else {}),
             error_y={"type": "data", "array": up, "arrayminus": down, "visible": True},
             customdata=list(zip(g["n"], g["ci_low"], g["ci_high"], strict=True)),
             hovertemplate=(f"{a.upper()} {SYMBOLS[key]} = %{{x}}<br>cost %{{y:.4g}}<br>"
@@ -125,10 +144,11 @@ def parking_chart(df: pd.DataFrame, key: str, title: str, div_id: str) -> str:
     import plotly.graph_objects as go
 
     fig = go.Figure()
+    agents = agents_in(df)
     for a, g in df.groupby("agent", sort=False):
         g = g.sort_values(key)
         fig.add_trace(go.Bar(x=[fmt_value(key, x) for x in g[key]], y=g["parked"],
-                             name=a.upper(), marker_color=AGENT_COLORS.get(a),
+                             name=a.upper(), marker_color=agent_trace_style(a, agents)["color"],
                              customdata=g["runs"],
                              hovertemplate=(f"{a.upper()} {SYMBOLS[key]} = %{{x}}: parked "
                                             "%{y} of %{customdata} runs<extra></extra>")))
@@ -156,16 +176,16 @@ def claims_html(claims: list, link: str) -> str:
 
 def study_page(o) -> str:
     """REPORT.html of one analysed study (an analysis.report.Outcome)."""
-    from analysis.report import _variant_title, answer_caption, answer_rows
+    from analysis.report import _variant_title, answer_caption, answer_rows, named_system
 
     study, runs = o.study, o.study.runs
-    system = str(runs["system"].iloc[0])
-    name = f"Study {study.name}" + (f" on the {system} system" if system != "endi" else "")
+    system = named_system(runs)
+    name = f"Study {study.name}" + (f" on the {system} system" if system else "")
     st = runs["status"].value_counts()
     body = [f"<h1>{esc(name)}</h1>",
             f'<p class="note">{len(runs)} runs ({int(st.get("ok", 0))} ok, '
             f'{int(st.get("diverged", 0))} diverged, {int(st.get("failed", 0))} failed); '
-            f'agents {esc(", ".join(a.upper() for a in sorted(runs["agent"].unique())))}. '
+            f'agents {esc(", ".join(a.upper() for a in agents_in(runs)))}. '
             f'The same study as <a href="REPORT.md">REPORT.md</a>; the claims\' numbers: '
             f'<a href="CLAIMS.md">CLAIMS.md</a>.</p>']
     charts = 0
@@ -202,11 +222,35 @@ def study_page(o) -> str:
                  r.a_parked, r.b_parked, _g(r.parking_p, 2)] for r in p.itertuples()]
         body.append(table(["A − B", "δ [s]", "s", "N", "pairs", "HL", "Wilcoxon p", "A wins",
                            "B wins", "parked A", "parked B", "McNemar p"], rows))
+    body += comparison_html(o)
     pngs = [p for p in o.trajectory_figures if p.suffix == ".png" and p.is_file()]
     if pngs:
         body.append("<h2>Trajectories</h2>")
         body += [_png(p, p.stem) for p in pngs]
     return page(name, "\n".join(body), plotly=charts > 0)
+
+
+def comparison_html(o) -> list[str]:
+    """The section 'Each agent against <baseline>' (analysis.comparison): the tally per agent
+    and the table of every cell, per variant, and the figure (PNG) of each."""
+    from analysis.comparison import EXPLAINED, HEADER, table_rows, tally
+    from analysis.report import _variant_title
+
+    if o.baseline is None or o.comparison.empty:
+        return []
+    out = [f"<h2>Each agent against {esc(o.baseline.upper())}</h2>",
+           f'<p class="note">{esc(EXPLAINED.replace("*", ""))}</p>']
+    for v in o.variants:
+        if v.comparison.empty:
+            continue
+        if v.label:
+            out.append(f"<h3>{esc(_variant_title(v))}</h3>")
+        out.append("<ul>" + "".join(f"<li>{esc(x)}</li>" for x in tally(v.comparison))
+                   + "</ul>")
+        out.append(table(HEADER, table_rows(v.comparison), left=2))
+        out += [_png(p, p.stem) for p in v.comparison_figures
+                if p.suffix == ".png" and p.is_file()]
+    return out
 
 
 def _g(x, digits: int = 4) -> str:
@@ -239,8 +283,10 @@ def index_page(folder: Path, docs: list, overall: dict[int, str]) -> str:
     every study, the ablation and the other systems, linked (relative links: file:// works)."""
     import markdown
 
+    from analysis.report import _docs_system
+
     folder = Path(folder)
-    systems = {"ENDI": overall}
+    systems = {_docs_system(docs).upper(): overall}
     for d in sorted(p for p in folder.iterdir() if p.is_dir()):
         got = _claims_of(d)
         if got:
@@ -272,7 +318,7 @@ def index_page(folder: Path, docs: list, overall: dict[int, str]) -> str:
                      d.get("runs", 0), st.get("ok", 0), st.get("diverged", 0),
                      st.get("failed", 0)])
     body.append(table(["study", "swept", "runs", "ok", "diverged", "failed"], rows, raw=True))
-    others = [n for n in systems if n != "ENDI"]
+    others = list(systems)[1:]
     if others:
         body.append("<h2>Other systems</h2>")
         rows = []

@@ -41,6 +41,8 @@ from predrl.runformat import (  # noqa: F401  (re-exported: the analysis names t
     TRAJECTORY_COLUMNS,
 )
 
+# the system of the run files written before systems were plugins (their metadata names none)
+LEGACY_SYSTEM = runformat.DEFAULT_SYSTEM
 CONFIGS_KEY = b"predrl_configs"  # runs.parquet: {config hash: resolved config}
 SUMMARY_FILE = "runs.parquet"
 
@@ -54,7 +56,7 @@ RUN_COLUMNS = (
 )
 # Columns added later (the system, the reproduction profile, the config's variant name, the two
 # cost sums and ∫ρ dt); a runs.parquet written before them reads with these defaults.
-EXTRA_COLUMNS = {"system": runformat.DEFAULT_SYSTEM, "profile": "paper", "variant": "",
+EXTRA_COLUMNS = {"system": LEGACY_SYSTEM, "profile": "paper", "variant": "",
                  "cost_integral": float("nan"), "cost_control": float("nan"),
                  "cost_integrator": float("nan")}
 
@@ -380,6 +382,17 @@ def agent_sort_key(agent: str) -> tuple[int, str]:
 
 def agents_in(df: pd.DataFrame) -> list[str]:
     return sorted(df["agent"].unique(), key=agent_sort_key)
+
+
+def agent_slots(agents) -> dict[str, int]:
+    """A style slot (colour, marker) per agent, the same in every figure and page of a study: a
+    built-in agent keeps its own slot (its index in predrl.baseline.AGENTS), the other agents
+    take the slots after those, in the order given (`agents_in` order), so any number of agents
+    get distinct slots."""
+    agents = list(agents)
+    others = [a for a in agents if a not in AGENTS]
+    return {a: AGENTS.index(a) if a in AGENTS else len(AGENTS) + others.index(a)
+            for a in agents}
 
 
 def sort_runs(df: pd.DataFrame) -> pd.DataFrame:

@@ -33,6 +33,8 @@ from analysis import claims as C
 from analysis import figures as F
 from analysis import recompute as R
 from analysis import trajectories as T
+from analysis.comparison import baseline_comparison, check_baseline
+from analysis.comparison import figure as comparison_figure
 from analysis.completeness import missing_runs, newer_files
 from analysis.design import (
     NAMES,
@@ -45,10 +47,12 @@ from analysis.design import (
 )
 from analysis.load import (
     HP_KEYS,
+    LEGACY_SYSTEM,
     SCHEMA_VERSION,
     SUMMARY_FILE,
     AnalysisError,
     Study,
+    agents_in,
     flatten_config,
     load_study,
     variant_labels,
@@ -57,7 +61,6 @@ from analysis.load import (
 from analysis.options import FigureOptions
 from analysis.outputs import Staging, write_atomic
 from analysis.stats import LEVEL, paired_comparisons, summarize
-from predrl.runformat import DEFAULT_SYSTEM
 
 
 @dataclass
@@ -70,6 +73,9 @@ class Variant:
     claims: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)  # key -> [png paths]
     adjusted: dict = field(default_factory=dict)  # see claims.Context.adjusted
+    # each agent against the baseline (analysis.comparison) and its figure's paths
+    comparison: pd.DataFrame = field(default_factory=pd.DataFrame)
+    comparison_figures: list = field(default_factory=list)
 
     @property
     def suffix(self) -> str:
@@ -88,6 +94,8 @@ class Outcome:
     options: FigureOptions = field(default_factory=FigureOptions)
     missing: pd.DataFrame = field(default_factory=pd.DataFrame)  # runs missing (completeness)
     newer_files: list[Path] = field(default_factory=list)
+    baseline: str | None = None  # the agent the others are compared with (None: no comparison)
+    comparison: pd.DataFrame = field(default_factory=pd.DataFrame)  # analysis.comparison
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -193,10 +201,13 @@ def _variant_title(v: Variant) -> str:
 
 def analyse(study: str | Path | Study, trajectories: bool = True,
             options: FigureOptions | None = None, compute_trajectories: bool = False,
-            log=None, started: float | None = None, html: bool = False) -> Outcome:
+            log=None, started: float | None = None, html: bool = False,
+            baseline: str | None = None) -> Outcome:
     """Analyse one study folder, or an already loaded Study (see the module docstring).
-    Raises AnalysisError when the folder is missing or holds no readable run; unreadable files
-    are in `Outcome.study.bad_files`. `log(line)` gets progress lines of a recomputation.
+    Raises AnalysisError when the folder is missing or holds no readable run, or when
+    `baseline` (the agent every other is compared with, analysis.comparison; default: mpc
+    if the study has it) is not in the study; unreadable files are in
+    `Outcome.study.bad_files`. `log(line)` gets progress lines of a recomputation.
     `started` (time.time() at the analysis start; default: now) dates the run files: newer
     ones are warned about (except those a recomputation writes). Missing runs (compared with
     the configs' experiment.runs) and newer files are warned about on stderr and in REPORT.md."""
@@ -212,9 +223,10 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
         raise AnalysisError(f"{study.path} holds runs of several systems ({', '.join(systems)}): "
                             "the claims compare agents on one system; give each system its "
                             "own study folder (e.g. results/<system>/<study>)")
+    base = check_baseline(study.runs, baseline, study.path)  # before anything is written
     with Staging(study.path) as stage:  # every output moves into place at the end, together
         outcome = _analyse(study, stage, trajectories, opts, compute_trajectories, log, started,
-                           systems)
+                           base)
     if html:  # REPORT.html (analysis.html) reads the figures' data in place, so it comes after
         from analysis.html import study_page
 
@@ -224,105 +236,158 @@ def analyse(study: str | Path | Study, trajectories: bool = True,
 
 
 def _analyse(study: Study, stage: Staging, trajectories: bool, opts: FigureOptions,
-             compute_trajectories: bool, log, started: float, systems: list) -> Outcome:
+             compute_trajectories: bool, log, started: float, baseline: str | None) -> Outcome:
     """`analyse` writing into the stage folder `out`; the paths in the Outcome (and those the
     report names) are the final ones, under the study folder."""
     out = stage.dir
-    figdir = out / "figures"
     runs = study.runs
     labels = variant_labels(study.configs, runs["config_hash"])
-    summary = summarize(runs)
-    paired = paired_comparisons(runs)
+    summary, paired = summarize(runs), paired_comparisons(runs)
     missing = missing_runs(runs, study.configs)
-    written = []
-
-    s_out = summary.copy()
-    p_out = paired.copy()
-    if "config_hash" in s_out.columns:
-        s_out.insert(s_out.columns.get_loc("config_hash") + 1, "variant",
-                     s_out["config_hash"].map(labels))
-        p_out.insert(p_out.columns.get_loc("config_hash") + 1, "variant",
-                     p_out["config_hash"].map(labels))
-    system = str(systems[0])
-    named = system != DEFAULT_SYSTEM
-    if named:  # another system than ENDI: the tables name it
-        s_out.insert(0, "system", system)
-    _write_csv(s_out, out / "summary.csv")
-    written.append(out / "summary.csv")
-    (out / "summary.md").write_text((f"System: {system}\n\n" if named else "")
-                                    + summary_markdown(summary, labels) + "\n")
-    written.append(out / "summary.md")
-    if study.source != SUMMARY_FILE:  # never overwrite the source itself
-        write_summary_table(runs, study.configs, out / SUMMARY_FILE)
-        written.append(out / SUMMARY_FILE)
-
-    variants = []
-    for cfg_hash in sorted(runs["config_hash"].unique()):
-        vr = runs[runs["config_hash"] == cfg_hash].reset_index(drop=True)
-        v = Variant(cfg_hash, labels[cfg_hash], vr, summarize(vr), paired_comparisons(vr))
-        ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == cfg_hash])
-        v.claims = C.evaluate_claims(ctx)
-        v.adjusted = ctx.adjusted
-        note = _variant_title(v)
-        if named:
-            note = system + (f", {note}" if note else "")
-        for key in swept_keys(vr):
-            levels = fixed_levels(vr, key)
-            sl = on_slice(v.summary, levels)
-            paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note,
-                                  runs=on_slice(vr, levels), opts=opts)
-            paths += F.parking_figure(sl, key, levels, figdir, f"parking_vs_{key}{v.suffix}",
-                                      note, opts=opts)
-            ps = on_slice(v.paired, levels)
-            if not ps.empty:
-                paths += F.paired_figure(ps, key, levels, figdir, f"paired_vs_{key}{v.suffix}",
-                                         note, opts=opts)
-            v.figures[key] = paths
-            written += paths
-        variants.append(v)
-    _write_csv(_with_adjusted(p_out, variants), out / "paired.csv")
+    written = _write_tables(study, out, summary, paired, labels)
+    comparison = baseline_comparison(runs, baseline) if baseline else pd.DataFrame()
+    if baseline:
+        _write_csv(comparison, out / "comparison.csv")
+        written.append(out / "comparison.csv")
+    variants = [_variant(study, runs[runs["config_hash"] == h].reset_index(drop=True), h,
+                         labels[h], missing, comparison, out / "figures", opts)
+                for h in sorted(runs["config_hash"].unique())]
+    for v in variants:
+        written += [p for ps in v.figures.values() for p in ps] + v.comparison_figures
+    _write_csv(_with_adjusted(_with_variant(paired, labels), variants), out / "paired.csv")
     written.append(out / "paired.csv")
     newer = newer_files(study.path, started)  # before a recomputation writes run files
-    traj, traj_note = [], ""
+    traj, traj_note, drawn = [], "", []
     if trajectories:
-        groups = T.default_groups(runs)
-        absent = T.missing_files(study, groups)
-        if len(absent) and compute_trajectories:
-            differ = R.recompute(study, absent, log=log or (lambda line: None))
-            if differ:
-                traj_note = (f"{differ} recomputed run(s) differ from {SUMMARY_FILE} (the "
-                             f"engine changed since?): the trajectory figures show the "
-                             f"recomputed runs")
-            absent = T.missing_files(study, groups)
-        if len(absent):
-            traj_note = (f"trajectory figures skipped: they need {R.describe(absent)} whose "
-                         f"raw run files are absent; `{R.command(study)}` recomputes just "
-                         f"those into {study.path / 'runs'} and draws them")
-            kept = T.existing_figures(study, study.path / "figures", formats=opts.formats)
-            if kept:
-                traj += kept
-                traj_note = (f"trajectory figures not redrawn (the ones shown were drawn "
-                             f"earlier from the raw runs): they need {R.describe(absent)} "
-                             f"whose raw run files are absent; `{R.command(study)}` "
-                             f"recomputes just those into {study.path / 'runs'} and draws them")
-        else:
-            traj = T.default_figures(study, figdir, formats=opts.formats)
-            written += traj
-    written, traj = stage.final_paths(written), stage.final_paths(traj)
+        traj, traj_note, drawn = _trajectory_figures(study, out / "figures", opts,
+                                                     compute_trajectories, log)
+    written, traj = stage.final_paths(written + drawn), stage.final_paths(traj)
     for v in variants:
         v.figures = {k: stage.final_paths(p) for k, p in v.figures.items()}
+        v.comparison_figures = stage.final_paths(v.comparison_figures)
     outcome = Outcome(study, summary, paired, variants, traj, written, traj_note, opts,
-                      missing, newer)
+                      missing, newer, baseline=baseline, comparison=comparison)
     for line in warning_lines(outcome):
         print(f"warning: {line}", file=sys.stderr)
-    (out / "claims.json").write_text(json.dumps(claims_document(outcome), indent=1,
-                                                ensure_ascii=False) + "\n")
-    written.append(stage.final_path(out / "claims.json"))
-    (out / "REPORT.md").write_text(report_markdown(outcome))
-    written.append(stage.final_path(out / "REPORT.md"))
-    (out / "CLAIMS.md").write_text(claims_markdown(outcome))
-    written.append(stage.final_path(out / "CLAIMS.md"))
+    _write_reports(outcome, stage)
     return outcome
+
+
+def _with_variant(df: pd.DataFrame, labels: dict[str, str]) -> pd.DataFrame:
+    """A table with its config variant's label after its config_hash column (when it has one)."""
+    df = df.copy()
+    if "config_hash" in df.columns:
+        df.insert(df.columns.get_loc("config_hash") + 1, "variant", df["config_hash"].map(labels))
+    return df
+
+
+def named_system(runs: pd.DataFrame) -> str:
+    """The system of a study's runs as the reports name it: '' for the system of the run files
+    written before systems were plugins (`analysis.load.LEGACY_SYSTEM`), whose reports never
+    named it."""
+    system = str(runs["system"].iloc[0])
+    return "" if system == LEGACY_SYSTEM else system
+
+
+def _write_tables(study: Study, out: Path, summary: pd.DataFrame, paired: pd.DataFrame,
+                  labels: dict[str, str]) -> list[Path]:
+    """summary.csv, summary.md and (unless it is the source) runs.parquet."""
+    s_out = _with_variant(summary, labels)
+    system = named_system(study.runs)
+    if system:  # the tables name a system other than the legacy one
+        s_out.insert(0, "system", system)
+    _write_csv(s_out, out / "summary.csv")
+    (out / "summary.md").write_text((f"System: {system}\n\n" if system else "")
+                                    + summary_markdown(summary, labels) + "\n")
+    written = [out / "summary.csv", out / "summary.md"]
+    if study.source != SUMMARY_FILE:  # never overwrite the source itself
+        write_summary_table(study.runs, study.configs, out / SUMMARY_FILE)
+        written.append(out / SUMMARY_FILE)
+    return written
+
+
+# the agents the claims are judged on (the paper's); other agents are compared with the baseline
+CLAIM_AGENTS = ("mpc", "rql", "sql")
+
+
+def _claims_of(vr: pd.DataFrame, summary: pd.DataFrame, paired: pd.DataFrame,
+               missing: pd.DataFrame) -> C.Context:
+    """The claims' context of one variant: its runs of CLAIM_AGENTS only."""
+    keep = vr["agent"].isin(CLAIM_AGENTS)
+    if not keep.all():
+        vr = vr[keep].reset_index(drop=True)
+        summary, paired = summarize(vr), paired_comparisons(vr)
+        missing = missing[missing["agent"].isin(CLAIM_AGENTS)]
+    ctx = C.Context(vr, summary, paired, missing)
+    return ctx
+
+
+def _variant(study: Study, vr: pd.DataFrame, cfg_hash: str, label: str, missing: pd.DataFrame,
+             comparison: pd.DataFrame, figdir: Path, opts: FigureOptions) -> Variant:
+    """One config variant: its summary, paired comparisons, claims and per-key figures."""
+    v = Variant(cfg_hash, label, vr, summarize(vr), paired_comparisons(vr))
+    ctx = _claims_of(vr, v.summary, v.paired, missing[missing["config_hash"] == cfg_hash])
+    v.claims = C.evaluate_claims(ctx)
+    v.adjusted = ctx.adjusted
+    system = named_system(study.runs)
+    note = ", ".join(x for x in (system, _variant_title(v)) if x)
+    agents = agents_in(study.runs)
+    for key in swept_keys(vr):
+        levels = fixed_levels(vr, key)
+        sl = on_slice(v.summary, levels)
+        paths = F.cost_figure(sl, key, levels, figdir, f"cost_vs_{key}{v.suffix}", note,
+                              runs=on_slice(vr, levels), opts=opts, agents=agents)
+        paths += F.parking_figure(sl, key, levels, figdir, f"parking_vs_{key}{v.suffix}",
+                                  note, opts=opts, agents=agents)
+        ps = on_slice(v.paired, levels)
+        if not ps.empty:
+            paths += F.paired_figure(ps, key, levels, figdir, f"paired_vs_{key}{v.suffix}",
+                                     note, opts=opts, agents=agents)
+        v.figures[key] = paths
+    if len(comparison):
+        v.comparison = comparison[comparison["config_hash"] == cfg_hash].reset_index(drop=True)
+        if len(v.comparison):
+            v.comparison_figures = comparison_figure(v.comparison, figdir,
+                                                     f"comparison{v.suffix}", note, opts,
+                                                     agents)
+    return v
+
+
+def _trajectory_figures(study: Study, figdir: Path, opts: FigureOptions,
+                        compute: bool, log) -> tuple[list[Path], str, list[Path]]:
+    """The default trajectory figures: (shown, note, drawn now). Absent raw runs are recomputed
+    when `compute` (analysis.recompute), else the figures are skipped (or the ones drawn
+    earlier kept) and the note says how to get them."""
+    groups = T.default_groups(study.runs)
+    absent = T.missing_files(study, groups)
+    note = ""
+    if len(absent) and compute:
+        differ = R.recompute(study, absent, log=log or (lambda line: None))
+        if differ:
+            note = (f"{differ} recomputed run(s) differ from {SUMMARY_FILE} (the engine "
+                    f"changed since?): the trajectory figures show the recomputed runs")
+        absent = T.missing_files(study, groups)
+    if not len(absent):
+        drawn = T.default_figures(study, figdir, formats=opts.formats)
+        return drawn, note, drawn
+    how = (f"they need {R.describe(absent)} whose raw run files are absent; "
+           f"`{R.command(study)}` recomputes just those into {study.path / 'runs'} and draws "
+           f"them")
+    kept = T.existing_figures(study, study.path / "figures", formats=opts.formats)
+    if kept:
+        return kept, (f"trajectory figures not redrawn (the ones shown were drawn earlier "
+                      f"from the raw runs): {how}"), []
+    return [], f"trajectory figures skipped: {how}", []
+
+
+def _write_reports(o: Outcome, stage: Staging) -> None:
+    """claims.json, REPORT.md and CLAIMS.md of an analysed study, into the stage folder."""
+    out = stage.dir
+    (out / "claims.json").write_text(json.dumps(claims_document(o), indent=1,
+                                                ensure_ascii=False) + "\n")
+    (out / "REPORT.md").write_text(report_markdown(o))
+    (out / "CLAIMS.md").write_text(claims_markdown(o))
+    o.written += [stage.final_path(out / f) for f in ("claims.json", "REPORT.md", "CLAIMS.md")]
 
 
 def step_us_median(g: pd.DataFrame) -> float:
@@ -400,10 +465,10 @@ def warning_lines(o: Outcome) -> list[str]:
 
 def claims_document(o: Outcome) -> dict:
     runs = o.study.runs
-    system = str(runs["system"].iloc[0])
+    system = named_system(runs)
     return {
         "study": o.study.name,
-        **({"system": system} if system != "endi" else {}),
+        **({"system": system} if system else {}),
         "schema_version": SCHEMA_VERSION,
         "runs": len(runs),
         "unreadable_files": [str(b.path) for b in o.study.bad_files],
@@ -597,18 +662,49 @@ def _config_markdown(study: Study, runs: pd.DataFrame) -> list[str]:
 
 
 def report_markdown(o: Outcome) -> str:
-    """REPORT.md: what the study shows first (summary table, figures, paired comparisons), then
-    the claims it can judge (one short line each; CLAIMS.md has the deciding numbers), then the
-    full tables, wall time, configuration and statistics."""
+    """REPORT.md: what the study shows first (summary table, figures, paired comparisons, each
+    agent against the baseline), then the claims it can judge (one short line each; CLAIMS.md
+    has the deciding numbers), then the full tables, wall time, configuration and statistics."""
+    lines = _intro_lines(o)
+    warn = warning_lines(o)
+    if warn:
+        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
+    lines += ["## Summary", ""] + _bullets(_overview_items(o)) + [""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"### {_variant_title(v)}", ""]
+        lines += answer_tables(v)
+    lines += _figures_lines(o)
+    lines += _paired_lines(o)
+    lines += comparison_lines(o)
+    lines += _report_claims_lines(o)
+    lines += ["## Summary table", ""]
+    lines += wrap("Per agent and configuration. *runs*: run files; *n*: runs in the cost "
+                  "statistics (status ok); *95 % CI*: Student-t interval of the mean cost with "
+                  "n − 1 degrees of freedom; *parked*: runs that entered the goal disc within the "
+                  "angle tolerance at some time; *parked at end*: parked at the final time; "
+                  "*solver iter.*: mean actor iterations per control step; *failed solves*: "
+                  "Σ failed / Σ solves. Also in [summary.csv](summary.csv).") + [""]
+    lines += [summary_markdown(o.summary, {v.config_hash: v.label for v in o.variants}), ""]
+    lines += _machine_lines(o.study.runs)
+    lines += _wall_time_lines(o.study.runs)
+    lines += ["## Configuration", ""] + _config_markdown(o.study, o.study.runs)
+    lines += _statistics_lines()
+    if o.study.bad_files:
+        lines += ["## Unreadable files", "",
+                  f"{len(o.study.bad_files)} file(s) under runs/ could not be used; they are "
+                  f"not in any number above:", ""]
+        lines += [f"- `{_rel(b.path, o.study.path)}`: {b.reason}" for b in o.study.bad_files]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _intro_lines(o: Outcome) -> list[str]:
+    """The title and where the numbers come from."""
     study, runs = o.study, o.study.runs
-    base = study.path
-    mi = machine_info()
-    st = runs["status"].value_counts()
-    swept = swept_keys(runs)
-    system = str(runs["system"].iloc[0])
-    lines = [f"# Study `{study.name}`" + (f" on the {system} system" if system != "endi" else ""),
-             ""]
-    if system != "endi":
+    system = named_system(runs)
+    lines = [f"# Study `{study.name}`" + (f" on the {system} system" if system else ""), ""]
+    if system:
         lines += wrap(f"System: **{system}** (docs/systems.md); the claims are the paper's, "
                       "about ENDI, checked on this system's runs.") + [""]
     if study.source == SUMMARY_FILE:
@@ -622,34 +718,37 @@ def report_markdown(o: Outcome) -> str:
         lines += wrap(f"Generated by `python -m analysis {study.path}` from the run summaries "
                       f"stored in the metadata of {len(runs)} run files (schema version "
                       f"{SCHEMA_VERSION}).") + [""]
-    warn = warning_lines(o)
-    if warn:
-        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
+    return lines
 
-    overview = [f"Runs: {len(runs)} ({int(st.get('ok', 0))} ok, {int(st.get('diverged', 0))} "
-                f"diverged, {int(st.get('failed', 0))} failed); unreadable files: "
-                f"{len(study.bad_files)}" + (" (listed at the end)" if study.bad_files else "")
-                + ".",
-                f"Agents: {', '.join(a.upper() for a in sorted(runs['agent'].unique()))}."]
-    if swept:
-        for k in swept:
-            vals = ", ".join(fmt_value(k, v) for v in sorted(runs[k].unique()))
-            overview.append(f"Swept: {NAMES[k]} {SYMBOLS[k]} ∈ {{{vals}}}, read at "
-                            f"{describe_levels(fixed_levels(runs, k))}.")
-    else:
+
+def _overview_items(o: Outcome) -> list[str]:
+    """The bullets of the summary: runs, agents, what is swept, the variants."""
+    study, runs = o.study, o.study.runs
+    st = runs["status"].value_counts()
+    items = [f"Runs: {len(runs)} ({int(st.get('ok', 0))} ok, {int(st.get('diverged', 0))} "
+             f"diverged, {int(st.get('failed', 0))} failed); unreadable files: "
+             f"{len(study.bad_files)}" + (" (listed at the end)" if study.bad_files else "")
+             + ".",
+             f"Agents: {', '.join(a.upper() for a in agents_in(runs))}."]
+    swept = swept_keys(runs)
+    for k in swept:
+        vals = ", ".join(fmt_value(k, v) for v in sorted(runs[k].unique()))
+        items.append(f"Swept: {NAMES[k]} {SYMBOLS[k]} ∈ {{{vals}}}, read at "
+                     f"{describe_levels(fixed_levels(runs, k))}.")
+    if not swept:
         one = runs.iloc[0]
-        overview.append("No hyper-parameter varies: one configuration, "
-                        + describe_levels({k: one[k] for k in HP_KEYS}) + ".")
+        items.append("No hyper-parameter varies: one configuration, "
+                     + describe_levels({k: one[k] for k in HP_KEYS}) + ".")
     if len(o.variants) > 1:
-        overview.append("Config variants (each analysed separately): "
-                        + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
-    lines += ["## Summary", ""] + _bullets(overview) + [""]
-    for v in o.variants:
-        if v.label:
-            lines += [f"### {_variant_title(v)}", ""]
-        lines += answer_tables(v)
+        items.append("Config variants (each analysed separately): "
+                     + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
+    return items
 
-    lines += ["## Figures", ""]
+
+def _figures_lines(o: Outcome) -> list[str]:
+    """The per-key figures of every variant, then the trajectory figures."""
+    base = o.study.path
+    lines = ["## Figures", ""]
     for v in o.variants:
         for key, paths in v.figures.items():
             title = f"{NAMES[key]} {SYMBOLS[key]}" + (f" — {_variant_title(v)}" if v.label else "")
@@ -657,23 +756,25 @@ def report_markdown(o: Outcome) -> str:
             lines += _figure_links(paths, base)
     if not any(v.figures for v in o.variants):
         lines += ["No hyper-parameter is swept, so there are no cost or parking curves.", ""]
+    note = (wrap(o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".") + [""]
+            if o.trajectory_note else [])
     if o.trajectory_figures:
-        lines += ["### Trajectories", ""]
-        if o.trajectory_note:
-            lines += wrap(o.trajectory_note[0].upper() + o.trajectory_note[1:] + ".") + [""]
+        lines += ["### Trajectories", ""] + note
         lines += wrap("Left: x–y paths of all runs of one configuration (dashed: start circle; "
                       "green disc: goal; white dots: starts). Right: time series of one run "
                       "(dotted green line: first parking). Other configurations: `python -m "
-                      f"analysis.trajectories {study.path} --agent A --sampling-time δ "
+                      f"analysis.trajectories {o.study.path} --agent A --sampling-time δ "
                       "--step-multiplier s --horizon N`.") + [""]
         for p in o.trajectory_figures:
             if p.suffix == _embedded(o.trajectory_figures):
                 lines += [f"![{p.stem}]({_rel(p, base)})", ""]
-    elif o.trajectory_note:
-        lines += ["### Trajectories", ""] + wrap(o.trajectory_note[0].upper()
-                                                 + o.trajectory_note[1:] + ".") + [""]
+    elif note:
+        lines += ["### Trajectories", ""] + note
+    return lines
 
-    lines += ["## Paired comparisons", ""]
+
+def _paired_lines(o: Outcome) -> list[str]:
+    lines = ["## Paired comparisons", ""]
     lines += wrap("Run j starts in the same state for every agent, so runs are paired by run "
                   "index within each configuration. *mean diff*: mean of cost(A) − cost(B) over "
                   "the pairs where both runs are ok (negative: A cheaper), with its Student-t "
@@ -683,14 +784,48 @@ def report_markdown(o: Outcome) -> str:
                   "on the pairs where exactly one agent parked. Also in "
                   "[paired.csv](paired.csv).") + [""]
     if o.paired.empty:
-        lines += ["No pair of agents to compare.", ""]
-    else:
-        for v in o.variants:
-            if v.label:
-                lines += [f"### {_variant_title(v)}", ""]
-            lines += [paired_markdown(v.paired), ""]
+        return lines + ["No pair of agents to compare.", ""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"### {_variant_title(v)}", ""]
+        lines += [paired_markdown(v.paired), ""]
+    return lines
 
-    lines += ["## The paper's claims", ""]
+
+def comparison_lines(o: Outcome) -> list[str]:
+    """The section 'Each agent against <baseline>' (analysis.comparison): per variant, a tally
+    per agent, the table of every cell and the figure."""
+    from analysis.comparison import EXPLAINED, HEADER, table_rows, tally
+
+    if o.baseline is None:
+        return ["## Each agent against a baseline", "",
+                *wrap("The study has no run of the default baseline agent (MPC): no "
+                      "comparison; `python -m analysis STUDY --baseline NAME` names one."), ""]
+    lines = [f"## Each agent against {o.baseline.upper()}", "",
+             *wrap(f"{EXPLAINED} Also in [comparison.csv](comparison.csv)."), ""]
+    if o.comparison.empty:
+        return lines + [f"No agent other than {o.baseline.upper()} to compare.", ""]
+    for v in o.variants:
+        if v.label:
+            lines += [f"### {_variant_title(v)}", ""]
+        if v.comparison.empty:
+            lines += [f"No agent other than {o.baseline.upper()} in this variant.", ""]
+            continue
+        lines += _bullets(tally(v.comparison)) + [""]
+        lines += [md_table(table_rows(v.comparison), HEADER, "llrrrrrlrrl"), ""]
+        lines += _figure_links(v.comparison_figures, o.study.path)
+    return lines
+
+
+def _report_claims_lines(o: Outcome) -> list[str]:
+    """The claims section: one short line per verdict of each variant."""
+    lines = ["## The paper's claims", ""]
+    others = [a for a in agents_in(o.study.runs) if a not in CLAIM_AGENTS]
+    if others:
+        lines += wrap("The claims are judged on the paper's agents ("
+                      + ", ".join(a.upper() for a in CLAIM_AGENTS) + ") only; "
+                      + ", ".join(a.upper() for a in others) + " are compared with the "
+                      "others in the tables above.") + [""]
     for v in o.variants:
         if v.label:
             lines += [f"### Variant {_variant_title(v)}", ""]
@@ -699,27 +834,24 @@ def report_markdown(o: Outcome) -> str:
                   "deciding numbers and each claim's rule-sensitivity table are in "
                   "[CLAIMS.md](CLAIMS.md). *Undecidable*: the data cannot decide (too few runs "
                   "for the test to reach p < 0.05, a part not applicable, runs missing).") + [""]
+    return lines
 
-    lines += ["## Summary table", ""]
-    lines += wrap("Per agent and configuration. *runs*: run files; *n*: runs in the cost "
-                  "statistics (status ok); *95 % CI*: Student-t interval of the mean cost with "
-                  "n − 1 degrees of freedom; *parked*: runs that entered the goal disc within the "
-                  "angle tolerance at some time; *parked at end*: parked at the final time; "
-                  "*solver iter.*: mean actor iterations per control step; *failed solves*: "
-                  "Σ failed / Σ solves. Also in [summary.csv](summary.csv).") + [""]
-    lines += [summary_markdown(o.summary, {v.config_hash: v.label for v in o.variants}), ""]
-    lines += ["## Overview", ""]
+
+def _machine_lines(runs: pd.DataFrame) -> list[str]:
+    mi = machine_info()
     wall = float(np.nansum(runs["wall_time_s"]))
     vers = sorted({str(v) for v in runs["predrl_version"].dropna()})
-    lines += _bullets([f"Total wall time: {_hours(wall)} (sum of the runs' `wall_time_s`; with "
+    return ["## Overview", "",
+            *_bullets([f"Total wall time: {_hours(wall)} (sum of the runs' `wall_time_s`; with "
                        f"parallel workers the elapsed time is about this divided by their "
                        f"number).",
                        f"Machine running this analysis: {mi['nproc']} usable cores (nproc), "
                        f"CPU {mi['cpu_model']}, {mi['platform']}, Python {mi['python']}.",
-                       f"predrl version in the run files: {', '.join(vers) or 'unknown'}."])
-    lines.append("")
+                       f"predrl version in the run files: {', '.join(vers) or 'unknown'}."]),
+            ""]
 
-    lines += ["## Wall time", ""]
+
+def _wall_time_lines(runs: pd.DataFrame) -> list[str]:
     rows = []
     for a, g in runs.groupby("agent"):
         w = float(np.nansum(g["wall_time_s"]))
@@ -727,18 +859,19 @@ def report_markdown(o: Outcome) -> str:
         rows.append([a.upper(), len(g), _hours(w), _num(w / len(g), 3),
                      _num(step_us_median(g), 3),
                      _num(1e6 * w / steps, 3) if steps > 0 else "–"])
-    lines += [md_table(rows, ["agent", "runs", "total", "mean per run [s]",
-                              "per control step, median over runs [µs]",
-                              "Σ wall / Σ steps [µs]"], "lrrrrr"), "",
-              *wrap("Wall time per run includes the whole episode (simulation, actor, critic). "
-                    "The first run of each worker process also includes loading the compiled "
-                    "kernels (numba's compile or cache load, up to a few seconds), which inflates "
-                    "Σ wall / Σ steps for short studies; the median over runs of each run's wall "
-                    "time per control step leaves it out and is the figure to quote."), ""]
+    return ["## Wall time", "",
+            md_table(rows, ["agent", "runs", "total", "mean per run [s]",
+                            "per control step, median over runs [µs]",
+                            "Σ wall / Σ steps [µs]"], "lrrrrr"), "",
+            *wrap("Wall time per run includes the whole episode (simulation, actor, critic). "
+                  "The first run of each worker process also includes loading the compiled "
+                  "kernels (numba's compile or cache load, up to a few seconds), which inflates "
+                  "Σ wall / Σ steps for short studies; the median over runs of each run's wall "
+                  "time per control step leaves it out and is the figure to quote."), ""]
 
-    lines += ["## Configuration", ""] + _config_markdown(study, runs)
-    lines += ["## Statistics used", ""]
-    lines += _bullets([
+
+def _statistics_lines() -> list[str]:
+    return ["## Statistics used", "", *_bullets([
         f"Confidence intervals: Student t at {LEVEL:.0%}, n − 1 degrees of freedom, mean ± "
         "t·sd/√n (sd with ddof = 1); no interval for n < 2. The summary's median CI: BCa "
         "bootstrap (scipy.stats.bootstrap, seeded).",
@@ -750,15 +883,7 @@ def report_markdown(o: Outcome) -> str:
         "cells a claim pools; a test whose smallest attainable p (2·2⁻ⁿ with n pairs) is not "
         "below the level is undecidable.",
         "Degenerate cell: every run ended with solver.iterations_max = 0 (the optimizer never "
-        "moved: flat objective); flagged in the tables and figures."])
-    lines.append("")
-    if study.bad_files:
-        lines += ["## Unreadable files", "",
-                  f"{len(study.bad_files)} file(s) under runs/ could not be used; they are not "
-                  f"in any number above:", ""]
-        lines += [f"- `{_rel(b.path, base)}`: {b.reason}" for b in study.bad_files]
-        lines.append("")
-    return "\n".join(lines)
+        "moved: flat objective); flagged in the tables and figures."]), ""]
 
 
 # ---------------------------------------------------------------------------- combining
@@ -794,7 +919,7 @@ def _overall_verdicts(cols: list[tuple[str, dict]]) -> dict[int, str]:
 PAPER_STUDIES = ("sampling", "step", "horizon")
 
 
-def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
+def _systems_section(paper_dir: Path, overall: dict[int, str], system: str) -> list[str]:
     """The claims per system: this report's overall verdicts (its system) beside those of each
     sub-folder holding the paper's studies run on another system (`predrl.paper --system`)."""
     systems = []
@@ -813,7 +938,7 @@ def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
         return []
     per = {name: _overall_verdicts([(st, v) for st, doc in docs for v in doc["variants"]])
            for name, docs in systems}
-    header = ["#", "claim (paper)", "ENDI (this report)",
+    header = ["#", "claim (paper)", f"{system.upper()} (this report)",
               *[f"[{n}]({n}/REPORT.md)" for n, _ in systems]]
     rows = [[str(i), text, overall[i], *[per[n][i] for n, _ in systems]]
             for i, text in C.CLAIM_TEXTS.items()]
@@ -828,12 +953,55 @@ def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
 
 def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: bool = False,
             trajectories: bool = True, options: FigureOptions | None = None,
-            html: bool = False) -> Path:
+            html: bool = False, baseline: str | None = None) -> Path:
     """Write <paper_dir>/REPORT.md from the studies in its sub-folders (their claims.json; a
-    study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first).
-    The overall verdict of a claim combines the studies' verdicts (`claims.overall_verdict`)."""
-    started = time.time()
+    study with runs/ but no claims.json, or every study with `reanalyze`, is analysed first,
+    with `baseline` as in `analyse`). The overall verdict of a claim combines the studies'
+    verdicts (`claims.overall_verdict`)."""
     paper_dir = Path(paper_dir)
+    docs = _study_documents(paper_dir, only, reanalyze, trajectories, options, html, baseline)
+    mi = machine_info()
+    lines = [f"# Combined report: {paper_dir.name}", "",
+             *wrap(f"Studies: {', '.join(f'[{s.name}]({s.name}/REPORT.md)' for s, _ in docs)}. "
+                   f"Generated by `python -m analysis --combine {paper_dir}`."), ""]
+    cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
+            for s, d in docs for v in d["variants"]]
+    overall = _overall_verdicts(cols)
+    warn = [w for _, d in docs for w in d.get("warnings", [])]
+    if warn:
+        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
+    lines += _combined_claims_lines(cols, overall)
+    lines += _systems_section(paper_dir, overall, _docs_system(docs))
+    from analysis.timeaxis import report_section as time_axis_section
+
+    lines += time_axis_section(paper_dir, (options or FigureOptions()).formats)
+    lines += ["## Figures", ""]
+    for s, _ in docs:
+        fd = s / "figures"
+        ext = "png" if list(fd.glob("cost_vs_*.png")) else "svg"  # what REPORT.md can embed
+        for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
+            lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
+    lines += _studies_lines(paper_dir, docs, mi)
+    out = paper_dir / "REPORT.md"
+    write_atomic(out, "\n".join(lines))
+    write_atomic(paper_dir / "CLAIMS.md", "\n".join(_combined_claims_md(paper_dir, cols,
+                                                                         overall)))
+    if html:  # index.html: every study, the ablation and the other systems (analysis.html)
+        from analysis.html import index_page
+
+        write_atomic(paper_dir / "index.html", index_page(paper_dir, docs, overall))
+    return out
+
+
+def _docs_system(docs: list) -> str:
+    """The system of combined studies, as their claims.json name it (the legacy one if none)."""
+    return next((d["system"] for _, d in docs if d.get("system")), LEGACY_SYSTEM)
+
+
+def _study_documents(paper_dir: Path, only, reanalyze: bool, trajectories: bool, options,
+                     html: bool, baseline: str | None) -> list[tuple[Path, dict]]:
+    """(folder, claims.json) of each study to combine, analysing those that need it first."""
+    started = time.time()
     if not paper_dir.is_dir():
         raise AnalysisError(f"folder {paper_dir} does not exist")
     subs = sorted(p for p in paper_dir.iterdir() if p.is_dir()
@@ -855,17 +1023,18 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
             if study.note:
                 print(study.note, file=sys.stderr)
             o = analyse(study, trajectories=trajectories, options=options, started=started,
-                        html=html)
+                        html=html, baseline=baseline)
             if o.trajectory_note:
                 print(o.trajectory_note, file=sys.stderr)
         try:
             docs.append((s, json.loads((s / "claims.json").read_text())))
         except (OSError, json.JSONDecodeError) as exc:
             raise AnalysisError(f"cannot read {s / 'claims.json'}: {exc}") from None
-    mi = machine_info()
-    lines = [f"# Combined report: {paper_dir.name}", "",
-             *wrap(f"Studies: {', '.join(f'[{s.name}]({s.name}/REPORT.md)' for s, _ in docs)}. "
-                   f"Generated by `python -m analysis --combine {paper_dir}`."), ""]
+    return docs
+
+
+def _studies_lines(paper_dir: Path, docs: list, mi: dict) -> list[str]:
+    """The table of the combined studies, their wall time and elapsed times."""
     rows = []
     total = 0.0
     for s, d in docs:
@@ -876,68 +1045,51 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
                      d.get("runs", 0), st.get("ok", 0), st.get("diverged", 0),
                      st.get("failed", 0), len(d.get("unreadable_files", [])),
                      _hours(d.get("wall_time_s", math.nan))])
-    studies_lines = ["## Studies", "",
-                     md_table(rows, ["study", "swept", "runs", "ok", "diverged", "failed",
-                                     "unreadable", "wall time (sum)"], "llrrrrrr"), "",
-                     *wrap(f"Total wall time (sum over runs): {_hours(total)}. Machine running "
-                           f"the analysis: {mi['nproc']} cores, {mi['cpu_model']}."), ""]
-    studies_lines += _timings_section(paper_dir / "timings.json", mi, [p.name for p, _ in docs])
-    cols = [(s.name + (f" ({v['label']})" if v["label"] else ""), v)
-            for s, d in docs for v in d["variants"]]
-    header = ["#", "claim (paper)", *[c for c, _ in cols], "overall"]
+    lines = ["## Studies", "",
+             md_table(rows, ["study", "swept", "runs", "ok", "diverged", "failed",
+                             "unreadable", "wall time (sum)"], "llrrrrrr"), "",
+             *wrap(f"Total wall time (sum over runs): {_hours(total)}. Machine running "
+                   f"the analysis: {mi['nproc']} cores, {mi['cpu_model']}."), ""]
+    return lines + _timings_section(paper_dir / "timings.json", mi, [p.name for p, _ in docs])
+
+
+def _combined_claims_lines(cols: list, overall: dict[int, str]) -> list[str]:
+    """The claims table of a combined report: each study's verdict and the overall one."""
     rows = []
-    overall = _overall_verdicts(cols)
     for i, text in C.CLAIM_TEXTS.items():
         verdicts = []
         for _, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             verdicts.append(c["verdict"] if c else C.NA)
         rows.append([str(i), text, *verdicts, f"**{overall[i]}**"])
-    warn = [w for _, d in docs for w in d.get("warnings", [])]
-    if warn:
-        lines += ["## Warnings", ""] + _bullets([w.strip() for w in warn]) + [""]
-    lines += ["## Claims", "",
-              md_table(rows, header, "rl" + "l" * (len(cols) + 1)), ""]
-    lines += wrap("Overall: each part of a claim is joined over the studies where it applies "
+    return ["## Claims", "",
+            md_table(rows, ["#", "claim (paper)", *[c for c, _ in cols], "overall"],
+                     "rl" + "l" * (len(cols) + 1)), "",
+            *wrap("Overall: each part of a claim is joined over the studies where it applies "
                   "(they must agree, else mixed), then the parts are combined (holds if every "
                   "part holds, does not hold if none does, mixed otherwise); undecidable when an "
                   "undecided part or study could change that; not applicable if no study has "
                   "what the claim needs. A study column reads *undecidable* for a claim whose "
                   "other parts belong to other studies. Each study's deciding numbers and "
-                  "rule-sensitivity tables: [CLAIMS.md](CLAIMS.md).") + [""]
-    claims_lines = [f"# Claims: {paper_dir.name}", "",
-                    *wrap("Per claim, each study's verdict, its parts and deciding numbers, and "
-                          "its rule-sensitivity table; the overall verdicts are in "
-                          "[REPORT.md](REPORT.md)."), ""]
+                  "rule-sensitivity tables: [CLAIMS.md](CLAIMS.md)."), ""]
+
+
+def _combined_claims_md(paper_dir: Path, cols: list, overall: dict[int, str]) -> list[str]:
+    """CLAIMS.md of a combined report: per claim, each study's verdict, parts, deciding
+    numbers and rule sensitivity."""
+    lines = [f"# Claims: {paper_dir.name}", "",
+             *wrap("Per claim, each study's verdict, its parts and deciding numbers, and "
+                   "its rule-sensitivity table; the overall verdicts are in "
+                   "[REPORT.md](REPORT.md)."), ""]
     for i, _text in C.CLAIM_TEXTS.items():
-        claims_lines += [f"## Claim {i}: {overall[i]}", "", *wrap(f"*{_text}*"), ""]
+        lines += [f"## Claim {i}: {overall[i]}", "", *wrap(f"*{_text}*"), ""]
         for name, v in cols:
             c = next((c for c in v["claims"] if c["number"] == i), None)
             if c and c["verdict"] != C.NA:
                 parts = ", ".join(f"{k}: {x}" for k, x in (c.get("parts") or {}).items() if k)
-                claims_lines += wrap(f"- {name}: **{c['verdict']}**"
-                                     + (f" ({parts})" if parts else "")
-                                     + f" — {c['summary']}", "  ") + [""]
-                claims_lines += sensitivity_markdown(c.get("sensitivity", []),
-                                                     c.get("robustness", ""))
-        claims_lines.append("")
-    lines += _systems_section(paper_dir, overall)
-    from analysis.timeaxis import report_section as time_axis_section
-
-    lines += time_axis_section(paper_dir, (options or FigureOptions()).formats)
-    lines += ["## Figures", ""]
-    for s, _ in docs:
-        fd = s / "figures"
-        ext = "png" if list(fd.glob("cost_vs_*.png")) else "svg"  # what REPORT.md can embed
-        for f in sorted(fd.glob(f"cost_vs_*.{ext}")) + sorted(fd.glob(f"parking_vs_*.{ext}")):
-            lines += [f"![{s.name}: {f.stem}]({s.name}/figures/{f.name})", ""]
-    lines += studies_lines
-    out = paper_dir / "REPORT.md"
-    write_atomic(out, "\n".join(lines))
-    write_atomic(paper_dir / "CLAIMS.md", "\n".join(claims_lines))
-    if html:  # index.html: every study, the ablation and the other systems (analysis.html)
-        from analysis.html import index_page
-
-        write_atomic(paper_dir / "index.html", index_page(paper_dir, docs, overall))
-    return out
-
+                lines += wrap(f"- {name}: **{c['verdict']}**"
+                              + (f" ({parts})" if parts else "")
+                              + f" — {c['summary']}", "  ") + [""]
+                lines += sensitivity_markdown(c.get("sensitivity", []), c.get("robustness", ""))
+        lines.append("")
+    return lines

@@ -34,8 +34,14 @@ from analysis.load import HP_KEYS, agents_in, sort_runs
 LEVEL = 0.95
 ALPHA = 1 - LEVEL
 
-# Paired comparisons reported (A, B): differences A − B.
-COMPARISONS = (("sql", "mpc"), ("rql", "mpc"), ("sql", "rql"))
+
+
+def agent_pairs(agents) -> list[tuple[str, str]]:
+    """Every pair (A, B) of `agents` (in the study's order, `analysis.load.agents_in`), compared
+    as A − B with A listed after B: for each B in order, the later agents from the last one back
+    (mpc, rql, sql: sql − mpc, rql − mpc, sql − rql)."""
+    agents = list(agents)
+    return [(a, b) for i, b in enumerate(agents) for a in reversed(agents[i + 1:])]
 
 
 def mean_ci(values, level: float = LEVEL) -> tuple[int, float, float, float, float]:
@@ -251,9 +257,42 @@ PAIRED_STATS = (
 )
 
 
-def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
+# the columns of each run a pair carries (suffixed _a, _b in `paired_runs`)
+PAIR_COLUMNS = ("run", "seed", "start_angle", "status", "total_cost", "parked", "parked_at_end",
+                "solver_iterations_max", "solver_solves")
+
+
+def paired_runs(runs: pd.DataFrame, a: str, b: str, cols: list[str]) -> pd.DataFrame:
+    """The runs of agents a and b side by side (columns PAIR_COLUMNS suffixed _a and _b), paired
+    by run index within each configuration `cols` (run j starts in the same state for every
+    agent); runs without a partner are left out."""
+    keep = [*cols, *PAIR_COLUMNS]
+    return runs.loc[runs["agent"] == a, keep].merge(
+        runs.loc[runs["agent"] == b, keep], on=[*cols, "run"], how="inner",
+        suffixes=("_a", "_b"))
+
+
+def ok_pair_costs(g: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """The costs (A, B) of the pairs of `g` (a `paired_runs` table) where both runs are ok with a
+    finite cost."""
+    okp = ((g["status_a"] == "ok") & (g["status_b"] == "ok")
+           & np.isfinite(g["total_cost_a"]) & np.isfinite(g["total_cost_b"]))
+    return (g.loc[okp, "total_cost_a"].to_numpy(float),
+            g.loc[okp, "total_cost_b"].to_numpy(float))
+
+
+def cell_runs(runs: pd.DataFrame, agent: str, cols: list[str], key: tuple) -> pd.DataFrame:
+    """The runs of `agent` in the configuration `key` (values of `cols`)."""
+    m = runs["agent"] == agent
+    for c, v in zip(cols, key, strict=True):
+        m &= runs[c] == v
+    return runs[m]
+
+
+def paired_comparisons(runs: pd.DataFrame, comparisons=None,
                        level: float = LEVEL) -> pd.DataFrame:
-    """Paired differences A − B per configuration (δ, s, N [, config hash]).
+    """Paired differences A − B per configuration (δ, s, N [, config hash]), for each pair of
+    `comparisons` (default: every pair of the study's agents, `agent_pairs`).
 
     Columns: comparison ('sql-mpc'), a, b, the configuration, then PAIRED_STATS:
     n_pairs (runs present for both agents with both `ok`), mean_diff and its Student-t CI,
@@ -266,57 +305,47 @@ def paired_comparisons(runs: pd.DataFrame, comparisons=COMPARISONS,
     agent's cell is degenerate (`is_degenerate`).
     """
     cols = [c for c in group_columns(runs) if c != "agent"]
-    present = set(agents_in(runs)) if len(runs) else set()
+    present = agents_in(runs) if len(runs) else []
+    if comparisons is None:
+        comparisons = agent_pairs(present)
     rows = []
     for a, b in comparisons:
         if a not in present or b not in present:
             continue
-        keep = [*cols, "run", "status", "total_cost", "parked", "parked_at_end",
-                "solver_iterations_max", "solver_solves"]
-        both = runs.loc[runs["agent"] == a, keep].merge(
-            runs.loc[runs["agent"] == b, keep], on=[*cols, "run"], how="inner",
-            suffixes=("_a", "_b"))
-        if both.empty:
-            continue
+        both = paired_runs(runs, a, b, cols)
         for key, g in both.groupby(cols, sort=True):
             key = key if isinstance(key, tuple) else (key,)
-            okp = ((g["status_a"] == "ok") & (g["status_b"] == "ok")
-                   & np.isfinite(g["total_cost_a"]) & np.isfinite(g["total_cost_b"]))
-            ca = g.loc[okp, "total_cost_a"].to_numpy(float)
-            cb = g.loc[okp, "total_cost_b"].to_numpy(float)
-            d = ca - cb
-            n, m, lo, hi, _ = mean_ci(d, level)
-            pa = g["parked_a"].to_numpy(bool)
-            pb = g["parked_b"].to_numpy(bool)
-            a_only = int(np.sum(pa & ~pb))
-            b_only = int(np.sum(pb & ~pa))
-            ea = g["parked_at_end_a"].to_numpy(bool)
-            eb = g["parked_at_end_b"].to_numpy(bool)
-            ea_only, eb_only = int(np.sum(ea & ~eb)), int(np.sum(eb & ~ea))
-            deg = {}
-            for side in ("a", "b"):
-                sub = runs[(runs["agent"] == (a if side == "a" else b))
-                           & np.logical_and.reduce([runs[c] == v for c, v in zip(cols, key,
-                                                                                 strict=True)])]
-                deg[side] = is_degenerate(sub)
-            rows.append({
-                "comparison": f"{a}-{b}", "a": a, "b": b,
-                **dict(zip(cols, key, strict=True)),
-                "n_pairs": n, "mean_diff": m, "ci_low": lo, "ci_high": hi,
-                "median_diff": float(np.median(d)) if n else math.nan,
-                "hl_diff": hodges_lehmann(d),
-                "wilcoxon_p": wilcoxon_p(d), "min_p": min_p(n),
-                "a_wins": int(np.sum(d < 0)), "b_wins": int(np.sum(d > 0)),
-                "ties": int(np.sum(d == 0)),
-                "mean_cost_b": float(cb.mean()) if n else math.nan,
-                "a_parked": int(pa.sum()), "b_parked": int(pb.sum()),
-                "a_only_parked": a_only, "b_only_parked": b_only,
-                "n_runs_both": len(g),
-                "parking_p": mcnemar_p(a_only, b_only),
-                "parking_min_p": min_p(a_only + b_only),
-                "a_parked_end": int(ea.sum()), "b_parked_end": int(eb.sum()),
-                "a_only_parked_end": ea_only, "b_only_parked_end": eb_only,
-                "parking_end_p": mcnemar_p(ea_only, eb_only),
-                "degenerate_a": deg["a"], "degenerate_b": deg["b"],
-            })
+            rows.append({"comparison": f"{a}-{b}", "a": a, "b": b,
+                         **dict(zip(cols, key, strict=True)),
+                         **_paired_stats(g, level),
+                         "degenerate_a": is_degenerate(cell_runs(runs, a, cols, key)),
+                         "degenerate_b": is_degenerate(cell_runs(runs, b, cols, key))})
     return pd.DataFrame(rows, columns=["comparison", "a", "b", *cols, *PAIRED_STATS])
+
+
+def _paired_stats(g: pd.DataFrame, level: float) -> dict:
+    """PAIRED_STATS of one configuration's pairs (a `paired_runs` table), degeneracy aside."""
+    ca, cb = ok_pair_costs(g)
+    d = ca - cb
+    n, m, lo, hi, _ = mean_ci(d, level)
+    pa, pb = g["parked_a"].to_numpy(bool), g["parked_b"].to_numpy(bool)
+    a_only, b_only = int(np.sum(pa & ~pb)), int(np.sum(pb & ~pa))
+    ea, eb = g["parked_at_end_a"].to_numpy(bool), g["parked_at_end_b"].to_numpy(bool)
+    ea_only, eb_only = int(np.sum(ea & ~eb)), int(np.sum(eb & ~ea))
+    return {
+        "n_pairs": n, "mean_diff": m, "ci_low": lo, "ci_high": hi,
+        "median_diff": float(np.median(d)) if n else math.nan,
+        "hl_diff": hodges_lehmann(d),
+        "wilcoxon_p": wilcoxon_p(d), "min_p": min_p(n),
+        "a_wins": int(np.sum(d < 0)), "b_wins": int(np.sum(d > 0)),
+        "ties": int(np.sum(d == 0)),
+        "mean_cost_b": float(cb.mean()) if n else math.nan,
+        "a_parked": int(pa.sum()), "b_parked": int(pb.sum()),
+        "a_only_parked": a_only, "b_only_parked": b_only,
+        "n_runs_both": len(g),
+        "parking_p": mcnemar_p(a_only, b_only),
+        "parking_min_p": min_p(a_only + b_only),
+        "a_parked_end": int(ea.sum()), "b_parked_end": int(eb.sum()),
+        "a_only_parked_end": ea_only, "b_only_parked_end": eb_only,
+        "parking_end_p": mcnemar_p(ea_only, eb_only),
+    }
