@@ -260,7 +260,7 @@ def figure(t: pd.DataFrame, out_dir, stem: str, title_suffix: str = "", opts=Non
     shown = agents_in(t)
     agents = agents if agents is not None else [t["baseline"].iloc[0], *shown]
     width = 0.8 / max(len(shown), 1)
-    fig, ax = F.plt.subplots(figsize=opts.size((max(7.2, 0.55 * len(cells) * len(shown) + 3),
+    fig, ax = F.plt.subplots(figsize=opts.size((max(7.2, 0.35 * len(cells) * len(shown) + 3),
                                                 4.4)))
     pos = {tuple(c): i for i, c in enumerate(cells.itertuples(index=False))}
     rel_all = []
