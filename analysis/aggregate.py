@@ -168,7 +168,7 @@ def write(study, out_dir: Path | None = None, formats=("png", "pdf"), reps: int 
     table.to_csv(out_dir / "aggregate.csv", index=False)
     prof, prof_ci = profiles(sd, reps=max(1, reps // 4), seed=seed)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    colors = {a: agent_color(a) for a in sd}
+    colors = {a: agent_color(a, list(sd)) for a in sd}
     ax = axes[0]
     for i, r in enumerate(table.itertuples()):
         ax.errorbar(r.iqm, i, xerr=[[r.iqm - r.iqm_lo], [r.iqm_hi - r.iqm]], fmt="o",

@@ -289,7 +289,7 @@ def figure(t: pd.DataFrame, out_dir, stem: str, title_suffix: str = "", opts=Non
     base = t["baseline"].iloc[0].upper()
     ax.set_ylabel(f"HL of cost(agent) − cost({base})\n[% of {base}'s median cost]")
     sub = ("per cell, 95 % distribution-free CI; filled: Holm-adjusted Wilcoxon p < 0.05; "
-           f"< 0: agent cheaper" + (f"\n{title_suffix}" if title_suffix else ""))
+           "< 0: agent cheaper" + (f"\n{title_suffix}" if title_suffix else ""))
     F._title(ax, f"Each agent against {base}, paired by run", sub, opts)
     handles, labels = ax.get_legend_handles_labels()
     handles.append(F.plt.Line2D([], [], marker="o", color="0.4", markerfacecolor="white",

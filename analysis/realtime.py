@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl.baseline import AGENTS, HP_KEYS
+from analysis.load import agent_sort_key, agents_in
+from predrl.baseline import HP_KEYS
 
 
 def realtime_table(runs: pd.DataFrame) -> pd.DataFrame:
@@ -50,9 +51,8 @@ def realtime_table(runs: pd.DataFrame) -> pd.DataFrame:
                      "steps_over_bound": float(np.minimum(ratio, 1.0).median())})
     t = pd.DataFrame(rows)
     if len(t):
-        order = {a: i for i, a in enumerate(AGENTS)}
         keys = (["variant"] if variants else []) + ["agent", *HP_KEYS]
-        t = t.sort_values(keys, key=lambda c: c.map(order)
+        t = t.sort_values(keys, key=lambda c: c.map(agent_sort_key)
                           if c.name == "agent" else c).reset_index(drop=True)
     return t
 
@@ -80,7 +80,8 @@ def write(study, formats=("png", "pdf")) -> tuple[pd.DataFrame, list[Path]]:
     for a, g in t.groupby("agent", sort=False):
         # several variants: the median over them per value of the swept key
         g = g.groupby(key, as_index=False)["us_per_step"].median().sort_values(key)
-        ax.plot(g[key], g["us_per_step"], "o-", color=agent_color(a), label=a.upper())
+        ax.plot(g[key], g["us_per_step"], "o-", color=agent_color(a, agents_in(t)),
+                label=a.upper())
     lim = t.groupby(key)["sampling_time"].first().sort_index() * 1e6
     ax.plot(lim.index, lim.to_numpy(), "k--", lw=1, label="δ (real-time limit)")
     ax.set_yscale("log")

@@ -100,20 +100,23 @@ def time_axis_figures(cells: pd.DataFrame, out_dir: Path, formats=("png", "pdf")
     import matplotlib.pyplot as plt
 
     from analysis.figures import agent_color, save
+    from analysis.load import agents_in
 
     out_dir.mkdir(parents=True, exist_ok=True)
     markers = {"sampling": "o", "step": "s", "horizon": "^"}
     labels = {"sampling": "δ varied", "step": "s varied", "horizon": "N varied"}
     written = []
+    agents = agents_in(cells)
     for agent, g in cells.groupby("agent", sort=False):
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(5.5, 5.0), sharex=True,
                                        gridspec_kw={"height_ratios": [2, 1]})
         for study, gs in g.groupby("study", sort=False):
             gs = gs.sort_values("T")
             m = markers.get(study, "x")
-            ax1.plot(gs["T"], gs["median_cost"], m + "-", color=agent_color(agent),
+            ax1.plot(gs["T"], gs["median_cost"], m + "-", color=agent_color(agent, agents),
                      label=labels.get(study, study), alpha=0.85)
-            ax2.plot(gs["T"], gs["parked_share"], m + "-", color=agent_color(agent), alpha=0.85)
+            ax2.plot(gs["T"], gs["parked_share"], m + "-", color=agent_color(agent, agents),
+                     alpha=0.85)
         ax1.set_xscale("log")
         ax1.set_yscale("log")
         ax1.set_ylabel("median total cost")

@@ -121,35 +121,67 @@ def decimation(t, dt: float) -> int:
     return max(1, int(round(float(np.median(np.diff(t))) / dt)))
 
 
-def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
-                      with_hash: bool = False, formats=("png", "pdf")) -> list[Path]:
-    """One figure for the runs in `group` (one agent, one configuration): ENDI's x–y paths and
-    time series, or, for another system, `series_figure`."""
-    sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
-    first = group.iloc[0]
-    cfg_hash = first.config_hash
-    if not _endi_like(study, cfg_hash):
-        return series_figure(study, group, out_dir, run, with_hash, formats)
-    radius = _exp(study, cfg_hash, "radius", _DEFAULT_RADIUS)
-    park_r = _exp(study, cfg_hash, "park_radius", _DEFAULT_PARK_RADIUS)
-    col = agent_color(first.agent)
+# the trajectory columns of a vehicle in the plane driven by a force F and a torque M: drawn as
+# x–y paths beside the time series; any other trajectory gets `series_figure`
+PLANAR_COLUMNS = ("x", "y", "alpha", "F", "M")
+
+
+def _read_group(study: Study, group: pd.DataFrame, run: int | None) -> tuple[dict, list, int]:
+    """The trajectories of `group` ({run: (row, trajectory)}), the runs with rows, and the run
+    whose time series is shown (default: the first with rows)."""
     trajs = {}
     for r in group.itertuples():
         try:
             trajs[r.run] = (r, read_trajectory(study.path / r.file))
         except Exception as exc:  # a file that became unreadable since loading
             raise AnalysisError(f"cannot read trajectory {study.path / r.file}: {exc}") from None
-    empty = [j for j, (_, t) in trajs.items() if len(t) == 0]
-    nonempty = [j for j in trajs if j not in empty]
+    nonempty = [j for j, (_, t) in trajs.items() if len(t)]
     if run is None:
         run = nonempty[0] if nonempty else int(group["run"].iloc[0])
     if run not in trajs:
         raise AnalysisError(f"run {run} is not among the runs of this configuration "
                             f"({', '.join(map(str, trajs))})")
+    return trajs, nonempty, run
 
+
+def _planar(trajs: dict) -> bool:
+    return any(all(c in t.columns for c in PLANAR_COLUMNS) for _, t in trajs.values())
+
+
+def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
+                      with_hash: bool = False, formats=("png", "pdf"),
+                      agents=None) -> list[Path]:
+    """One figure for the runs in `group` (one agent, one configuration): x–y paths and time
+    series for a vehicle in the plane (trajectory columns PLANAR_COLUMNS), else
+    `series_figure`. `agents`: the study's agents (the agent's colour)."""
+    sns.set_theme(style="whitegrid", context="notebook", font_scale=0.85)
+    trajs, nonempty, run = _read_group(study, group, run)
+    if not _planar(trajs):
+        return series_figure(study, group, out_dir, run, with_hash, formats, agents)
+    first = group.iloc[0]
+    col = agent_color(first.agent, agents)
     fig = plt.figure(figsize=(13, 7.4))
     gs = fig.add_gridspec(5, 2, width_ratios=[1.15, 1.0], hspace=0.12, wspace=0.22)
-    ax = fig.add_subplot(gs[:, 0])
+    _paths_panel(fig.add_subplot(gs[:, 0]), study, group, trajs, nonempty, col)
+    axes = [fig.add_subplot(gs[i, 1]) for i in range(5)]
+    for a in axes[1:]:
+        a.sharex(axes[0])
+    _series_panels(axes, study, first, *trajs[run], col)
+    r = trajs[run][0]
+    tp = f"parked at t = {r.t_park:.3g} s" if np.isfinite(r.t_park) else "never parked"
+    th0 = (f"θ₀ = {math.degrees(r.start_angle):.0f}°, " if np.isfinite(r.start_angle)
+           else "")
+    cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
+    axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
+    return save(fig, out_dir, _stem(group, with_hash), formats)
+
+
+def _paths_panel(ax, study: Study, group: pd.DataFrame, trajs: dict, nonempty: list,
+                 col) -> None:
+    """The x–y paths of every run of the group, the start circle, starts, ends and goal disc."""
+    first = group.iloc[0]
+    radius = _exp(study, first.config_hash, "radius", _DEFAULT_RADIUS)
+    park_r = _exp(study, first.config_hash, "park_radius", _DEFAULT_PARK_RADIUS)
     th = np.linspace(0, 2 * np.pi, 361)
     ax.plot(radius * np.cos(th), radius * np.sin(th), color="0.45", linestyle="--", linewidth=1,
             label=f"start circle ({radius:g} m)")
@@ -163,38 +195,33 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         starts.append((t["x"].iloc[0], t["y"].iloc[0]))
         (ends_ok if r.parked_at_end else ends_bad).append((t["x"].iloc[-1], t["y"].iloc[-1]))
         far = max(far, float(np.nanmax(np.hypot(t["x"], t["y"]))))
-    if starts:
-        s = np.array(starts)
-        ax.plot(s[:, 0], s[:, 1], "o", markersize=5, markerfacecolor="white",
-                markeredgecolor="black", label="start")
-    if ends_ok:
-        e = np.array(ends_ok)
-        ax.plot(e[:, 0], e[:, 1], "o", markersize=4, color=col, markeredgecolor="black",
-                label="end, parked")
-    if ends_bad:
-        e = np.array(ends_bad)
-        ax.plot(e[:, 0], e[:, 1], "x", markersize=6, color="tab:red", label="end, not parked")
-    lim = radius * 1.25
-    clipped = far > 3 * radius
-    lim = max(lim, min(far * 1.05, 3 * radius))
+    for pts, style in ((starts, {"marker": "o", "markersize": 5, "markerfacecolor": "white",
+                                 "markeredgecolor": "black", "label": "start"}),
+                       (ends_ok, {"marker": "o", "markersize": 4, "color": col,
+                                  "markeredgecolor": "black", "label": "end, parked"}),
+                       (ends_bad, {"marker": "x", "markersize": 6, "color": "tab:red",
+                                   "label": "end, not parked"})):
+        if pts:
+            e = np.array(pts)
+            ax.plot(e[:, 0], e[:, 1], linestyle="none", **style)
+    lim = max(radius * 1.25, min(far * 1.05, 3 * radius))
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    parked = int(group["parked"].sum())
-    note = f"; {len(empty)} run(s) without trajectory" if empty else ""
-    note += f"; view clipped at {lim:g} m" if clipped else ""
+    empty = len(trajs) - len(nonempty)
+    note = f"; {empty} run(s) without trajectory" if empty else ""
+    note += f"; view clipped at {lim:g} m" if far > 3 * radius else ""
     ax.set_title(f"{agent_label(first.agent)}, δ = {first.sampling_time:g} s, "
                  f"s = {first.step_multiplier:g}, N = {int(first.horizon)}\n"
-                 f"{len(group)} runs, {parked} parked{note}", fontsize=10)
+                 f"{len(group)} runs, {int(group['parked'].sum())} parked{note}", fontsize=10)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, frameon=False,
               fontsize=8)
 
-    r, t = trajs[run]
-    axes = [fig.add_subplot(gs[i, 1]) for i in range(5)]
-    for a in axes[1:]:
-        a.sharex(axes[0])
+
+def _series_panels(axes: list, study: Study, first, r, t: pd.DataFrame, col) -> None:
+    """The time series of one run: position, heading, the held actions F and M, the cost."""
     tt = t["t"] if len(t) else []
     if len(t):
         axes[0].plot(tt, t["x"], label="x", color=col)
@@ -206,7 +233,7 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
         for a, name in ((axes[2], "F"), (axes[3], "M")):
             ts, us = action_steps(tt, t[name], dt)
             a.step(ts, us, where="post", color=col, linewidth=0.8)
-        li = _log_interval(study, cfg_hash)
+        li = _log_interval(study, first.config_hash)
         if every > 1:
             step_note = (f"logged every {li if math.isfinite(li) else every * dt:g} s: 1 of "
                          f"{every} actions (δ = {dt:g} s) shown, held to the next row")
@@ -230,39 +257,16 @@ def trajectory_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int
     for a in axes[:-1]:
         a.tick_params(labelbottom=False)
     axes[-1].set_xlabel("time t [s]")
-    tp = f"parked at t = {r.t_park:.3g} s" if np.isfinite(r.t_park) else "never parked"
-    th0 = (f"θ₀ = {math.degrees(r.start_angle):.0f}°, " if np.isfinite(r.start_angle)
-           else "")
-    cost = f"{r.total_cost:.4g}" if np.isfinite(r.total_cost) else "n/a"
-    axes[0].set_title(f"run {run}: {th0}status {r.status}, {tp}, cost {cost}", fontsize=9)
-    return save(fig, out_dir, _stem(group, with_hash), formats)
-
-
-def _endi_like(study: Study, h: str) -> bool:
-    """Whether config h's system is ENDI (configs written before systems were plugins are)."""
-    c = study.configs.get(h) or {}
-    return str((c.get("system") or {}).get("name", "endi")) == "endi"
 
 
 def series_figure(study: Study, group: pd.DataFrame, out_dir: Path, run: int | None = None,
-                  with_hash: bool = False, formats=("png", "pdf")) -> list[Path]:
+                  with_hash: bool = False, formats=("png", "pdf"), agents=None) -> list[Path]:
     """Any system: one panel per trajectory column (state, action, accumulated cost) over
     time, every run of `group` drawn thin and run `run` (default: the first) thick; the
     actions as held steps."""
     first = group.iloc[0]
-    col = agent_color(first.agent)
-    trajs = {}
-    for r in group.itertuples():
-        try:
-            trajs[r.run] = (r, read_trajectory(study.path / r.file))
-        except Exception as exc:
-            raise AnalysisError(f"cannot read trajectory {study.path / r.file}: {exc}") from None
-    nonempty = [j for j, (_, t) in trajs.items() if len(t)]
-    if run is None:
-        run = nonempty[0] if nonempty else int(group["run"].iloc[0])
-    if run not in trajs:
-        raise AnalysisError(f"run {run} is not among the runs of this configuration "
-                            f"({', '.join(map(str, trajs))})")
+    col = agent_color(first.agent, agents)
+    trajs, nonempty, run = _read_group(study, group, run)
     cfg = study.configs.get(first.config_hash) or {}
     sysname = str((cfg.get("system") or {}).get("name", "?"))
     cols = [c for c in (trajs[nonempty[0]][1].columns if nonempty else [])
@@ -327,8 +331,10 @@ def default_figures(study: Study, out_dir: Path, formats=("png", "pdf")) -> list
     """One trajectory figure per agent (and config variant) at the baseline configuration."""
     paths = []
     with_hash = study.runs["config_hash"].nunique() > 1
+    agents = agents_in(study.runs)
     for g in default_groups(study.runs):
-        paths += trajectory_figure(study, g, out_dir, with_hash=with_hash, formats=formats)
+        paths += trajectory_figure(study, g, out_dir, with_hash=with_hash, formats=formats,
+                                   agents=agents)
     return paths
 
 
@@ -361,7 +367,8 @@ def main(argv=None) -> int:
                                 f"the default figures, `make paper` all")
         for g in groups:
             paths = trajectory_figure(study, g, out, run=args.run,
-                                      with_hash=study.runs["config_hash"].nunique() > 1)
+                                      with_hash=study.runs["config_hash"].nunique() > 1,
+                                      agents=agents_in(study.runs))
             print(paths[0])
     except AnalysisError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -174,3 +174,20 @@ def test_cli_baseline_other_agent_and_missing_one(tmp_path, capsys):
     assert main([str(study), "--no-trajectories", "--baseline", "rpo", "--format", "png"]) == 0
     text = (study / "REPORT.md").read_text()
     assert "## Each agent against RPO" in text and "- MPC against RPO over 2 cells" in text
+
+
+def test_five_agents_in_the_html_page(tmp_path):
+    import re
+
+    o = analyse(_five(tmp_path), trajectories=False, html=True)
+    page = (o.study.path / "REPORT.html").read_text()
+    sec = page.split("<h2>Each agent against MPC</h2>")[1].split("<h2>")[0]
+    for a in FIVE[1:]:
+        assert f"<li>{a.upper()} against MPC over 2 cells" in sec
+        assert sec.count(f"<td class=l>{a.upper()}</td>") == 2
+    assert 'alt="comparison"' in sec
+    # the cost chart: one trace per agent, each with its own colour
+    traces = re.findall(r'"line":\{"color":"(#[0-9a-f]{6})"\},"mode":"lines\+markers","name":"'
+                        r'([A-Z]+)"', page)
+    assert {n for _, n in traces} == {a.upper() for a in FIVE}
+    assert len({c for c, _ in traces}) == len(FIVE)
