@@ -276,7 +276,7 @@ def figure(t: pd.DataFrame, out_dir, stem: str, title_suffix: str = "", opts=Non
                     ecolor=col, elinewidth=1.2, capsize=2)
         sig = g["cost_verdict"].isin([CHEAPER, DEARER]).to_numpy()
         ax.plot(x[sig], y[sig], marker, color=col, markersize=6, linestyle="none",
-                label=F.agent_label(a))
+                label=F.agent_label(a) if sig.any() else None)
         ax.plot(x[~sig], y[~sig], marker, color=col, markerfacecolor="white", markersize=6,
                 linestyle="none", label=None if sig.any() else F.agent_label(a))
     ax.axhline(0, color="black", linewidth=0.8)

@@ -51,15 +51,17 @@ def sampling(tmp_path_factory):
 
 def test_outputs_written(sampling):
     st, o = sampling
-    for name in ("summary.csv", "summary.md", "paired.csv", "runs.parquet", "claims.json",
-                 "REPORT.md", "CLAIMS.md"):
+    for name in ("summary.csv", "summary.md", "paired.csv", "comparison.csv", "runs.parquet",
+                 "claims.json", "REPORT.md", "CLAIMS.md"):
         assert (st / name).is_file() and (st / name).stat().st_size > 0, name
     figs = {p.name for p in (st / "figures").iterdir()}
     expected = {f"{k}_vs_sampling_time.{e}" for k in ("cost", "parking", "paired")
                 for e in ("png", "pdf")}
     expected |= {f"trajectories_{a}_d0.01_s2_N5.{e}" for a in ("mpc", "rql", "sql")
                  for e in ("png", "pdf")}
+    expected |= {f"comparison.{e}" for e in ("png", "pdf")}  # every agent against MPC
     data = {f"{k}_vs_sampling_time.csv" for k in ("cost", "parking", "paired")}
+    data.add("comparison.csv")
     assert figs == expected | data
     for f in expected:
         _assert_figure(st / "figures" / f)
