@@ -286,7 +286,7 @@ def index_page(folder: Path, docs: list, overall: dict[int, str]) -> str:
     from analysis.report import _docs_system
 
     folder = Path(folder)
-    systems = {_docs_system(docs).upper(): overall}
+    systems = {_docs_system(docs): overall}
     for d in sorted(p for p in folder.iterdir() if p.is_dir()):
         got = _claims_of(d)
         if got:

@@ -938,7 +938,7 @@ def _systems_section(paper_dir: Path, overall: dict[int, str], system: str) -> l
         return []
     per = {name: _overall_verdicts([(st, v) for st, doc in docs for v in doc["variants"]])
            for name, docs in systems}
-    header = ["#", "claim (paper)", f"{system.upper()} (this report)",
+    header = ["#", "claim (paper)", f"{system} (this report)",
               *[f"[{n}]({n}/REPORT.md)" for n, _ in systems]]
     rows = [[str(i), text, overall[i], *[per[n][i] for n, _ in systems]]
             for i, text in C.CLAIM_TEXTS.items()]
@@ -994,8 +994,9 @@ def combine(paper_dir: str | Path, only: list[str] | None = None, reanalyze: boo
 
 
 def _docs_system(docs: list) -> str:
-    """The system of combined studies, as their claims.json name it (the legacy one if none)."""
-    return next((d["system"] for _, d in docs if d.get("system")), LEGACY_SYSTEM)
+    """The system of combined studies as the reports show it: the name their claims.json give,
+    or, if none, the legacy system's (`analysis.load.LEGACY_SYSTEM`) in capitals."""
+    return next((d["system"] for _, d in docs if d.get("system")), LEGACY_SYSTEM.upper())
 
 
 def _study_documents(paper_dir: Path, only, reanalyze: bool, trajectories: bool, options,

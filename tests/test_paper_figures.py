@@ -20,7 +20,8 @@ PAPER = Path(__file__).resolve().parent.parent / "results" / "paper"
 STUDIES = ("sampling", "step", "horizon", "sensitivity", "kinematic/horizon", "pendulum/step")
 KEYS = ("sampling_time", "step_multiplier", "horizon")
 BASE = {"sampling_time": 0.01, "step_multiplier": 2.0, "horizon": 5}
-COMPARED = ("summary.csv", "summary.md", "paired.csv", "claims.json", "CLAIMS.md")
+COMPARED = ("summary.csv", "summary.md", "paired.csv", "comparison.csv", "claims.json",
+            "CLAIMS.md")
 
 
 def regenerate(tmp: Path, study: str, *flags: str) -> Path:
@@ -143,6 +144,34 @@ def test_paired_figures_draw_the_paired_table(regenerated):
             b = g[(g["agent"] == r.b) & (g["status"] == "ok")].set_index("run")["total_cost"]
             diff = (a - b).dropna()
             assert math.isclose(r.mean_diff, diff.mean(), rel_tol=1e-9, abs_tol=1e-9)
+
+
+def test_comparison_against_mpc_from_the_runs(regenerated):
+    """Each agent against MPC per cell: the HL estimate (median of the Walsh averages, computed
+    here by a double loop), the wins and the Wilcoxon p (scipy) of the pairs of ok runs; the
+    comparison figure plots the table's rows."""
+    study, d = regenerated
+    runs = pd.read_parquet(PAPER / study / "runs.parquet")
+    table = pd.read_csv(d / "comparison.csv")
+    assert set(table["agent"]) == {"rql", "sql"} and set(table["baseline"]) == {"mpc"}
+    cells = runs.groupby(["config_hash", *KEYS]).ngroups
+    assert len(table) == 2 * cells
+    for r in table.sample(min(6, len(table)), random_state=0).itertuples():
+        g = runs[(runs["config_hash"] == r.config_hash) & np.isclose(runs["sampling_time"],
+                 r.sampling_time) & (runs["step_multiplier"] == r.step_multiplier)
+                 & (runs["horizon"] == r.horizon) & (runs["status"] == "ok")]
+        a = g[g["agent"] == r.agent].set_index("run")["total_cost"]
+        b = g[g["agent"] == "mpc"].set_index("run")["total_cost"]
+        diff = (a - b).dropna().to_numpy()
+        walsh = [(diff[i] + diff[j]) / 2 for i in range(len(diff)) for j in range(i, len(diff))]
+        assert r.n_pairs == len(diff) and r.wins == int((diff < 0).sum())
+        assert math.isclose(r.hl, float(np.median(walsh)), rel_tol=1e-9)
+        assert math.isclose(r.wilcoxon_p, stats.wilcoxon(diff).pvalue, rel_tol=1e-6)
+    drawn = pd.concat([pd.read_csv(f) for f in sorted((d / "figures").glob("comparison*.csv"))])
+    drawn = drawn.sort_values(["agent", "config_hash", *KEYS]).reset_index(drop=True)
+    table = table.sort_values(["agent", "config_hash", *KEYS]).reset_index(drop=True)
+    assert len(drawn) == len(table)
+    np.testing.assert_allclose(drawn["hl_rel"], table["hl_rel"], rtol=1e-9)
 
 
 # ------------------------------------------------------------------ the figure options
