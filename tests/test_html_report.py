@@ -95,8 +95,10 @@ def test_study_page_renders(paper, tmp_path):
     # self-contained: nothing fetched (besides, the browser runs with every host unresolvable)
     ours = re.sub(r"<script>.*?</script>", "", text, flags=re.S)
     assert not re.search(r'(src|href)="(https?:)?//', ours) and "<script src" not in ours
-    dom = check_page(page, tmp_path, charts=2, images=3)  # cost, parking; 3 trajectories
+    # charts: cost, parking; images: each agent against MPC, 3 trajectories
+    dom = check_page(page, tmp_path, charts=2, images=4)
     assert "δ = 0.001" in dom and "MPC" in dom and "badge" in dom
+    assert "Each agent against MPC" in dom and 'alt="comparison"' in dom
 
 
 def test_index_page_links_every_study(paper, tmp_path):
