@@ -30,6 +30,7 @@ import pandas as pd
 from scipy import stats
 
 from analysis.load import HP_KEYS, agents_in, sort_runs
+from predrl.baseline import AGENTS
 
 LEVEL = 0.95
 ALPHA = 1 - LEVEL
@@ -42,6 +43,10 @@ def agent_pairs(agents) -> list[tuple[str, str]]:
     (mpc, rql, sql: sql − mpc, rql − mpc, sql − rql)."""
     agents = list(agents)
     return [(a, b) for i, b in enumerate(agents) for a in reversed(agents[i + 1:])]
+
+
+# the pairs of the built-in agents (predrl.baseline.AGENTS): sql − mpc, rql − mpc, sql − rql
+COMPARISONS = tuple(agent_pairs(AGENTS))
 
 
 def mean_ci(values, level: float = LEVEL) -> tuple[int, float, float, float, float]:
