@@ -306,27 +306,16 @@ def _write_tables(study: Study, out: Path, summary: pd.DataFrame, paired: pd.Dat
     return written
 
 
-# the agents the claims are judged on (the paper's); other agents are compared with the baseline
-CLAIM_AGENTS = ("mpc", "rql", "sql")
-
-
-def _claims_of(vr: pd.DataFrame, summary: pd.DataFrame, paired: pd.DataFrame,
-               missing: pd.DataFrame) -> C.Context:
-    """The claims' context of one variant: its runs of CLAIM_AGENTS only."""
-    keep = vr["agent"].isin(CLAIM_AGENTS)
-    if not keep.all():
-        vr = vr[keep].reset_index(drop=True)
-        summary, paired = summarize(vr), paired_comparisons(vr)
-        missing = missing[missing["agent"].isin(CLAIM_AGENTS)]
-    ctx = C.Context(vr, summary, paired, missing)
-    return ctx
+# the agents the claims are judged on (the paper's: the claims' context leaves out the others,
+# which are compared with the baseline)
+CLAIM_AGENTS = C.PAPER_AGENTS
 
 
 def _variant(study: Study, vr: pd.DataFrame, cfg_hash: str, label: str, missing: pd.DataFrame,
              comparison: pd.DataFrame, figdir: Path, opts: FigureOptions) -> Variant:
     """One config variant: its summary, paired comparisons, claims and per-key figures."""
     v = Variant(cfg_hash, label, vr, summarize(vr), paired_comparisons(vr))
-    ctx = _claims_of(vr, v.summary, v.paired, missing[missing["config_hash"] == cfg_hash])
+    ctx = C.Context(vr, v.summary, v.paired, missing[missing["config_hash"] == cfg_hash])
     v.claims = C.evaluate_claims(ctx)
     v.adjusted = ctx.adjusted
     system = named_system(study.runs)
