@@ -34,24 +34,24 @@ chromium:
 	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
 # check-bounds: short closed loops of every agent x solver on each built-in system, compiled
-# with numba's bounds checking in a fresh numba cache (python -m predrl.check; about 2 min of
+# with numba's bounds checking in a fresh numba cache (python -m predrl.tools.check; about 2 min of
 # CPU per system, so not part of `make test`, which runs the same loops in plain Python);
 # .ci/run runs it as `make -j2 -O check-bounds`
 BOUNDS_SYSTEMS := endi kinematic pendulum
 check-bounds: $(addprefix check-bounds-,$(BOUNDS_SYSTEMS))
 
 check-bounds-%: $(STAMP)
-	$(PY) -m predrl.check system=$* --steps 3
+	$(PY) -m predrl.tools.check system=$* --steps 3
 
 # bench: the per-step table with the CasADi anchor (needs `.[bench]` or `.[dev]`; the column
 # says "not installed" otherwise), then the whole-paper projection from run 0 of every cell;
 # bench-quick: the projection alone from the first 3 s of every cell (~15 s)
 bench: $(STAMP)
-	$(PY) -m predrl.bench
-	$(PY) -m predrl.projection --window full
+	$(PY) -m predrl.tools.bench
+	$(PY) -m predrl.tools.projection --window full
 
 bench-quick: $(STAMP)
-	$(PY) -m predrl.projection --window 3
+	$(PY) -m predrl.tools.projection --window 3
 
 # docs: the configuration reference regenerated from the schema, then the mkdocs site into
 # site/ (--strict: a broken link or a missing page fails); `.[docs]` is in `.[dev]` too
@@ -81,21 +81,21 @@ sweeps: $(addprefix sweep-,$(STUDIES))
 OTHER_SYSTEMS := kinematic pendulum
 
 paper: paper-systems
-	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.paper --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-systems: $(STAMP)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m predrl.paper --root results/paper --system $$s $(if $(quick),--quick) $(ARGS) \
+	    $(PY) -m predrl.studies.paper --root results/paper --system $$s $(if $(quick),--quick) $(ARGS) \
 	    || exit $$?; done
 
 # the ablation: each reproduction switch from profile=paper to rcognita's value and back from
 # profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
 paper-ablation: $(STAMP)
-	$(PY) -m predrl.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
-	$(PY) -m predrl.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-sensitivity: $(STAMP)
-	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
+	$(PY) -m predrl.studies.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
 
 # the analysis of every study under $(RESULTS): from its raw runs/ or, when absent, from its
 # committed runs.parquet (no run is computed), then results/paper/REPORT.md; figure flags in

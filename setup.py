@@ -1,6 +1,6 @@
 """Packaging beside pyproject.toml: conf/ and sweeps/ stay at the top of the checkout and ship
 inside the installed package as predrl/conf and predrl/sweeps (every sub-folder and YAML file
-found here; `predrl.config.data_dir` looks there first, then beside the package)."""
+found here; `predrl.experiment.config.data_dir` looks there first, then beside the package)."""
 
 from pathlib import Path
 

@@ -3,7 +3,8 @@ claim, the reproduction choices whose switch flips its verdict.
 
 Reads the study's run summaries (runs.parquet, written by `python -m analysis STUDY`, or the raw
 runs) and evaluates the claims per variant (the config key `variant`, set by
-`python -m predrl.ablation`). The cost-bookkeeping switch changes no trajectory, only which sum
+`python -m predrl.studies.ablation`). The cost-bookkeeping switch changes no trajectory, only
+which sum
 is reported: its two variants are derived from the runs of their base variant by taking the
 other stored sum (`cost_integrator` or `cost_control`) as the total cost.
 Writes STUDY/ablation.json and STUDY/ABLATION.md.

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl.baseline import AGENTS, HP_KEYS
+from predrl.studies.baseline import AGENTS, HP_KEYS
 
 BASE = "mpc"  # the agent the others are compared with
 SEED = 0  # the bootstrap's random state

@@ -11,7 +11,7 @@ import math
 
 import pandas as pd
 
-from predrl.baseline import BASELINE, HP_KEYS
+from predrl.studies.baseline import BASELINE, HP_KEYS
 
 SYMBOLS = {"sampling_time": "δ", "step_multiplier": "s", "horizon": "N"}
 AXIS_LABELS = {

@@ -27,7 +27,7 @@ from analysis.curves import spans_decades as spans_decades  # noqa: E402
 from analysis.design import AXIS_LABELS, NAMES, describe_levels, fmt_value  # noqa: E402
 from analysis.load import agents_in  # noqa: E402
 from analysis.options import FigureOptions  # noqa: E402
-from predrl.baseline import AGENTS  # noqa: E402
+from predrl.studies.baseline import AGENTS  # noqa: E402
 
 DEFAULT = FigureOptions()
 

@@ -3,7 +3,7 @@ when the raw runs/ folder is absent, from the study's `runs.parquet` (one row pe
 the analysis; the resolved configs ride along in its `predrl_configs` metadata key).
 
 The layout, columns, metadata keys and their checks are predrl's run-file contract,
-`predrl.runformat` (standard library only: the analysis does not load the engine)::
+`predrl.store.runformat` (standard library only: the analysis does not load the engine)::
 
     <study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<hash>/run=<jj>.parquet
 
@@ -18,7 +18,7 @@ Which source is used (`Study.source`): the raw runs when runs/ holds run files, 
 are a strict subset of the rows of runs.parquet and agree with them (e.g. only the runs of the
 trajectory figures were recomputed): then the tables come from runs.parquet. `Study.note` says
 which, in one line. A runs.parquet written before a column was renamed (`theta0`, now
-`start_angle`: `predrl.runformat.LEGACY_NAMES`) reads under the current name.
+`start_angle`: `predrl.store.runformat.LEGACY_NAMES`) reads under the current name.
 """
 
 from __future__ import annotations
@@ -31,15 +31,15 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 
-from predrl import runformat
-from predrl.baseline import AGENTS, HP_KEYS
-from predrl.runformat import (  # noqa: F401  (re-exported: the analysis names them)
+from predrl.store import runformat
+from predrl.store.runformat import (  # noqa: F401  (re-exported: the analysis names them)
     LEGACY_NAMES,
     RUNS_DIR,
     SCHEMA_VERSION,
     STATUSES,
     TRAJECTORY_COLUMNS,
 )
+from predrl.studies.baseline import AGENTS, HP_KEYS
 
 CONFIGS_KEY = b"predrl_configs"  # runs.parquet: {config hash: resolved config}
 SUMMARY_FILE = "runs.parquet"
@@ -112,7 +112,8 @@ def _float(v) -> float:
 
 
 def read_metadata(path: Path) -> dict:
-    """The decoded, checked `predrl` metadata of one run file (`predrl.runformat.decode_meta`);
+    """The decoded, checked `predrl` metadata of one run file
+    (`predrl.store.runformat.decode_meta`);
     raises AnalysisError (one line) if bad."""
     try:
         footer = pq.read_schema(path).metadata

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl.baseline import AGENTS, HP_KEYS
+from predrl.studies.baseline import AGENTS, HP_KEYS
 
 
 def realtime_table(runs: pd.DataFrame) -> pd.DataFrame:

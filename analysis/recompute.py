@@ -1,6 +1,6 @@
 """Recompute the raw runs a figure needs (`python -m analysis STUDY --trajectories-compute`):
 the selected rows of a study analysed from runs.parquet are run again through predrl's runner
-(`predrl.runner.run_experiment`), each experiment from the resolved config stored with
+(`predrl.experiment.runner.run_experiment`), each experiment from the resolved config stored with
 runs.parquet, into the study's own runs/ folder. Only the missing run files are computed (the
 runner reuses the others), and the config must still hash to the stored config hash, so the new
 files are the runs the table describes (same engine permitting: the results are compared).
@@ -33,8 +33,8 @@ def experiment_config(study: Study, agent: str, values: dict, config_hash: str, 
     """The runner's config of one experiment of the study, rebuilt from the stored config."""
     from omegaconf import OmegaConf
 
-    from predrl.config import Config, validate
-    from predrl.config import config_hash as hash_of
+    from predrl.experiment.config import Config, validate
+    from predrl.experiment.config import config_hash as hash_of
 
     stored = study.configs.get(config_hash)
     if not stored:
@@ -66,7 +66,7 @@ def experiment_config(study: Study, agent: str, values: dict, config_hash: str, 
 def recompute(study: Study, rows: pd.DataFrame, log=print) -> int:
     """Compute the runs in `rows` (rows of `study.runs`) into the study folder. Returns how
     many of them came out with other results than `rows` says (0: all reproduced)."""
-    from predrl.runner import run_experiment
+    from predrl.experiment.runner import run_experiment
 
     differ = 0
     keys = ["agent", *HP_KEYS, "config_hash"]

@@ -57,7 +57,7 @@ from analysis.load import (
 from analysis.options import FigureOptions
 from analysis.outputs import Staging, write_atomic
 from analysis.stats import LEVEL, paired_comparisons, summarize
-from predrl.runformat import DEFAULT_SYSTEM
+from predrl.store.runformat import DEFAULT_SYSTEM
 
 
 @dataclass
@@ -796,7 +796,8 @@ PAPER_STUDIES = ("sampling", "step", "horizon")
 
 def _systems_section(paper_dir: Path, overall: dict[int, str]) -> list[str]:
     """The claims per system: this report's overall verdicts (its system) beside those of each
-    sub-folder holding the paper's studies run on another system (`predrl.paper --system`)."""
+    sub-folder holding the paper's studies run on another system
+    (`predrl.studies.paper --system`)."""
     systems = []
     for d in sorted(p for p in paper_dir.iterdir() if p.is_dir()):
         docs = []

@@ -28,7 +28,7 @@ from analysis.load import (
     load_study,
     read_trajectory,
 )
-from predrl.baseline import BASELINE, HP_KEYS
+from predrl.studies.baseline import BASELINE, HP_KEYS
 
 _DEFAULT_RADIUS = 5.0
 _DEFAULT_PARK_RADIUS = 0.5

@@ -16,8 +16,8 @@ from predrl.engine import critic as C
 from predrl.engine import critic_variants as V
 from predrl.engine import model as M
 from predrl.engine.loop import RunSettings, Uncertainty
+from predrl.experiment.uncertainty import draws, model_params
 from predrl.systems import from_config
-from predrl.uncertainty import draws, model_params
 
 # The settings records (PlantSettings, ActorSettings, CriticSettings, RunSettings) and codes are
 # those of predrl.engine for every system: each system's compiled engine takes the same ones.
@@ -181,7 +181,7 @@ class Agent:
     def settings(self, cfg: DictConfig, run_index: int = 0) -> tuple:
         """The records `engine.loop.episode` takes after the start state, for run `run_index`
         of cfg: (PlantSettings, ActorSettings, CriticSettings, RunSettings, Uncertainty); the
-        run's noise and disturbance are drawn here (`predrl.uncertainty.draws`)."""
+        run's noise and disturbance are drawn here (`predrl.experiment.uncertainty.draws`)."""
         e = cfg.experiment
         n_steps = int(round(e.t_final / self.dt))
         interval = float(cfg.log.interval)

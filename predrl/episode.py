@@ -10,8 +10,8 @@ from omegaconf import DictConfig
 
 from predrl.agents import Agent
 from predrl.engine.model import STATUS_OK
-from predrl.runformat import TRAJECTORY_COLUMNS as COLUMNS  # noqa: F401  (ENDI's)
-from predrl.runformat import trajectory_columns
+from predrl.store.runformat import TRAJECTORY_COLUMNS as COLUMNS  # noqa: F401  (ENDI's)
+from predrl.store.runformat import trajectory_columns
 
 
 def start_angle(seed: int, run: int) -> float:
@@ -28,7 +28,7 @@ def start_state(radius: float, theta: float) -> np.ndarray:
 
 def simulate(cfg: DictConfig, x0, run: int = 0) -> tuple[pd.DataFrame, dict]:
     """Run the closed loop of cfg from state x0, with run `run`'s noise and disturbance draws
-    (`predrl.uncertainty`, none by default); returns (trajectory, summary)."""
+    (`predrl.experiment.uncertainty`, none by default); returns (trajectory, summary)."""
     agent = Agent(cfg)
     sysm = agent.system
     res = sysm.engine.loop.episode(np.ascontiguousarray(x0, dtype=float),

@@ -12,7 +12,7 @@ _WARMUP = []
 
 
 def pytest_sessionstart(session):
-    """Compile the engines on the second core (`predrl.warmup`): ENDI's while the suite runs
+    """Compile the engines on the second core (`predrl.tools.warmup`): ENDI's while the suite runs
     the analysis tests first, which need no engine, then the other systems' (the own-system
     example, pendulum, kinematic) while it runs the ENDI tests. Each takes minutes to compile
     cold. A test that comes first compiles its engine itself."""
@@ -21,7 +21,7 @@ def pytest_sessionstart(session):
     root = Path(__file__).resolve().parent.parent
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
-    _WARMUP.append(subprocess.Popen([sys.executable, "-m", "predrl.warmup"], cwd=root,
+    _WARMUP.append(subprocess.Popen([sys.executable, "-m", "predrl.tools.warmup"], cwd=root,
                                     env=env, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL))
 

@@ -33,7 +33,7 @@ EARLY_RTOL = 1e-9  # its largest relative difference allowed across machines
 
 def machine_key() -> str:
     """The processor's model name (what decides LAPACK's kernels here)."""
-    from predrl.bench import _cpu_model
+    from predrl.tools.bench import _cpu_model
 
     return _cpu_model()
 

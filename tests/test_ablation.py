@@ -1,4 +1,4 @@
-"""The ablation's variants (predrl.ablation) and its verdict table (analysis.ablation)."""
+"""The ablation's variants (predrl.studies.ablation) and its verdict table (analysis.ablation)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 from analysis import ablation as AB
 from analysis.claims import ClaimResult
-from predrl import ablation
-from predrl.config import load_config, to_plain
+from predrl.experiment.config import load_config, to_plain
+from predrl.studies import ablation
 
 
 def _flat(d, prefix=""):

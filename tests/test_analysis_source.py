@@ -92,7 +92,7 @@ def tiny(tmp_path_factory):
     """A real study (predrl's runner): MPC and RQL at δ = 0.01 and 0.02, 2 runs × 0.3 s each,
     every step logged at δ = 0.01 (log.interval=0), then analysed and its runs/ removed."""
     import predrl
-    from predrl.runner import run_experiment
+    from predrl.experiment.runner import run_experiment
 
     root = tmp_path_factory.mktemp("tiny")
     for agent in ("mpc", "rql"):

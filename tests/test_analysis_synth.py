@@ -1,5 +1,5 @@
 """Synthetic study data for the analysis tests, written by predrl's own writer in the layout of
-the run-file contract (`predrl.runformat`):
+the run-file contract (`predrl.store.runformat`):
 
 <study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/config-<hash>/run=<jj>.parquet
 with the identity and float64 trajectory columns and the run summary as JSON under the metadata
@@ -19,9 +19,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from predrl import runformat
-from predrl.config import Config
-from predrl.storage import run_table
+from predrl.experiment.config import Config
+from predrl.store import runformat
+from predrl.store.storage import run_table
 
 HASH = "a380007a58"
 
@@ -123,8 +123,7 @@ def noisy(base: dict, sd: float = 0.05, seed: int = 0):
 def test_synthetic_layout_matches_the_contract(tmp_path):
     """The helper writes the documented path, columns and metadata (guards the other tests'
     inputs), and predrl's own reader accepts the file."""
-    from predrl import storage
-
+    from predrl.store import storage
     meta = summary_dict("sql", 0.005, 3.0, 7, 7, 12.5)
     p = write_run(tmp_path / "st", meta)
     rel = p.relative_to(tmp_path / "st").as_posix()

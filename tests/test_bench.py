@@ -3,7 +3,7 @@ critic's share for the RL agents only."""
 
 import pandas as pd
 
-from predrl import bench
+from predrl.tools import bench
 
 
 def test_bench_writes_its_table(tmp_path):
@@ -37,8 +37,7 @@ def test_bench_writes_its_table(tmp_path):
 def test_bench_anchor_column(tmp_path, monkeypatch):
     """The CasADi anchor's table: with casadi, IPOPT's times and the ratio to the fast loop;
     without it, the column says "not installed" and the rest is empty."""
-    from predrl import bench_casadi
-
+    from predrl.tools import bench_casadi
     out = tmp_path / "with"
     if bench_casadi.available():
         assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "3",

@@ -11,11 +11,11 @@ except ImportError as exc:  # the optional extra `.[bench]` (also in `.[dev]`)
                 allow_module_level=True)
 
 from predrl.agents import Agent
-from predrl.bench_casadi import CasadiMPC
-from predrl.config import load_config
 from predrl.engine.model import EULER
 from predrl.engine.objective import mpc_objective
 from predrl.episode import start_angle, start_state
+from predrl.experiment.config import load_config
+from predrl.tools.bench_casadi import CasadiMPC
 
 
 def _cfg(N, *extra):

@@ -1,5 +1,5 @@
 """Short closed loops of every built-in system (and the example of docs/example_system/) ×
-agent × solver in plain Python (NUMBA_DISABLE_JIT=1, through `python -m predrl.check`): the
+agent × solver in plain Python (NUMBA_DISABLE_JIT=1, through `python -m predrl.tools.check`): the
 whole engine runs as Python and numpy checks every index, so an index out of range cannot pass
 unseen; seconds per system. The same loops compiled with numba's bounds checking
 (NUMBA_BOUNDSCHECK=1, a fresh numba cache) cost about 2 min of CPU per system and run in CI
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from predrl.baseline import AGENTS, SOLVERS
+from predrl.studies.baseline import AGENTS, SOLVERS
 from predrl.systems import BUILTIN
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def check(*args, timeout=900):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    return subprocess.run([sys.executable, "-m", "predrl.check", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "predrl.tools.check", *args], cwd=ROOT, env=env,
                           text=True, capture_output=True, timeout=timeout)
 
 

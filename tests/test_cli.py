@@ -15,7 +15,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 import pytest
 
-from predrl import storage
+from predrl.store import storage
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEPS = ROOT / "sweeps"
@@ -285,9 +285,8 @@ def keep_logging():
 
 def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_logging):
     """In-process (the failing episode is patched in; n_jobs=1 keeps the runs here)."""
-    from predrl import __main__ as cli
-    from predrl import runner
-
+    from predrl.experiment import cli as cli
+    from predrl.experiment import runner
     monkeypatch.setattr(runner, "_episode", failing_episode)
     argv = ["-m", "agent=mpc,sql", "experiment.runs=3", "experiment.t_final=1",
             "runner.n_jobs=1", "runner.progress=false", f"results_dir={tmp_path}", "study=f"]
@@ -302,8 +301,7 @@ def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_loggin
 
 
 def test_paper_command_line_takes_overrides_after_the_studies(capsys):
-    from predrl import paper
-
+    from predrl.studies import paper
     a = paper.parse_args(["--studies", "sensitivity", "runner.progress=false"])
     assert a.studies == ["sensitivity"] and a.overrides == ["runner.progress=false"]
     a = paper.parse_args(["runner.n_jobs=1", "--studies", "step", "horizon"])

@@ -1,7 +1,7 @@
 """Every key of the config schema is provably one of three kinds: hashed (a change gives another
 config hash, so another `config-<hash>` folder), in the run's path below runs/ (a change gives
 another `agent-/sampling_time-/step_multiplier-/horizon-` folder), or listed as not changing a
-run's numbers (a change moves nothing). The test enumerates the schema (predrl.config's
+run's numbers (a change moves nothing). The test enumerates the schema (predrl.experiment.config's
 dataclasses, and the entries of its dict fields for every built-in system), changes each key on
 its own and checks which of the hash and the path changed. docs/config-hash.md lists the keys
 by kind; its generated part is checked here (`python -m tests.test_config_hash` rewrites it)."""
@@ -16,9 +16,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from predrl import storage
-from predrl.baseline import AGENTS, SOLVERS
-from predrl.config import (
+from predrl.experiment.config import (
     CHOICES,
     NOT_AFFECTING_RESULTS,
     PATH_KEYS,
@@ -28,7 +26,9 @@ from predrl.config import (
     config_hash,
     load_config,
 )
-from predrl.runformat import PARTITION_KEYS
+from predrl.store import storage
+from predrl.store.runformat import PARTITION_KEYS
+from predrl.studies.baseline import AGENTS, SOLVERS
 
 SYSTEMS = sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "conf" / "system")
                  .glob("*.yaml"))

@@ -5,7 +5,7 @@
 - Every ```python block runs as written, in the folder of a small study.
 - Every ```sh / ```console block is checked against the real command lines, without running
   the long jobs: `python -m predrl ...` is composed and validated as the CLI does before it
-  runs (`predrl.__main__.precheck`; a console block's shown error must be the one given),
+  runs (`predrl.experiment.cli.precheck`; a console block's shown error must be the one given),
   `python -m <module> ...` is parsed by that module's own argparse parser, `make <target>` by
   `make -n` (and the python commands it would run are checked in turn).
 - The quoted verdicts and the median-cost / parking table agree with the committed results.
@@ -28,7 +28,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from predrl.config import Config
+from predrl.experiment.config import Config
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -72,7 +72,7 @@ def test_configuration_reference_is_the_generated_page():
 def test_configuration_reference_matches_the_schema():
     from omegaconf import OmegaConf
 
-    from predrl.config import load_config
+    from predrl.experiment.config import load_config
 
     composed = load_config([])
     rows = dict(re.findall(r"^\| `([A-Za-z_.]+)` \| [^|`]*(?:\\\|[^|`]*)* \| `([^`]*)` \|",
@@ -103,8 +103,8 @@ def test_configuration_reference_matches_the_schema():
 @pytest.fixture(scope="module")
 def quick_study(tmp_path_factory):
     """The study the reading snippet names, made small: 2 agents x 2 sampling times x 2 runs."""
-    from predrl.config import load_config
-    from predrl.runner import run_experiment
+    from predrl.experiment.config import load_config
+    from predrl.experiment.runner import run_experiment
 
     cwd = tmp_path_factory.mktemp("docs")
     for agent in ("mpc", "rql"):
@@ -132,8 +132,8 @@ def test_every_python_block_runs(quick_study, monkeypatch, capsys):
 def test_example_summary_line_is_current():
     """The example line of docs/sweeps.md has the runner's current format and the default
     config's hash."""
-    from predrl.config import config_hash, load_config
-    from predrl.runner import ExperimentResult, summary_line
+    from predrl.experiment.config import config_hash, load_config
+    from predrl.experiment.runner import ExperimentResult, summary_line
 
     text = (DOCS / "sweeps.md").read_text()
     m = re.search(r"^(agent=mpc sampling_time=0\.01 .*?: parked .*?)\n(mean cost .*?)\n",
@@ -186,8 +186,8 @@ def check_predrl(args: list[str], expected: str | None, workdir: Path, monkeypat
     and last value), to keep this test in seconds."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 
-    from predrl.__main__ import _find_sweeps, precheck
-    from predrl.config import ConfigError
+    from predrl.experiment.cli import _find_sweeps, precheck
+    from predrl.experiment.config import ConfigError
 
     split = BasicSweeper.split_arguments
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numba
 
 import predrl.engine.model as model
-from predrl import storage
 from predrl.engine import fingerprint as F
+from predrl.store import storage
 
 
 def test_fingerprint_changes_with_the_bytes_of_any_engine_file_only(tmp_path):

@@ -22,10 +22,11 @@ import pyarrow.parquet as pq
 import pytest
 
 import predrl
-from predrl import compiling, lock, storage
-from predrl.config import ConfigError, config_hash, load_config
-from predrl.runformat import trajectory_columns
-from predrl.runner import ExperimentResult, LockLost, run_experiment, summary_line
+from predrl.experiment import compiling, lock
+from predrl.experiment.config import ConfigError, config_hash, load_config
+from predrl.experiment.runner import ExperimentResult, LockLost, run_experiment, summary_line
+from predrl.store import storage
+from predrl.store.runformat import trajectory_columns
 from predrl.systems import module_of
 from tests.test_robustness import session_alive
 
@@ -147,9 +148,9 @@ def test_lock_holds_only_for_its_own_pid_and_token(tmp_path):
 
 COLD = """
 import sys
-from predrl import compiling
-from predrl.config import load_config
-from predrl.runner import run_experiment
+from predrl.experiment import compiling
+from predrl.experiment.config import load_config
+from predrl.experiment.runner import run_experiment
 from predrl.systems import module_of
 from tests.test_faults_run import quick_episode
 cfg = load_config([f"results_dir={sys.argv[1]}", "experiment.runs=2", "experiment.t_final=1",
@@ -198,7 +199,7 @@ def test_integer_action_bounds_are_taken_as_floats_with_the_same_hash():
     assert config_hash(ints) == config_hash(floats) == config_hash(default)
     from predrl.systems import from_config
     np.testing.assert_array_equal(from_config(ints).lo, [-300.0, -100.0])
-    plain = predrl.config.to_plain(ints)["system"]["action_bounds"]
+    plain = predrl.experiment.config.to_plain(ints)["system"]["action_bounds"]
     assert plain == [[-300.0, 300.0], [-100.0, 100.0]]
     assert all(type(x) is float for p in plain for x in p)
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 import predrl
-from predrl.results import read_runs
+from predrl.store.results import read_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_system"

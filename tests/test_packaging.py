@@ -45,11 +45,11 @@ def test_installed_layout_ships_configs_and_finds_them_anywhere(tmp_path):
     assert yaml_files(site / "predrl" / "sweeps") == yaml_files(ROOT / "sweeps")
     assert (site / "analysis" / "__main__.py").is_file()
     entry = next(site.glob("*.egg-info")) / "entry_points.txt"
-    assert "[console_scripts]\npredrl = predrl.__main__:cli" in entry.read_text()
+    assert "[console_scripts]\npredrl = predrl.experiment.cli:cli" in entry.read_text()
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    p = run_from(site, elsewhere, "-c", "import predrl, predrl.config as c; "
+    p = run_from(site, elsewhere, "-c", "import predrl, predrl.experiment.config as c; "
                  "print(predrl.__file__, c.CONF_DIR, c.SWEEPS_DIR, sep='\\n')")
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == [str(site / "predrl" / "__init__.py"),

@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from predrl import storage
-from predrl.config import load_config
-from predrl.runner import run_experiment
+from predrl.experiment.config import load_config
+from predrl.experiment.runner import run_experiment
+from predrl.store import storage
 
 
 def fake_episode(cfg, run):

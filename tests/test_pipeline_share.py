@@ -6,10 +6,10 @@ import os
 
 import pytest
 
-from predrl import storage
-from predrl.config import load_config
-from predrl.lock import ExperimentLock
-from predrl.runner import run_experiment, summary_line
+from predrl.experiment.config import load_config
+from predrl.experiment.lock import ExperimentLock
+from predrl.experiment.runner import run_experiment, summary_line
+from predrl.store import storage
 
 
 def cfg_of(root, study, *extra):

@@ -11,9 +11,9 @@ import pyarrow.parquet as pq
 import pytest
 
 import predrl
-from predrl import storage
-from predrl.config import config_hash, load_config
-from predrl.runner import build_meta
+from predrl.experiment.config import config_hash, load_config
+from predrl.experiment.runner import build_meta
+from predrl.store import storage
 
 
 @pytest.fixture

@@ -1,5 +1,5 @@
 """A system module is checked before anything compiles (predrl.contracts.system), and
-`python -m predrl.check` checks one and runs short closed loops on it (docs/plugin-checks.md).
+`python -m predrl.tools.check` checks one and runs short closed loops on it (docs/plugin-checks.md).
 
 Each bad module is the example double integrator of docs/example_system/ with one defect,
 written into tmp_path beside its YAML; each must be refused by the pre-flight check of
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from predrl.__main__ import precheck
-from predrl.config import ConfigError
+from predrl.experiment.cli import precheck
+from predrl.experiment.config import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_system"
@@ -153,7 +153,7 @@ def test_cli_names_the_file_and_line_of_a_syntax_error(tmp_path):
 
 
 def checker(*args, cwd, timeout=300):
-    return subprocess.run([sys.executable, "-m", "predrl.check", *args], cwd=cwd, text=True,
+    return subprocess.run([sys.executable, "-m", "predrl.tools.check", *args], cwd=cwd, text=True,
                           capture_output=True, timeout=timeout, env=_env())
 
 

@@ -13,10 +13,10 @@ from scipy.optimize import Bounds, minimize
 from scipy.optimize._numdiff import approx_derivative
 
 import predrl
-from predrl.config import CHOICES, ConfigError, config_hash
 from predrl.engine import critic_variants as V
 from predrl.engine.critic import NFEAT, features
 from predrl.engine.rk45 import rk45_step
+from predrl.experiment.config import CHOICES, ConfigError, config_hash
 from tests.conftest import make_cfg
 
 RCOGNITA = {  # conf/profile/rcognita.yaml, key by key (README, "Reproduction choices")

@@ -1,12 +1,13 @@
 """The overall progress bar counts control steps: runs × t_final / δ per experiment, summed over
-a sweep, or over every study of `predrl.paper` (handed to each study's process)."""
+a sweep, or over every study of `predrl.studies.paper` (handed to each study's process)."""
 
 from __future__ import annotations
 
 import io
 
-from predrl import paper, progress
-from predrl.config import SWEEPS_DIR, load_config
+from predrl.experiment import progress
+from predrl.experiment.config import SWEEPS_DIR, load_config
+from predrl.studies import paper
 
 
 def test_a_sweep_counts_its_control_steps(monkeypatch):

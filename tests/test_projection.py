@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 import yaml
 
-from predrl import projection
-from predrl.config import SWEEPS_DIR
 from predrl.episode import simulate, start_angle, start_state
+from predrl.experiment.config import SWEEPS_DIR
+from predrl.tools import projection
 
 
 def _sweep_values(study):

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import predrl
-from predrl import limits, lock, storage
-from predrl.config import ConfigError, load_config
-from predrl.runner import run_experiment, summary_line
+from predrl.experiment import limits, lock
+from predrl.experiment.config import ConfigError, load_config
+from predrl.experiment.runner import run_experiment, summary_line
+from predrl.store import storage
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -225,7 +226,7 @@ def test_lock_of_a_live_process_or_another_host_is_not_taken(tmp_path):
 HOLD = """
 import sys, time
 from pathlib import Path
-from predrl.lock import ExperimentLock
+from predrl.experiment.lock import ExperimentLock
 d = Path(sys.argv[1])
 with ExperimentLock(d):
     (d / "held").write_text("1")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from predrl.config import config_hash, load_config
+from predrl.experiment.config import config_hash, load_config
 
 ROOT = Path(__file__).resolve().parent.parent
 ERRORS = {"−20 %": -0.2, "−10 %": -0.1, "0": 0.0, "+10 %": 0.1, "+20 %": 0.2}

@@ -1,4 +1,4 @@
-"""The run-file contract `predrl.runformat`: its one home, its checks, legacy names."""
+"""The run-file contract `predrl.store.runformat`: its one home, its checks, legacy names."""
 
 import json
 import math
@@ -10,8 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from analysis.load import load_study, read_summary_table
-from predrl import runformat as F
-from predrl import storage
+from predrl.store import runformat as F
+from predrl.store import storage
 
 try:
     from test_analysis_synth import summary_dict, write_run
@@ -98,9 +98,10 @@ def test_committed_runs_parquet_with_the_legacy_column_reads():
 
 
 def test_the_analysis_loads_neither_the_engine_nor_hydra():
-    code = ("import sys, analysis.load, analysis.design, predrl.runformat, predrl.baseline; "
-            "print(sorted(m for m in ('numba', 'hydra', 'predrl.engine', 'predrl.storage', "
-            "'predrl.config') if m in sys.modules))")
+    code = ("import sys, analysis.load, analysis.design, predrl.store.runformat, "
+            "predrl.studies.baseline; "
+            "print(sorted(m for m in ('numba', 'hydra', 'predrl.engine', 'predrl.store.storage', "
+            "'predrl.experiment.config') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
                          capture_output=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -108,8 +109,8 @@ def test_the_analysis_loads_neither_the_engine_nor_hydra():
 
 
 def test_the_baseline_has_one_home():
-    from predrl import baseline
-    from predrl.config import Config, load_config
+    from predrl.experiment.config import Config, load_config
+    from predrl.studies import baseline
 
     c = Config()
     assert {k: getattr(c, k) for k in baseline.HP_KEYS} == baseline.BASELINE

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 import predrl
-from predrl.runner import ExperimentResult
+from predrl.experiment.runner import ExperimentResult
 from tests.test_cli import all_files, stats
 from tests.test_cli import predrl as run_cli
 

@@ -13,8 +13,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from predrl.agents import Agent
-from predrl.config import load_config
 from predrl.episode import run_episode
+from predrl.experiment.config import load_config
 from predrl.systems import from_config
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -180,8 +180,7 @@ def test_start_states_follow_the_seeded_draw(system):
 def test_bench_times_the_other_systems(tmp_path):
     """`make bench`'s other-systems table: every agent at N = 5 on each system, timed on the
     system's own engine (a pendulum run of 30 s, its STUDY_SIZE)."""
-    from predrl import bench
-
+    from predrl.tools import bench
     out = tmp_path / "bench"
     assert bench.main(["--window", "0.2", "--long", "0.2", "--horizons", "2", "--agents",
                        "mpc", "rql", "--systems", "pendulum", "--out", str(out)]) == 0

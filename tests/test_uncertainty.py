@@ -1,4 +1,5 @@
-"""Model error, measurement noise and actuator disturbance (predrl.uncertainty): zero settings
+"""Model error, measurement noise and actuator disturbance (predrl.experiment.uncertainty): zero
+settings
 reproduce today's runs and hashes, a parameter mismatch gives the hand-computed one-step
 prediction error, the noise and disturbance are the seeded draws, bad values one-line errors."""
 
@@ -13,9 +14,9 @@ import pytest
 
 import predrl
 from predrl.agents import Agent
-from predrl.config import ConfigError, config_hash, to_plain
 from predrl.engine import model
 from predrl.episode import start_angle
+from predrl.experiment.config import ConfigError, config_hash, to_plain
 from predrl.systems import from_config
 from tests import reference_loops
 from tests.conftest import make_cfg

@@ -1,5 +1,5 @@
 """predrl writes a small study through its CLI, the analysis reads it back: one contract
-(`predrl.runformat`) between them. What the analysis reads is checked against the run files
+(`predrl.store.runformat`) between them. What the analysis reads is checked against the run files
 themselves, read here with pyarrow alone, and against values derived by hand."""
 
 import json
@@ -43,7 +43,7 @@ def _file(path):
 
 
 def test_the_analysis_reads_what_predrl_wrote(study):
-    from predrl.config import config_hash, load_config
+    from predrl.experiment.config import config_hash, load_config
 
     loaded = load_study(study)
     assert loaded.bad_files == [] and loaded.source == "runs"

@@ -1,6 +1,7 @@
-"""Write docs/configuration.md from the schema: every key of predrl/config.py's dataclasses, its
+"""Write docs/configuration.md from the schema: every key of
+predrl/experiment/config.py's dataclasses, its
 type, its default in the composed default config (system=endi), the values it allows and its
-meaning, the comment beside the field in predrl/config.py.
+meaning, the comment beside the field in predrl/experiment/config.py.
 
     python docs/hooks/config_reference.py           # (re)write docs/configuration.md
     python docs/hooks/config_reference.py --check   # exit 1 if the committed page differs
@@ -25,15 +26,17 @@ HEAD = """# Configuration reference
 
 Generated from the schema by `python docs/hooks/config_reference.py` (do not edit by hand:
 `make docs` rewrites it, and the test suite fails when it differs from the schema). Every key
-of the typed schema (`predrl/config.py`, registered with Hydra as `predrl_schema`), its type,
+of the typed schema (`predrl/experiment/config.py`, registered with Hydra as `predrl_schema`),
+its type,
 its default in the composed default config (the schema with `system=endi`), the values it
 allows where they are a fixed set, and its meaning (the comment beside the field; "paper:"
 names the paper's symbol). Agent presets: `conf/agent/{mpc,rql,sql}.yaml` (`agent=<name>`);
 systems: `conf/system/*.yaml` (`system=<name>`); reproduction profiles:
 `conf/profile/{paper,rcognita}.yaml` (`profile=<name>`, see
 [Reproduction choices](reproduction.md)). The agent and solver names and the baseline δ, s,
-N have one home, `predrl/baseline.py` (`AGENTS`, `SOLVERS`, `BASELINE`). Ranges that types
-cannot express are checked by `predrl.config.validate` (one line naming key, value and what is
+N have one home, `predrl/studies/baseline.py` (`AGENTS`, `SOLVERS`, `BASELINE`). Ranges that types
+cannot express are checked by `predrl.experiment.config.validate` (one line naming key, value
+and what is
 allowed; exit status 2).
 """
 
@@ -76,8 +79,8 @@ def field_comments(cls) -> dict[str, str]:
 
 
 def allowed_values() -> dict[str, tuple[str, ...]]:
-    from predrl.baseline import AGENTS, SOLVERS
-    from predrl.config import CHOICES, PREDICTORS, PROFILES
+    from predrl.experiment.config import CHOICES, PREDICTORS, PROFILES
+    from predrl.studies.baseline import AGENTS, SOLVERS
 
     return {"agent.name": tuple(AGENTS), "agent.solver": tuple(SOLVERS),
             "agent.predictor": tuple(PREDICTORS), "profile": tuple(PROFILES), **CHOICES}
@@ -120,7 +123,7 @@ def rows(cls, composed, prefix=""):
 
 
 def render() -> str:
-    from predrl.config import Config, load_config
+    from predrl.experiment.config import Config, load_config
 
     composed = load_config([])
     allowed = allowed_values()

@@ -6,7 +6,7 @@ the two Python functions on the config's values, the compiled ones through their
 one line: the module's file, what is wrong, what is allowed.
 
 Plain numpy only, no engine module: the pre-flight check of every job runs it (within ms), and
-so does `python -m predrl.check`.
+so does `python -m predrl.tools.check`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from types import ModuleType
 import numpy as np
 
 from predrl.engine.binding import OPTIONAL, REQUIRED, SystemModuleError
-from predrl.runformat import ID_COLUMNS
+from predrl.store.runformat import ID_COLUMNS
 
 # the compiled functions and the arguments the engine calls them with (engine.model,
 # engine.actor); euler_curvature only when HAS_CURVATURE
@@ -34,7 +34,7 @@ COMPILED = {
     "euler_curvature": ("x", "u", "p", "lam", "pred_step", "S", "col", "radius", "m", "Cout"),
 }
 PYTHON = {"start_state": ("draw", "start"), "goal_params": ("goal",)}
-# trajectory columns of a run file besides the state and action names (predrl.runformat)
+# trajectory columns of a run file besides the state and action names (predrl.store.runformat)
 RESERVED = ("t", "stage_cost", "cost", *ID_COLUMNS)
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SYSTEM_NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")

@@ -25,7 +25,7 @@ START = ("radius",)  # start circle [m]
 GOAL = ("radius", "angle_deg")  # parked: |(x, y)| <= radius [m], |wrap(α)| <= angle_deg
 POSITIVE = ("params.mass", "params.inertia", "start.radius", "goal.radius", "goal.angle_deg")
 HAS_CURVATURE = True
-# the committed studies of this system (predrl.paper): the paper's full size
+# the committed studies of this system (predrl.studies.paper): the paper's full size
 STUDY_SIZE = {"runs": 30, "t_final": 600.0}
 
 # Gauss–Legendre rule on [0, 1] for the plant's position quadrature.

@@ -25,7 +25,7 @@ START = ("radius",)  # start circle [m]
 GOAL = ("radius", "angle_deg")  # parked: |(x, y)| <= radius [m], |wrap(α)| <= angle_deg
 POSITIVE = ("start.radius", "goal.radius", "goal.angle_deg")
 HAS_CURVATURE = True
-# the committed studies of this system (predrl.paper --system kinematic)
+# the committed studies of this system (predrl.studies.paper --system kinematic)
 STUDY_SIZE = {"runs": 30, "t_final": 60.0}
 
 

@@ -10,7 +10,8 @@ and its error text; the other runs go on.
 Workers end with the main process: each one asks the kernel (Linux: prctl PR_SET_PDEATHSIG)
 to kill it when its parent dies, so a main process killed with SIGKILL leaves no worker behind;
 and before it starts a run and again before it writes the run's file, a worker checks that its
-parent is alive and still holds the experiment's lock (`predrl.lock.holds`): an orphaned worker
+parent is alive and still holds the experiment's lock (`predrl.experiment.lock.holds`): an orphaned
+worker
 exits, and one whose lock was taken away raises `LockLost` and writes nothing.
 
 Resume: before dispatching, every run whose file exists, reads back and matches the config
@@ -42,10 +43,11 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 import predrl
-from predrl import compiling, limits, lock, progress, storage
-from predrl.config import Config, ConfigError, config_hash, to_plain, validate
-from predrl.lock import ExperimentLock, LockHeld
-from predrl.runformat import format_value, system_meta, trajectory_columns
+from predrl.experiment import compiling, limits, lock, progress
+from predrl.experiment.config import Config, ConfigError, config_hash, to_plain, validate
+from predrl.experiment.lock import ExperimentLock, LockHeld
+from predrl.store import storage
+from predrl.store.runformat import format_value, system_meta, trajectory_columns
 from predrl.systems import module_of
 
 log = logging.getLogger(__name__)
@@ -97,7 +99,8 @@ def check_schema(cfg: DictConfig) -> None:
         _config_from_json(json.dumps(to_plain(cfg), sort_keys=True))
     except Exception as e:
         msg = (getattr(e, "msg", None) or str(e)).strip().splitlines()[0]
-        raise ConfigError(f"invalid config: {msg} (not in the schema, see predrl/config.py)") from e
+        raise ConfigError(f"invalid config: {msg} (not in the schema, see "
+                          "predrl/experiment/config.py)") from e
 
 
 def _episode(cfg: DictConfig, run: int):
@@ -418,7 +421,7 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     The runs always execute in worker processes (loky, `runner.n_jobs` of them, capped to the
     CPUs), also for n_jobs=1, so that an interrupt stops them at once: the main process kills
     the workers, removes their temporaries and releases the experiment's lock. The lock
-    (`predrl.lock`) is held from listing the pending runs to the last write.
+    (`predrl.experiment.lock`) is held from listing the pending runs to the last write.
 
     `episode(cfg, run) -> (DataFrame, dict)` replaces predrl.run_episode (for tests; it must
     be importable by the worker processes)."""

@@ -2,10 +2,10 @@
 job will run, with the elapsed time and an estimate of the time left (tqdm's rate since the
 bar started), above the per-experiment bar of the runner.
 
-`python -m predrl` (a sweep) draws it when it runs more than one experiment; `predrl.paper`
+`python -m predrl` (a sweep) draws it when it runs more than one experiment; `predrl.studies.paper`
 runs its studies as separate processes and hands each the job's totals through the environment
 variable PREDRL_OVERALL ("done total"), so the bar of every study counts from what the studies
-before it did towards the whole job; `predrl.ablation` draws its own over its experiments.
+before it did towards the whole job; `predrl.studies.ablation` draws its own over its experiments.
 Runs found stored are counted as done at once, which makes the first estimate optimistic.
 """
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from predrl import runformat as F
-from predrl import storage
+from predrl.store import runformat as F
+from predrl.store import storage
 
 RUN_COLUMNS = (
     "system", "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed",

@@ -1,4 +1,5 @@
-"""`python -m predrl.paper`: the paper's three studies at full size into results/paper/ (and,
+"""`python -m predrl.studies.paper`: the paper's three studies at full size into results/paper/
+(and,
 with `--studies ... sensitivity`, the solver-sensitivity study), then the analysis: one
 REPORT.md per study and a combined results/paper/REPORT.md.
 
@@ -7,7 +8,7 @@ run); the wall time of each is written to <root>/timings.json and shown in the c
 The studies share <root>, so an experiment they have in common (the baseline δ = 0.01, s = 2,
 N = 5 of each agent) is computed by the first and linked into the others (`runner.share_runs`).
 
-    python -m predrl.paper [--root results/paper] [--studies sampling step horizon]
+    python -m predrl.studies.paper [--root results/paper] [--studies sampling step horizon]
                            [--system endi] [--quick] [overrides ...]
 
 `--system kinematic` (or pendulum, or any conf/system/ name) runs the studies on that system
@@ -25,8 +26,8 @@ import sys
 import time
 from pathlib import Path
 
-from predrl import progress
-from predrl.config import SWEEPS_DIR
+from predrl.experiment import progress
+from predrl.experiment.config import SWEEPS_DIR
 
 STUDIES = ("sampling", "step", "horizon", "sensitivity")
 QUICK = ["experiment.runs=2", "experiment.t_final=2"]
@@ -57,7 +58,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def _study_size(system: str) -> dict:
     """The committed studies' size of a system: its module's STUDY_SIZE."""
-    from predrl.config import load_config
+    from predrl.experiment.config import load_config
     from predrl.systems import module_of, option
 
     return option(module_of(load_config([f"system={system}"]).system), "STUDY_SIZE")
@@ -66,9 +67,9 @@ def _study_size(system: str) -> dict:
 def _study_steps(cmds: dict[str, list[str]]) -> dict[str, int]:
     """Control steps of each study's experiments (composed as `python -m predrl` will), for
     the overall progress bar; {} when a study does not compose (its process then says why)."""
-    from predrl.__main__ import precheck
-    from predrl.config import ConfigError
-    from predrl.lock import LockHeld
+    from predrl.experiment.cli import precheck
+    from predrl.experiment.config import ConfigError
+    from predrl.experiment.lock import LockHeld
 
     out = {}
     for study, argv in cmds.items():

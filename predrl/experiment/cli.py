@@ -23,9 +23,9 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from predrl import limits, preflight, progress, runner
-from predrl.config import CONF_DIR, ConfigError, check_overrides, one_line
-from predrl.lock import LockHeld
+from predrl.experiment import limits, preflight, progress, runner
+from predrl.experiment.config import CONF_DIR, ConfigError, check_overrides, one_line
+from predrl.experiment.lock import LockHeld
 
 EXIT_CONFIG = 2
 EXIT_FAILED_BASE = 10
@@ -50,7 +50,7 @@ app = hydra.main(version_base="1.3", config_path=_DEFAULT_CONFIG_PATH,
 
 # ----------------------------------------------------------------------------- pre-flight check
 
-_one_line = one_line  # (the name used before it moved to predrl.config)
+_one_line = one_line  # (the name used before it moved to predrl.experiment.config)
 
 
 def _strip_hydra(cfg: DictConfig) -> DictConfig:
@@ -170,7 +170,7 @@ def _search_candidates(cfg: DictConfig, h) -> list[DictConfig]:
 def _find_sweeps(argv: list[str]) -> list[str]:
     """`--config-name <study>` of a file in sweeps/ (and not in conf/) without --config-dir:
     look in the shipped sweeps/ folder, so the paper's studies run from any directory."""
-    from predrl.config import SWEEPS_DIR
+    from predrl.experiment.config import SWEEPS_DIR
 
     if any(a in ("--config-dir", "-cd") or a.startswith("--config-dir=") for a in argv):
         return argv

@@ -1,4 +1,4 @@
-"""`python -m predrl.warmup [system ...]`: compile (and cache) the engine of each named
+"""`python -m predrl.tools.warmup [system ...]`: compile (and cache) the engine of each named
 system (default: ENDI's, then the other built-in ones and the example) by a few steps of every
 agent and solver, the way the test suite and the sweeps call it. The test suite starts it in
 the background at its beginning (tests/conftest.py), so that the second core compiles ENDI's
@@ -20,12 +20,12 @@ def warm(system: str) -> None:
     from pathlib import Path
 
     from predrl.agents import Agent
-    from predrl.config import load_config
     from predrl.episode import run_episode
+    from predrl.experiment.config import load_config
 
     name, extra = system, []
     if system == "example":
-        ex = Path(__file__).resolve().parents[1] / EXAMPLE
+        ex = Path(__file__).resolve().parents[2] / EXAMPLE
         if not ex.is_dir():
             return
         name = "double_integrator"
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from predrl.systems import BUILTIN
 
-    ap = argparse.ArgumentParser(prog="python -m predrl.warmup",
+    ap = argparse.ArgumentParser(prog="python -m predrl.tools.warmup",
                                  description="compile (and cache) the engine of each system")
     ap.add_argument("systems", nargs="*", metavar="system",
                     help=f"{', '.join(BUILTIN)} or example (default: all, in the order the "

@@ -1,4 +1,5 @@
-"""`python -m predrl.ablation`: which reproduction choice decides each of the paper's claims.
+"""`python -m predrl.studies.ablation`: which reproduction choice decides each of the paper's
+claims.
 
 Starting from `profile=paper`, every reproduction switch is set to rcognita's value one at a
 time; starting from `profile=rcognita`, each is set back to predrl's value one at a time; and
@@ -9,9 +10,9 @@ s ∈ {2, …, 6} at δ = 0.01, N = 5. All runs go to one study, results/paper/a
 experiment per variant, agent and cell; the variant's name is the config key `variant`), then
 `python -m analysis` analyses it per variant and `analysis.ablation` tabulates the verdicts.
 
-    python -m predrl.ablation --side paper       # results/paper/ablation (10 runs x 60 s)
-    python -m predrl.ablation --side rcognita    # results/paper/ablation-rcognita (6 x 10 s)
-    python -m predrl.ablation [--root results/paper] [--runs 10] [--t-final 120]
+    python -m predrl.studies.ablation --side paper       # results/paper/ablation (10 runs x 60 s)
+    python -m predrl.studies.ablation --side rcognita  # results/paper/ablation-rcognita (6 x 10 s)
+    python -m predrl.studies.ablation [--root results/paper] [--runs 10] [--t-final 120]
                               [--variants a,b] [--cells horizon=3,...] [--quick] [overrides]
 """
 
@@ -22,9 +23,9 @@ import subprocess
 import sys
 import time
 
-from predrl import progress
-from predrl.baseline import AGENTS, BASELINE
-from predrl.config import load_config
+from predrl.experiment import progress
+from predrl.experiment.config import load_config
+from predrl.studies.baseline import AGENTS, BASELINE
 
 # Each reproduction switch as the overrides that give rcognita's behaviour (README,
 # "Reproduction choices"; conf/profile/rcognita.yaml holds all of them at once).
@@ -146,7 +147,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    from predrl.runner import run_experiment
+    from predrl.experiment.runner import run_experiment
 
     a = parse_args(argv)
     study = (a.study or "ablation") + ("-quick" if a.quick else "")

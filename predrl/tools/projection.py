@@ -13,7 +13,7 @@ Where results/paper/<study>/runs.parquet holds the measured runs, every cell's m
 (Σ of its runs' wall_time_s) stands beside the projection, and results/paper/timings.json's
 wall time beside each study's.
 
-    python -m predrl.projection [--window full|SECONDS] [--runs 1] [--n-jobs 2]
+    python -m predrl.tools.projection [--window full|SECONDS] [--runs 1] [--n-jobs 2]
                                 [--paper results/paper] [--out results/bench] [overrides]
 """
 
@@ -29,12 +29,12 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from predrl import progress
-from predrl.bench import time_episode
-from predrl.config import CONF_DIR, SWEEPS_DIR, validate
 from predrl.episode import simulate, start_angle
-from predrl.limits import effective_n_jobs
+from predrl.experiment import progress
+from predrl.experiment.config import CONF_DIR, SWEEPS_DIR, validate
+from predrl.experiment.limits import effective_n_jobs
 from predrl.systems import from_config
+from predrl.tools.bench import time_episode
 
 STUDIES = ("sampling", "step", "horizon")
 CELL = ["agent", "sampling_time", "step_multiplier", "horizon"]

@@ -1,4 +1,4 @@
-"""`python -m predrl.check system=<name> [overrides] [options]`: check a plugin module and run
+"""`python -m predrl.tools.check system=<name> [overrides] [options]`: check a plugin module and run
 short closed loops on it, one line per check (docs/plugin-checks.md).
 
 1. The module, in this process, nothing compiled: the config composes; the system module
@@ -19,8 +19,8 @@ short closed loops on it, one line per check (docs/plugin-checks.md).
 The checks stop at the first failure. Exit codes: 0 every check passed, 2 the module or the
 config failed a check (nothing compiled), 3 a closed loop failed.
 
-    python -m predrl.check system=pendulum
-    python -m predrl.check hydra.searchpath=[file:///abs/conf] system=double_integrator \\
+    python -m predrl.tools.check system=pendulum
+    python -m predrl.tools.check hydra.searchpath=[file:///abs/conf] system=double_integrator \\
         --agents mpc --solvers fast --steps 5
 """
 
@@ -40,7 +40,7 @@ from pathlib import Path
 
 EXIT_OK, EXIT_MODULE, EXIT_LOOP = 0, 2, 3
 PASS, FAIL = "ok  ", "FAIL"
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent  # the folder holding predrl/
+PACKAGE_ROOT = Path(__file__).resolve().parents[2]  # the folder holding predrl/
 
 
 class CheckFailed(Exception):
@@ -113,10 +113,10 @@ PLUGINS = (("system", system_checks),)
 def module_checks(overrides: list[str]) -> dict | None:
     """Run the checks of every plugin module and of the config, one line each; the state
     (config, modules) if all passed, else None."""
-    from predrl.config import ConfigError, compose_config, validate
+    from predrl.experiment.config import ConfigError, compose_config, validate
 
     try:
-        from predrl.__main__ import _one_line
+        from predrl.experiment.cli import _one_line
 
         cfg = compose_config(overrides)
     except Exception as e:  # noqa: BLE001  (Hydra's composition errors)
@@ -161,9 +161,9 @@ def _where(e: BaseException, module_file: str | None) -> str:
 def loop_child(spec: dict) -> int:
     """The closed loops of `spec` in this process (numba configured by the environment):
     one line per agent × solver; EXIT_LOOP at the first that raises."""
-    from predrl.config import compose_config, load_config
     from predrl.contracts.system import where
     from predrl.episode import run_episode
+    from predrl.experiment.config import compose_config, load_config
     from predrl.systems import module_of
 
     title = MODES[spec["mode"]][0]
@@ -225,7 +225,7 @@ def run_loops(mode: str, overrides: list[str], agents, solvers, steps: int,
     spec = {"mode": mode, "overrides": overrides, "agents": list(agents),
             "solvers": list(solvers), "steps": steps}
     try:
-        proc = subprocess.Popen([sys.executable, "-m", "predrl.check", "--loop-child",
+        proc = subprocess.Popen([sys.executable, "-m", "predrl.tools.check", "--loop-child",
                                  json.dumps(spec)], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         failed = False
@@ -246,9 +246,9 @@ def run_loops(mode: str, overrides: list[str], agents, solvers, steps: int,
 # ----------------------------------------------------------------------------- entry point
 
 def parse_args(argv):
-    from predrl.baseline import AGENTS, SOLVERS
+    from predrl.studies.baseline import AGENTS, SOLVERS
 
-    p = argparse.ArgumentParser(prog="python -m predrl.check",
+    p = argparse.ArgumentParser(prog="python -m predrl.tools.check",
                                 description=__doc__.splitlines()[0])
     p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. system=pendulum")
     p.add_argument("--agents", default=",".join(AGENTS),

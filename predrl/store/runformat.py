@@ -15,7 +15,7 @@ types in `META_TYPES`, schema version `SCHEMA_VERSION`.
 Legacy names (`LEGACY_NAMES`): the start angle was stored as `theta0` until it became
 `start_angle`; `upgrade_meta` and the analysis's runs.parquet reader map the old name.
 
-Standard library only: the writer (`predrl.storage`) and the analysis (`analysis.load`) both
+Standard library only: the writer (`predrl.store.storage`) and the analysis (`analysis.load`) both
 import it, and the analysis does not load the engine.
 """
 
@@ -25,7 +25,7 @@ import math
 import re
 from pathlib import PurePath
 
-from predrl.baseline import HP_KEYS
+from predrl.studies.baseline import HP_KEYS
 
 SCHEMA_VERSION = 1
 SUPPORTED_SCHEMA_VERSIONS = (1,)

@@ -1,7 +1,7 @@
 """Results storage: one Parquet file per run, in a tree of one folder per experiment.
 
 The file contract (layout, columns, metadata keys and types, schema version, the checks) is
-`predrl.runformat`; this module writes and reads run files by it::
+`predrl.store.runformat`; this module writes and reads run files by it::
 
     <results_dir>/<study>/runs/agent-<a>/sampling_time-<δ>/step_multiplier-<s>/horizon-<N>/
         config-<config_hash>/run=<jj>.parquet
@@ -31,10 +31,10 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from predrl import runformat as F
-from predrl.config import config_hash
 from predrl.engine.fingerprint import engine_fingerprint  # noqa: F401  (stored as `engine`)
-from predrl.runformat import (  # noqa: F401  (the contract, re-exported for the writer's users)
+from predrl.experiment.config import config_hash
+from predrl.store import runformat as F
+from predrl.store.runformat import (  # noqa: F401  (the contract, re-exported for the writer's users)
     CRITIC_KEYS,
     ID_COLUMNS,
     META_KEY,
@@ -142,7 +142,8 @@ def dumps_meta(meta: dict) -> str:
 
 
 def check_meta(meta: dict) -> None:
-    """Raise StorageError unless `meta` follows the contract (`predrl.runformat.check_meta`)."""
+    """Raise StorageError unless `meta` follows the contract
+    (`predrl.store.runformat.check_meta`)."""
     try:
         F.check_meta(meta)
     except F.FormatError as e:
@@ -280,7 +281,7 @@ def reusable(path: Path, *, config_hash: str, run: int, version: str,
 
 def trajectory_disagreement(df: pd.DataFrame, meta: dict) -> str:
     """'' if an ok / diverged run's summary agrees with its own trajectory, else what disagrees
-    (`predrl.runformat.trajectory_disagreement`)."""
+    (`predrl.store.runformat.trajectory_disagreement`)."""
     last_t = float(df["t"].iloc[-1]) if len(df) else math.nan
     last_cost = float(df["cost"].iloc[-1]) if len(df) else math.nan
     return F.trajectory_disagreement(len(df), last_t, last_cost, meta)

@@ -18,13 +18,13 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from predrl.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
+from predrl.studies.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
 
 
 def data_dir(name: str) -> Path:
     """A folder of YAML files shipped with predrl: `predrl/<name>` in an installed package
     (the wheel maps conf/ and sweeps/ there), else `<checkout>/<name>` beside the package."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # predrl/
     for d in (here / name, here.parent / name):
         if d.is_dir():
             return d
@@ -96,7 +96,7 @@ class CriticConfig:
 
 @dataclass
 class ModelConfig:
-    """The predictor's model when it differs from the plant (predrl.uncertainty): per
+    """The predictor's model when it differs from the plant (predrl.experiment.uncertainty): per
     parameter of system.params, a relative error (p̂ = p (1 + error)) or an absolute value."""
     # relative errors: one number for every parameter, or {name: error, ...} (e.g.
     # {mass: -0.2}: the predictor's mass 20 % low); the predictor uses p (1 + error)
@@ -165,13 +165,14 @@ class PlantConfig:
 
 @dataclass
 class NoiseConfig:
-    """Measurement noise on the state the agent sees (predrl.uncertainty)."""
+    """Measurement noise on the state the agent sees (predrl.experiment.uncertainty)."""
     std: Any = 0.0  # Gaussian std: one number for every state component, or one per component
 
 
 @dataclass
 class DisturbanceConfig:
-    """Additive actuator disturbance on the action the plant receives (predrl.uncertainty)."""
+    """Additive actuator disturbance on the action the plant receives
+    (predrl.experiment.uncertainty)."""
     std: Any = 0.0  # Gaussian std, drawn per sample and held: one number or one per action
     bias: Any = 0.0  # constant offset: one number or one per action
 
@@ -206,7 +207,7 @@ class RunnerConfig:
 @dataclass
 class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
-    # the baseline's defaults: predrl.baseline.BASELINE
+    # the baseline's defaults: predrl.studies.baseline.BASELINE
     sampling_time: float = BASELINE["sampling_time"]  # [s] the action is held on [kδ, (k+1)δ)
     #                                                   (paper: δ)
     step_multiplier: float = BASELINE["step_multiplier"]  # the predictor steps by s·δ, s >= 1
@@ -341,7 +342,7 @@ def validate(cfg: DictConfig) -> None:
         if key.endswith("angle_deg") and _number(v) and not v <= 180:
             _fail(f"system.goal.{key}", v, "must be <= 180 (a wrapped angle's magnitude never "
                   "exceeds 180 degrees)")
-    from predrl import uncertainty
+    from predrl.experiment import uncertainty
     from predrl.systems import check as check_system
     from predrl.systems import module_of
 
@@ -484,7 +485,7 @@ def config_hash(cfg: DictConfig) -> str:
     (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
     only when they change something, so a run without them keeps the hash it had before they
     existed (`uncertainty.without_effect`)."""
-    from predrl.uncertainty import without_effect
+    from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):

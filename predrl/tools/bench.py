@@ -9,7 +9,7 @@ for both solvers) is timed by replaying the critic on the fast run's applied pai
 (`engine.critic.critic_replay`). Prints a Markdown table and writes it to results/bench/ (bench.md
 and bench.csv).
 
-    python -m predrl.bench [--window 3] [--long 600] [--horizons 3 5 10] [--out results/bench]
+    python -m predrl.tools.bench [--window 3] [--long 600] [--horizons 3 5 10] [--out results/bench]
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl import bench_casadi
 from predrl.agents import WORK, Agent
-from predrl.baseline import AGENTS, BASELINE
-from predrl.config import load_config
 from predrl.episode import simulate, start_angle
-from predrl.runformat import format_value
+from predrl.experiment.config import load_config
+from predrl.store.runformat import format_value
+from predrl.studies.baseline import AGENTS, BASELINE
 from predrl.systems import from_config
+from predrl.tools import bench_casadi
 
 
 def time_episode(cfg, one_step, x0, repeats: int, clock=time.perf_counter) -> tuple:
@@ -244,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     anchor = None
     if "mpc" in args.agents:
         anchor = pd.DataFrame(_anchor_rows(args, base, fast_mpc))
-        text += ("\nThe anchor: MPC as a CasADi + IPOPT NLP (`predrl.bench_casadi`: single "
+        text += ("\nThe anchor: MPC as a CasADi + IPOPT NLP (`predrl.tools.bench_casadi`: single "
                  "shooting, exact Hessian, warm start from the previous solution and bound "
                  "multipliers shifted by one step, mu_init 1e-4, tol 1e-8) in the same closed "
                  f"loop on predrl's plant over the same first {args.window:g} s of run 0 (best "

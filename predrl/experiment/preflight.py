@@ -1,5 +1,6 @@
 """Pre-flight checks of one experiment, run for every job before anything runs: the config's
-values (`predrl.config.validate`, the schema), the limits (`predrl.limits`), the results folder
+values (`predrl.experiment.config.validate`, the schema), the limits (`predrl.experiment.limits`),
+the results folder
 (exists or can be created, is a folder, is writable) and the experiment's lock. Each raises
 ConfigError or LockHeld with one line."""
 
@@ -11,13 +12,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from predrl import limits, lock, storage
-from predrl.config import ConfigError, validate
+from predrl.experiment import limits, lock
+from predrl.experiment.config import ConfigError, validate
+from predrl.store import storage
 
 
 def check_values(cfg: DictConfig) -> None:
     """Everything that does not look at the file system."""
-    from predrl.runner import check_schema
+    from predrl.experiment.runner import check_schema
 
     validate(cfg)
     check_schema(cfg)

@@ -1,8 +1,9 @@
 """The paper's design, in one place: the three agents, the actor's two solvers, and the baseline
 point (δ, s, N) through which each study varies one hyper-parameter.
 
-Standard library only: the config schema (`predrl.config`), the CLI tools (`predrl.ablation`,
-`predrl.bench`), the run-file format (`predrl.runformat`) and the analysis import it without
+Standard library only: the config schema (`predrl.experiment.config`), the CLI tools
+(`predrl.studies.ablation`, `predrl.tools.bench`), the run-file format (`predrl.store.runformat`)
+and the analysis import it without
 loading the engine or Hydra.
 """
 

@@ -15,8 +15,8 @@ import os
 
 from omegaconf import DictConfig
 
-from predrl.config import ConfigError
-from predrl.runformat import TRAJECTORY_COLUMNS
+from predrl.experiment.config import ConfigError
+from predrl.store.runformat import TRAJECTORY_COLUMNS
 
 WORKER_BASE_BYTES = 400 * 2**20  # one worker process with the engine loaded
 TRAJECTORY_COPIES = 4
