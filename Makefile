@@ -4,14 +4,21 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-# Sweeps: `make sweep-sampling` (full size), `make sweep-sampling QUICK=1` (3 runs x 5 s per
-# experiment, written to results/<study>-quick), extra Hydra overrides in ARGS, e.g.
-# `make sweep-horizon ARGS="runner.n_jobs=-1"`. Rerunning a target resumes the study.
+# Sweeps: `make sweep-sampling` (full size), `make sweep-sampling QUICK=1` (the quick size,
+# 3 runs x 5 s per experiment, written to results/<study>-quick), extra Hydra overrides in ARGS,
+# e.g. `make sweep-horizon ARGS="runner.n_jobs=-1"`. Rerunning a target resumes the study.
+# The study lists and the quick size are read from predrl/studies/__init__.py (standard library
+# only, so the system's python3 reads it before .venv exists).
 QUICK   ?=
 ARGS    ?=
 RESULTS ?= results
-STUDIES := sampling step horizon
-QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
+STUDIES := $(shell $(PYTHON) -m predrl.studies paper)
+PAPER_STUDIES := $(shell $(PYTHON) -m predrl.studies all)
+QUICK_OVERRIDES := $(shell $(PYTHON) -m predrl.studies quick)
+comma := ,
+empty :=
+space := $(empty) $(empty)
+ONLY  := $(subst $(space),$(comma),$(STUDIES))
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
@@ -100,22 +107,21 @@ paper-sensitivity: $(STAMP)
 # the analysis of every study under $(RESULTS): from its raw runs/ or, when absent, from its
 # committed runs.parquet (no run is computed), then results/paper/REPORT.md; figure flags in
 # ARGS, e.g. `make paper-figures ARGS="--stat median --format svg"`
-PAPER_STUDIES := sampling step horizon sensitivity
 
 figures: $(STAMP)
 	$(PY) -m analysis --all $(RESULTS) $(ARGS)
 	@if [ -d "$(RESULTS)/paper" ]; then \
-	    echo "$(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon"; \
-	    $(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon $(ARGS); \
+	    echo "$(PY) -m analysis --combine $(RESULTS)/paper --only $(ONLY)"; \
+	    $(PY) -m analysis --combine $(RESULTS)/paper --only $(ONLY) $(ARGS); \
 	fi
 
 paper-figures: $(STAMP)
 	$(PY) -m analysis --html $(addprefix results/paper/,$(PAPER_STUDIES)) \
 	    $(foreach s,$(OTHER_SYSTEMS),$(addprefix results/paper/$(s)/,$(STUDIES))) $(ARGS)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon --html $(ARGS) \
+	    $(PY) -m analysis --combine results/paper/$$s --only $(ONLY) --html $(ARGS) \
 	    || exit $$?; done
-	$(PY) -m analysis --combine results/paper --only sampling,step,horizon --html $(ARGS)
+	$(PY) -m analysis --combine results/paper --only $(ONLY) --html $(ARGS)
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench

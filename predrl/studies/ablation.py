@@ -25,6 +25,7 @@ import time
 
 from predrl.experiment import progress
 from predrl.experiment.config import load_config
+from predrl.studies import QUICK, quick_text
 from predrl.studies.baseline import AGENTS, BASELINE
 
 # Each reproduction switch as the overrides that give rcognita's behaviour (README,
@@ -113,7 +114,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--runs", type=int)
     p.add_argument("--t-final", type=float)
     p.add_argument("--variants", help="comma-separated variant names (default: all)")
-    p.add_argument("--quick", action="store_true", help="2 runs x 2 s, into <root>/ablation-quick")
+    p.add_argument("--quick", action="store_true",
+                   help=f"{quick_text()}, into <root>/ablation-quick")
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--study", help="study folder name under --root (default: ablation)")
     p.add_argument("--agents", default=",".join(AGENTS), help="comma-separated agents")
@@ -151,7 +153,7 @@ def main(argv=None) -> int:
 
     a = parse_args(argv)
     study = (a.study or "ablation") + ("-quick" if a.quick else "")
-    runs, t_final = (2, 2.0) if a.quick else (a.runs, a.t_final)
+    runs, t_final = (QUICK["runs"], QUICK["t_final"]) if a.quick else (a.runs, a.t_final)
     table = variants()
     common = [f"results_dir={a.root}", f"study={study}", f"experiment.runs={runs}",
               f"experiment.t_final={t_final}", f"runner.n_jobs={a.n_jobs}",

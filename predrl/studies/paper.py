@@ -28,9 +28,8 @@ from pathlib import Path
 
 from predrl.experiment import progress
 from predrl.experiment.config import SWEEPS_DIR
+from predrl.studies import PAPER_STUDIES, STUDIES, quick_overrides, quick_text
 
-STUDIES = ("sampling", "step", "horizon", "sensitivity")
-QUICK = ["experiment.runs=2", "experiment.t_final=2"]
 SWEEPS = SWEEPS_DIR
 
 
@@ -39,9 +38,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     otherwise take them for study names."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--root", default="results/paper")
-    p.add_argument("--studies", nargs="+", default=list(STUDIES[:3]), metavar="STUDY",
+    p.add_argument("--studies", nargs="+", default=list(PAPER_STUDIES), metavar="STUDY",
                    help=f"any of {', '.join(STUDIES)} (default: the first three)")
-    p.add_argument("--quick", action="store_true", help="2 runs x 2 s per experiment")
+    p.add_argument("--quick", action="store_true", help=f"{quick_text()} per experiment")
     p.add_argument("--system", default="endi",
                    help="the system (conf/system/<name>.yaml); other than endi: into "
                         "<root>/<system>/ at the size of the system's STUDY_SIZE")
@@ -95,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     timings = json.loads(tfile.read_text()) if tfile.is_file() else {}
     worst = 0
     cmds = {study: ["--config-dir", str(SWEEPS), "--config-name", study, f"results_dir={root}",
-                    *(QUICK if args.quick else []), *args.overrides] for study in args.studies}
+                    *(quick_overrides() if args.quick else []), *args.overrides]
+            for study in args.studies}
     sizes = _study_steps(cmds)
     done, total = 0, sum(sizes.values())
     for study in args.studies:
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             return rc
         worst = max(worst, rc)
     # the combined report covers the paper's studies; the sensitivity study has its own report
-    main_studies = [st for st in STUDIES[:3] if (root / st / "runs").is_dir()]
+    main_studies = [st for st in PAPER_STUDIES if (root / st / "runs").is_dir()]
     for st in args.studies:
         if st not in main_studies:
             cmd = [sys.executable, "-m", "analysis", str(root / st)]

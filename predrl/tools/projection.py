@@ -33,10 +33,10 @@ from predrl.episode import simulate, start_angle
 from predrl.experiment import progress
 from predrl.experiment.config import CONF_DIR, SWEEPS_DIR, validate
 from predrl.experiment.limits import effective_n_jobs
+from predrl.studies import PAPER_STUDIES as STUDIES
 from predrl.systems import from_config
 from predrl.tools.bench import time_episode
 
-STUDIES = ("sampling", "step", "horizon")
 CELL = ["agent", "sampling_time", "step_multiplier", "horizon"]
 
 
