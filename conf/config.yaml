@@ -1,5 +1,6 @@
 # predrl: one experiment = experiment.runs closed-loop parking runs of one configuration.
-# The schema (types, defaults, meaning) is predrl/config.py; README lists every key.
+# The schema (types, defaults, meaning) is predrl/experiment/config.py; docs/configuration.md
+# lists every key.
 defaults:
   - predrl_schema
   - system: endi       # endi | kinematic | pendulum | your own (conf/system/)
@@ -9,10 +10,10 @@ defaults:
 
 # sampling_time (delta [s]: the action is held on [k delta, (k+1) delta)), step_multiplier
 # (s: the predictor steps by s * delta) and horizon (N: actions optimized per control step)
-# default to the paper's baseline, set in one place: BASELINE in predrl/baseline.py.
+# default to the paper's baseline, set in one place: BASELINE in predrl/studies/baseline.py.
 
-study: default          # results go to <results_dir>/<study>/
-results_dir: results
+# study (default: results go to <results_dir>/default/) and results_dir (default: results):
+# the schema's defaults
 
 hydra:
   job:

@@ -1,4 +1,3 @@
 # MPC: J = sum_{i=1..N} gamma^(i-1) rho(x_i, u_i)
 name: mpc
-solver: fast          # fast (compiled, analytic gradient) | slsqp (scipy reference)
-warm_start: true      # start from the previous plan shifted by one step
+# agent.solver, agent.warm_start, ...: the schema's defaults (predrl/experiment/config.py)

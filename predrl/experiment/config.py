@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf
 
 from predrl.studies.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
 
@@ -110,9 +110,9 @@ class AgentConfig:
     name: str = "mpc"  # mpc | rql | sql
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
     warm_start: bool = True  # start from the previous plan shifted by one step
-    initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # the action
-    #                                   of the first / cold-started plan (ENDI: u_min/10; set by
-    #                                   the system's YAML)
+    initial_action: list[float] = field(default_factory=list)  # the action of the first /
+    #                                   cold-started plan, one number per action (set by the
+    #                                   system's YAML, conf/system/<name>.yaml)
     predictor: str = "euler"  # euler (paper: Φ, Euler) | rk4
     gamma: float = 1.0  # discount factor, 0 < γ <= 1 (paper: γ)
     max_iter: int = 100  # actor iterations per control step
@@ -129,8 +129,8 @@ class AgentConfig:
 @dataclass
 class SystemConfig:
     """The controlled system (conf/system/<name>.yaml; README, "Other systems")."""
-    name: str = "endi"  # endi | kinematic | pendulum | your own
-    module: str = "predrl.systems.endi"  # the compiled model: a module path or a .py file
+    name: str = MISSING  # endi | kinematic | pendulum | your own (conf/system/<name>.yaml)
+    module: str = MISSING  # the compiled model: a module path or a .py file
     params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS (ENDI: mass
     #                                                           m [kg], inertia I [kg m²])
     action_bounds: list[Any] = field(default_factory=list)  # [lo, hi] per action (ENDI: F [N],
@@ -144,9 +144,8 @@ class SystemConfig:
 
 @dataclass
 class CostConfig:
-    R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # the
-    #   diagonal of R over χ = [state | action] (ENDI: x, y, α, v, ω, F, M), ρ = χᵀRχ; set by
-    #   the system's YAML
+    R: list[float] = field(default_factory=list)  # the diagonal of R over χ = [state |
+    #   action] (ENDI: x, y, α, v, ω, F, M), ρ = χᵀRχ; set by the system's YAML
 
 
 @dataclass
