@@ -44,19 +44,11 @@ from predrl.studies.baseline import AGENTS, HP_KEYS
 CONFIGS_KEY = b"predrl_configs"  # runs.parquet: {config hash: resolved config}
 SUMMARY_FILE = "runs.parquet"
 
-# Tidy columns of one run, in order.
-RUN_COLUMNS = (
-    "agent", "sampling_time", "step_multiplier", "horizon", "config_hash", "run", "seed",
-    "start_angle", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
-    "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
-    "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
-    "predrl_version", "schema_version", "file",
-)
-# Columns added later (the system, the reproduction profile, the config's variant name, the two
-# cost sums and ∫ρ dt); a runs.parquet written before them reads with these defaults.
-EXTRA_COLUMNS = {"system": runformat.DEFAULT_SYSTEM, "profile": "paper", "variant": "",
-                 "cost_integral": float("nan"), "cost_control": float("nan"),
-                 "cost_integrator": float("nan")}
+# Tidy columns of one run, in order: the fields of the run record (`runformat.RunRecord`);
+# the columns added later (the system, the reproduction profile, the config's variant name, the
+# two cost sums and ∫ρ dt): a runs.parquet written before them reads with these defaults.
+RUN_COLUMNS = runformat.RUN_COLUMNS
+EXTRA_COLUMNS = runformat.LATER_DEFAULTS
 
 # The type each column of a runs.parquet must have (checked on read: one line naming the file,
 # the column, its type and this). "number": any integer or floating type; "null" allowed means
@@ -105,12 +97,6 @@ class Study:
         return self.path.name
 
 
-def _float(v) -> float:
-    if v is None:
-        return math.nan
-    return float(v)
-
-
 def read_metadata(path: Path) -> dict:
     """The decoded, checked `predrl` metadata of one run file
     (`predrl.store.runformat.decode_meta`);
@@ -147,44 +133,7 @@ def _check_path(d: dict, path: Path, parts: dict[str, str]) -> None:
 
 
 def _row(d: dict, rel: str, parts: dict[str, str]) -> dict:
-    solver = d.get("solver") or {}
-    critic = d.get("critic") or {}
-    cfg = d.get("config") if isinstance(d.get("config"), dict) else {}
-    return {
-        "system": runformat.system_of(d)[0],
-        "profile": str(cfg.get("profile", EXTRA_COLUMNS["profile"])),
-        "variant": str(cfg.get("variant", EXTRA_COLUMNS["variant"])),
-        "cost_integral": _float(d.get("cost_integral")),
-        "cost_control": _float(d.get("cost_control")),
-        "cost_integrator": _float(d.get("cost_integrator")),
-        "agent": str(d["agent"]),
-        "sampling_time": float(d["sampling_time"]),
-        "step_multiplier": float(d["step_multiplier"]),
-        "horizon": int(d["horizon"]),
-        "config_hash": str(d.get("config_hash") or parts.get("config", "")),
-        "run": int(d["run"]),
-        "seed": d.get("seed"),
-        "start_angle": _float(d.get("start_angle")),
-        "status": d["status"],
-        "total_cost": _float(d.get("total_cost")),
-        "parked": bool(d.get("parked") or False),
-        "t_park": _float(d.get("t_park")),
-        "parked_at_end": bool(d.get("parked_at_end") or False),
-        "steps": _float(d.get("steps")),
-        "t_end": _float(d.get("t_end")),
-        "wall_time_s": _float(d.get("wall_time_s")),
-        "solver_iterations_mean": _float(solver.get("iterations_mean")),
-        "solver_iterations_max": _float(solver.get("iterations_max")),
-        "solver_not_converged": _float(solver.get("not_converged")),
-        "solver_failed": _float(solver.get("failed")),
-        "solver_solves": _float(solver.get("solves")),
-        "critic_updates": _float(critic.get("updates")),
-        "critic_failed": _float(critic.get("failed")),
-        "error": d.get("error"),
-        "predrl_version": d.get("predrl_version"),
-        "schema_version": int(d["schema_version"]),
-        "file": rel,
-    }
+    return runformat.RunRecord.from_meta(d, rel, parts.get("config", "")).row()
 
 
 def run_files(study_dir: Path) -> list[Path]:

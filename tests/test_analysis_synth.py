@@ -37,6 +37,10 @@ def summary_dict(agent, dt, s, n, run, total_cost, parked=True, parked_at_end=No
                  status="ok", t_park=None, config_hash=HASH, start_angle=None, schema_version=1,
                  solver=None, runs=30, t_final=600.0, wall_time_s=0.5, **config_overrides):
     cfg = dataclasses.asdict(Config())
+    # the schema names no system: these synthetic runs are ENDI's (conf/system/endi.yaml)
+    cfg["system"].update(name="endi", module="predrl.systems.endi")
+    cfg["cost"]["R"] = [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    cfg["agent"]["initial_action"] = [-30.0, -10.0]
     cfg["agent"]["name"] = agent
     cfg["sampling_time"], cfg["step_multiplier"], cfg["horizon"] = float(dt), float(s), int(n)
     cfg["experiment"]["runs"] = runs

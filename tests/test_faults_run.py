@@ -22,10 +22,11 @@ import pyarrow.parquet as pq
 import pytest
 
 import predrl
+from analysis.load import load_study
 from predrl.experiment import compiling, lock
 from predrl.experiment.config import ConfigError, config_hash, load_config
 from predrl.experiment.runner import ExperimentResult, LockLost, run_experiment, summary_line
-from predrl.store import storage
+from predrl.store import runformat, storage
 from predrl.store.runformat import trajectory_columns
 from predrl.systems import module_of
 from tests.test_robustness import session_alive
@@ -263,9 +264,10 @@ def test_read_runs_of_a_committed_study_agrees_with_its_runs_parquet():
     raw = pq.read_table(study / "runs.parquet").to_pandas()
     assert len(runs) == len(raw)
     assert set(runs["system"]) == {"kinematic"}
+    # one record of a run: read_runs's columns are runs.parquet's, under the same names
+    assert tuple(runs.columns) == tuple(raw.columns) == runformat.RECORD_COLUMNS
     key = ["agent", "sampling_time", "run"]
-    m = runs.merge(raw.rename(columns={"config_hash": "config"}), on=[*key, "config"],
-                   suffixes=("", "_raw"))
+    m = runs.merge(raw, on=[*key, "config_hash", "file"], suffixes=("", "_raw"))
     assert len(m) == len(raw)
     np.testing.assert_array_equal(m["total_cost"].to_numpy(float),
                                   m["total_cost_raw"].to_numpy(float))
@@ -285,7 +287,16 @@ def test_read_runs_names_the_system_of_each_run(tmp_path):
     runs = predrl.read_runs(tmp_path / "mixed")
     assert sorted(runs["system"]) == ["endi", "endi", "kinematic", "kinematic"]
     for r in runs.itertuples():
-        assert storage.read_meta(r.path)["system"]["name"] == r.system
+        assert storage.read_meta(tmp_path / "mixed" / r.file)["system"]["name"] == r.system
+    # the analysis reads the same records: same columns, same values
+    table = load_study(tmp_path / "mixed").runs
+    assert list(table.columns) == list(runs.columns)
+    mine = runs.sort_values("file").reset_index(drop=True)
+    theirs = table.sort_values("file").reset_index(drop=True)
+    for c in runformat.RECORD_COLUMNS:
+        assert mine[c].astype(object).where(mine[c].notna(), None).tolist() == \
+            theirs[c].astype(object).where(theirs[c].notna(), None).tolist(), c
+    assert len(predrl.read_runs(tmp_path / "mixed", config_hash=mine.config_hash[0])) == 2
 
 
 def test_an_all_diverged_experiment_prints_no_mean_cost(tmp_path):

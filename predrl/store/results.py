@@ -1,12 +1,18 @@
 """Reading a study: `read_runs` (one typed row per run, from the file metadata) and
 `read_trajectories` (the trajectory rows, with the run's identity in front). Both skip a run file
-that cannot be read, naming it on stderr in one line, as `python -m analysis` does."""
+that cannot be read, naming it on stderr in one line, as `python -m analysis` does.
+
+A run's row is the run record (`runformat.RunRecord`): the same fields, under the same names,
+as the analysis's run table and a study's runs.parquet. The trajectory rows carry the run
+file's own identity columns (`runformat.ID_COLUMNS`, the config hash as `config`), as
+`pd.read_parquet(<study>/runs)` shows them."""
 
 from __future__ import annotations
 
 import math
 import os
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import pandas as pd
@@ -14,32 +20,21 @@ import pandas as pd
 from predrl.store import runformat as F
 from predrl.store import storage
 
-RUN_COLUMNS = (
-    "system", "agent", "sampling_time", "step_multiplier", "horizon", "config", "run", "seed",
-    "start_angle", "status", "total_cost", "parked", "t_park", "parked_at_end", "steps", "t_end",
-    "wall_time_s", "solver_iterations_mean", "solver_iterations_max", "solver_not_converged",
-    "solver_failed", "solver_solves", "critic_updates", "critic_failed", "error",
-    "predrl_version", "path",
-)
-_TYPES = {"system": "string", "agent": "string", "sampling_time": "float64",
-          "step_multiplier": "float64", "horizon": "int64", "config": "string", "run": "int64",
-          "seed": "int64",
-          "status": "string", "parked": "boolean", "parked_at_end": "boolean",
-          "steps": "Int64", "error": "string", "predrl_version": "string", "path": "string"}
-FILTER_KEYS = storage.ID_COLUMNS
+RUN_COLUMNS = F.RECORD_COLUMNS  # the fields of `runformat.RunRecord`, as everywhere
+# the pandas type of each record field, from its annotation (absent numbers are NaN)
+_DTYPES = {"str": "string", "str | None": "string", "float": "float64", "int": "int64",
+           "bool": "boolean"}
+_TYPES = {f.name: _DTYPES[f.type] for f in fields(F.RunRecord)}
+RUN_FILTERS = (*F.PARTITION_KEYS, "config_hash", "run")  # read_runs: the record's names
+FILTER_KEYS = storage.ID_COLUMNS  # read_trajectories: the run file's identity columns
+_ID_TYPES = {k: _TYPES["config_hash" if k == "config" else k] for k in FILTER_KEYS}
+SUMMARY_FILE = "runs.parquet"  # a committed study's one row per run (written by the analysis)
 
 
 def _warn(path, exc) -> None:
     reason = str(exc).removeprefix(f"{path}: ")
     print(f"predrl: skipping unreadable run file {path}: {reason}".replace("\n", " "),
           file=sys.stderr)
-
-
-def _number(v) -> float:
-    return math.nan if v is None else float(v)
-
-
-SUMMARY_FILE = "runs.parquet"  # a committed study's one row per run (written by the analysis)
 
 
 def _files(study_dir) -> list[Path]:
@@ -54,35 +49,24 @@ def _files(study_dir) -> list[Path]:
 
 def _summary_rows(study: Path, filters: dict) -> pd.DataFrame:
     """read_runs of a study without runs/: the rows of its runs.parquet (as the analysis reads
-    it, `analysis.load.read_summary_table`), under read_runs's column names."""
+    it, `analysis.load.read_summary_table`)."""
     from analysis.load import AnalysisError, read_summary_table
 
     try:
-        table, _ = read_summary_table(study / SUMMARY_FILE)
+        df, _ = read_summary_table(study / SUMMARY_FILE)
     except AnalysisError as e:
         raise FileNotFoundError(str(e)) from None
-    df = table.rename(columns={"config_hash": "config"})
-    df["path"] = [str(study / f) for f in table["file"]]
     if filters:
         df = df[[_matches(r, filters) for r in df[list(filters)].to_dict("records")]]
     return df[list(RUN_COLUMNS)].reset_index(drop=True).astype(_TYPES)
 
 
-def _row(meta: dict, path: Path) -> dict:
-    solver, critic = meta.get("solver") or {}, meta.get("critic") or {}
-    row = {k: meta.get(k) for k in ("agent", "sampling_time", "step_multiplier", "horizon",
-                                    "run", "seed", "status", "parked", "parked_at_end",
-                                    "steps", "error", "predrl_version")}
-    row["system"] = F.system_of(meta)[0]
-    row["config"] = meta.get("config_hash")
-    for k in ("start_angle", "total_cost", "t_park", "t_end", "wall_time_s"):
-        row[k] = _number(meta.get(k))
-    for k in ("iterations_mean", "iterations_max", "not_converged", "failed", "solves"):
-        row[f"solver_{k}"] = _number(solver.get(k))
-    for k in ("updates", "failed"):
-        row[f"critic_{k}"] = _number(critic.get(k))
-    row["path"] = str(path)
-    return row
+def _path_record(path: Path) -> dict:
+    """The partition values, config hash and run index of a run file's path, under the
+    record's names."""
+    values = storage.partition_values(path)
+    values["config_hash"] = values.pop("config")
+    return values
 
 
 def _matches(values: dict, filters: dict) -> bool:
@@ -97,28 +81,33 @@ def _matches(values: dict, filters: dict) -> bool:
     return True
 
 
-def _check_filters(filters: dict) -> None:
-    bad = [k for k in filters if k not in FILTER_KEYS]
+def _check_filters(filters: dict, allowed) -> None:
+    bad = [k for k in filters if k not in allowed]
     if bad:
-        raise TypeError(f"unknown filter {', '.join(bad)} (allowed: {', '.join(FILTER_KEYS)})")
+        raise TypeError(f"unknown filter {', '.join(bad)} (allowed: {', '.join(allowed)})")
 
 
 def read_runs(study_dir: str | os.PathLike, **filters) -> pd.DataFrame:
-    """One row per run file of the study `<results_dir>/<study>` (columns `RUN_COLUMNS`, typed:
-    sampling_time, step_multiplier float64; horizon, run int64; absent numbers NaN), from the
+    """One row per run file of the study `<results_dir>/<study>`: the fields of
+    `runformat.RunRecord` (`RUN_COLUMNS`, typed: sampling_time, step_multiplier float64;
+    horizon, run int64; absent numbers NaN; `file` relative to the study folder), from the
     file footers only; `system` is the system each run controlled. A study without runs/ (a
     committed one) is read from its runs.parquet. `filters` (agent=, sampling_time=,
-    step_multiplier=, horizon=, config=, run=; a value or a list) select runs by their path."""
-    _check_filters(filters)
+    step_multiplier=, horizon=, config_hash=, run=; a value or a list) select runs by their
+    path."""
+    _check_filters(filters, RUN_FILTERS)
     study = Path(study_dir)
     if not (study / storage.RUNS_DIR).is_dir() and (study / SUMMARY_FILE).is_file():
         return _summary_rows(study, filters)
     rows = []
     for p in _files(study_dir):
         try:
-            if filters and not _matches(storage.partition_values(p), filters):
+            values = _path_record(p)
+            if filters and not _matches(values, filters):
                 continue
-            rows.append(_row(storage.read_meta(p), p))
+            rel = p.relative_to(study).as_posix()
+            rows.append(F.RunRecord.from_meta(storage.read_meta(p), rel,
+                                              values["config_hash"]).row())
         except storage.StorageError as e:
             _warn(p, e)
     return pd.DataFrame(rows, columns=list(RUN_COLUMNS)).astype(_TYPES)
@@ -126,11 +115,11 @@ def read_runs(study_dir: str | os.PathLike, **filters) -> pd.DataFrame:
 
 def read_trajectories(study_dir: str | os.PathLike, columns=None,
                       **filters) -> pd.DataFrame:
-    """The trajectory rows of every (selected) run of a study: columns agent, sampling_time,
-    step_multiplier, horizon, config, run (typed), then `columns` (default: the trajectory
-    columns of the runs' system, `storage.trajectory_columns`). Each file is validated
-    (`storage.read_run`); `filters` as for `read_runs`."""
-    _check_filters(filters)
+    """The trajectory rows of every (selected) run of a study: the identity columns agent,
+    sampling_time, step_multiplier, horizon, config, run (typed), then `columns` (default: the
+    trajectory columns of the runs' system, `storage.trajectory_columns`). Each file is
+    validated (`storage.read_run`); `filters` take the identity columns' names."""
+    _check_filters(filters, FILTER_KEYS)
     requested = None if columns is None else list(columns)
     frames = []
     for p in _files(study_dir):
@@ -142,10 +131,7 @@ def read_trajectories(study_dir: str | os.PathLike, columns=None,
         except storage.StorageError as e:
             _warn(p, e)
             continue
-        ident.update(agent=meta["agent"], sampling_time=float(meta["sampling_time"]),
-                     step_multiplier=float(meta["step_multiplier"]),
-                     horizon=int(meta["horizon"]), config=meta["config_hash"],
-                     run=int(meta["run"]))
+        ident.update(F.identity(meta))
         have = list(df.columns)
         columns = have if requested is None else requested
         unknown = [c for c in columns if c not in have]
@@ -157,9 +143,8 @@ def read_trajectories(study_dir: str | os.PathLike, columns=None,
         frames.append(df)
     if requested is None:
         requested = list(storage.COLUMNS)
-    empty = pd.DataFrame({k: pd.Series(dtype=_TYPES[k]) for k in storage.ID_COLUMNS}
+    empty = pd.DataFrame({k: pd.Series(dtype=_ID_TYPES[k]) for k in storage.ID_COLUMNS}
                          | {c: pd.Series(dtype="float64") for c in requested})
     if not frames:
         return empty
-    return pd.concat(frames, ignore_index=True).astype(
-        {k: _TYPES[k] for k in storage.ID_COLUMNS})
+    return pd.concat(frames, ignore_index=True).astype(_ID_TYPES)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass, fields
 from pathlib import PurePath
 
 from predrl.studies.baseline import HP_KEYS
@@ -264,6 +265,94 @@ def decode_meta(footer: dict | None) -> dict:
     meta = upgrade_meta(meta)
     check_meta(meta)
     return meta
+
+
+# ----------------------------------------------------------------------------- the run record
+
+def _num(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run as one row: the summary of its metadata, under the names every reader uses
+    (`predrl.read_runs`, the analysis's run table, a study's runs.parquet). Absent numbers are
+    NaN; `file` is the run file's path relative to the study folder."""
+
+    agent: str
+    sampling_time: float
+    step_multiplier: float
+    horizon: int
+    config_hash: str
+    run: int
+    seed: int
+    start_angle: float
+    status: str
+    total_cost: float
+    parked: bool
+    t_park: float
+    parked_at_end: bool
+    steps: float
+    t_end: float
+    wall_time_s: float
+    solver_iterations_mean: float
+    solver_iterations_max: float
+    solver_not_converged: float
+    solver_failed: float
+    solver_solves: float
+    critic_updates: float
+    critic_failed: float
+    error: str | None
+    predrl_version: str | None
+    schema_version: int
+    file: str
+    # added later (LATER_DEFAULTS: what a runs.parquet written before them reads as)
+    system: str
+    profile: str
+    variant: str
+    cost_integral: float
+    cost_control: float
+    cost_integrator: float
+
+    @classmethod
+    def from_meta(cls, meta: dict, file: str, path_config: str = "") -> RunRecord:
+        """The record of a run file's (checked, upgraded) metadata; `path_config` is the config
+        hash its path names (used when the metadata has none)."""
+        solver, critic = meta.get("solver") or {}, meta.get("critic") or {}
+        cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+        return cls(
+            agent=str(meta["agent"]), sampling_time=float(meta["sampling_time"]),
+            step_multiplier=float(meta["step_multiplier"]), horizon=int(meta["horizon"]),
+            config_hash=str(meta.get("config_hash") or path_config), run=int(meta["run"]),
+            seed=meta.get("seed"), start_angle=_num(meta.get("start_angle")),
+            status=meta["status"], total_cost=_num(meta.get("total_cost")),
+            parked=bool(meta.get("parked") or False), t_park=_num(meta.get("t_park")),
+            parked_at_end=bool(meta.get("parked_at_end") or False),
+            steps=_num(meta.get("steps")), t_end=_num(meta.get("t_end")),
+            wall_time_s=_num(meta.get("wall_time_s")),
+            **{f"solver_{k}": _num(solver.get(k)) for k in SOLVER_KEYS},
+            **{f"critic_{k}": _num(critic.get(k)) for k in CRITIC_KEYS},
+            error=meta.get("error"), predrl_version=meta.get("predrl_version"),
+            schema_version=int(meta["schema_version"]), file=file,
+            system=system_of(meta)[0],
+            profile=str(cfg.get("profile", LATER_DEFAULTS["profile"])),
+            variant=str(cfg.get("variant", LATER_DEFAULTS["variant"])),
+            cost_integral=_num(meta.get("cost_integral")),
+            cost_control=_num(meta.get("cost_control")),
+            cost_integrator=_num(meta.get("cost_integrator")))
+
+    def row(self) -> dict:
+        """The record as a dict (column -> value), in RECORD_COLUMNS order."""
+        return {c: getattr(self, c) for c in RECORD_COLUMNS}
+
+
+RECORD_COLUMNS = tuple(f.name for f in fields(RunRecord))
+# the columns added later, with the value a runs.parquet written before them reads with
+LATER_DEFAULTS = {"system": DEFAULT_SYSTEM, "profile": "paper", "variant": "",
+                  "cost_integral": math.nan, "cost_control": math.nan,
+                  "cost_integrator": math.nan}
+assert RECORD_COLUMNS[-len(LATER_DEFAULTS):] == tuple(LATER_DEFAULTS)
+RUN_COLUMNS = RECORD_COLUMNS[:-len(LATER_DEFAULTS)]  # every runs.parquet has these
 
 
 # ------------------------------------------------------------------- trajectory vs summary
