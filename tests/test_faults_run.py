@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from omegaconf import OmegaConf
 
 import predrl
 from analysis.load import load_study
@@ -370,3 +371,28 @@ def test_regenerated_outputs_are_byte_identical_and_name_no_kernel_release(tmp_p
         for cell in re.findall(r"-?\d+\.\d+(?:e[-+]?\d+)?", first[k].decode()):
             digits = re.sub(r"e.*|[-.]", "", cell).lstrip("0")
             assert len(digits) <= 12, (k, cell)
+
+
+def test_a_job_is_validated_once(tmp_path, monkeypatch):
+    """The pre-flight check, then the run of the same job: the config is validated once (it
+    was three times: the pre-flight check, the Hydra task, run_experiment); another config, or
+    a bad one, is validated again."""
+    import predrl.systems
+    from predrl.experiment import cli, preflight
+
+    calls = []  # every validate() checks the system (predrl.systems.check), once
+    real = predrl.systems.check
+    monkeypatch.setattr(predrl.systems, "check", lambda *a: calls.append(1) or real(*a))
+    overrides = [f"results_dir={tmp_path}", "experiment.runs=1", "experiment.t_final=1",
+                 "runner.progress=false", "runner.n_jobs=1", "experiment.seed=11"]
+    jobs, multirun = cli.precheck(overrides)
+    assert len(jobs) == 1 and not multirun and len(calls) == 1
+    res = run_experiment(jobs[0], episode=quick_episode)
+    assert len(res.runs) == 1 and len(calls) == 1
+    other = load_config([*overrides, "experiment.seed=12"])  # validate: 2
+    run_experiment(other, episode=quick_episode)  # a config not checked before: 3
+    assert len(calls) == 3
+    bad = OmegaConf.create(OmegaConf.to_container(jobs[0]))
+    bad.experiment.runs = 0
+    with pytest.raises(ConfigError, match="experiment.runs=0"):
+        preflight.check_values(bad)

@@ -61,7 +61,14 @@ def precheck(argv: list[str]) -> tuple[list[DictConfig], bool] | None:
     """Compose and validate every job of the command line, as Hydra will compose them.
 
     Returns (job configs, multirun?) or None when the command does not run jobs (--help, --cfg,
-    --info, ...: left to Hydra). Raises ConfigError with a one-line message on a bad config."""
+    --info, ...: left to Hydra). Raises ConfigError with a one-line message on a bad config.
+
+    Hydra's private modules (`hydra._internal`), on purpose: Hydra 1.3 has no public API for
+    its command-line parser, the app's config search path (with --config-dir) or a sweeper's
+    job list, and composing each job through the public `hydra.compose` instead would repeat
+    Hydra's own rules (sweeper params, the order of overrides) and could disagree with the jobs
+    Hydra then runs. The names are pinned by `hydra-core>=1.3.2,<1.4` (pyproject.toml) and
+    tests/test_cli.py runs this check on every kind of command line."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra._internal.hydra import Hydra
     from hydra._internal.utils import create_automatic_config_search_path, get_args_parser

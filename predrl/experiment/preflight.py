@@ -6,6 +6,7 @@ ConfigError or LockHeld with one line."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -13,17 +14,29 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from predrl.experiment import limits, lock
-from predrl.experiment.config import ConfigError, validate
+from predrl.experiment.config import ConfigError, to_plain, validate
 from predrl.store import storage
+
+_PASSED: set[str] = set()  # the configs (resolved, as JSON) that passed check_values here
 
 
 def check_values(cfg: DictConfig) -> None:
-    """Everything that does not look at the file system."""
+    """Everything that does not look at the file system: the values, the schema, the limits.
+    Once per config and process: `python -m predrl` checks every job before Hydra runs it, and
+    the job, run in the same process (Hydra's basic launcher), is not checked again when it
+    starts; a job in a process of its own (a SLURM launcher) checks itself once."""
     from predrl.experiment.runner import check_schema
 
+    try:
+        key = json.dumps(to_plain(cfg), sort_keys=True)
+    except Exception:  # a config that does not resolve: validate names what is wrong
+        key = None
+    if key is not None and key in _PASSED:
+        return
     validate(cfg)
     check_schema(cfg)
     limits.check(cfg)
+    _PASSED.add(key)
 
 
 def check_results_dir(cfg: DictConfig, root: Path) -> None:

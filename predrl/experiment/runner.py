@@ -43,8 +43,8 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 import predrl
-from predrl.experiment import compiling, limits, lock, progress
-from predrl.experiment.config import Config, ConfigError, config_hash, to_plain, validate
+from predrl.experiment import compiling, limits, lock, preflight, progress
+from predrl.experiment.config import Config, ConfigError, config_hash, to_plain
 from predrl.experiment.lock import ExperimentLock, LockHeld
 from predrl.store import storage
 from predrl.store.runformat import format_value, system_meta, trajectory_columns
@@ -197,8 +197,8 @@ def _check_owner(path: str, main_pid: int, lock_token: str | None) -> None:
                        "the run file is not written")
 
 
-def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int = 0,
-                lock_token: str | None = None) -> dict:
+def execute_run(cfg_json: str, cfg_hash: str, run: int, path: str, episode=None,
+                main_pid: int = 0, lock_token: str | None = None) -> dict:
     """Task body (in a worker or in-process): run the episode, write the file, return a small
     summary. Only an error in writing the file propagates. With `lock_token` (the token of the
     experiment's lock, held by process `main_pid`), nothing runs or is written unless that lock
@@ -225,7 +225,7 @@ def execute_run(cfg_json: str, run: int, path: str, episode=None, main_pid: int 
         info, status, error = None, "failed", _error_text(exc)
     wall = time.perf_counter() - t0
     meta = build_meta(cfg, run, info, status=status, error=error, wall_time_s=wall,
-                      cfg_hash=config_hash(cfg))
+                      cfg_hash=cfg_hash)
     _check_owner(path, main_pid or os.getpid(), lock_token)
     storage.write_run(path, df, meta)
     return {"run": run, "status": status, "parked": meta["parked"],
@@ -330,18 +330,40 @@ def results_root(cfg: DictConfig) -> Path:
     return p.absolute()
 
 
-def pending_runs(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int]:
-    """(experiment directory, config hash, runs still to compute, summaries of reusable runs,
-    number of stored runs found stale or corrupt)."""
-    exp_dir = storage.experiment_dir(results_root(cfg), cfg)
-    cfg_hash = config_hash(cfg)
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment resolved once from its config: its config hash, the results root, its
+    folder, and the config as the JSON a worker rebuilds it from. The runner passes it on
+    (pending runs, sharing, the workers, the count of failed runs) instead of computing these
+    again."""
+
+    cfg: DictConfig
+    config_hash: str
+    root: Path  # results_dir, absolute
+    directory: Path  # <root>/<study>/runs/agent-<a>/.../config-<hash>
+    cfg_json: str
+
+    @classmethod
+    def resolve(cls, cfg: DictConfig) -> Experiment:
+        h, root = config_hash(cfg), results_root(cfg)
+        return cls(cfg, h, root, storage.experiment_dir(root, cfg, h),
+                   json.dumps(to_plain(cfg), sort_keys=True))
+
+    def run_path(self, run: int) -> Path:
+        return self.directory / storage.run_filename(run)
+
+
+def pending_runs(exp: Experiment) -> tuple[list[int], list[dict], int]:
+    """(runs still to compute, summaries of reusable runs, number of stored runs found stale or
+    corrupt)."""
+    cfg = exp.cfg
     todo, reused, stale = [], [], 0
     for j in range(cfg.experiment.runs):
-        path = exp_dir / storage.run_filename(j)
+        path = exp.run_path(j)
         if cfg.runner.overwrite:
             todo.append(j)
             continue
-        meta, reason = storage.reusable(path, config_hash=cfg_hash, run=j,
+        meta, reason = storage.reusable(path, config_hash=exp.config_hash, run=j,
                                         version=predrl.__version__,
                                         engine=storage.engine_fingerprint())
         if meta is None:
@@ -353,21 +375,21 @@ def pending_runs(cfg: DictConfig) -> tuple[Path, str, list[int], list[dict], int
             todo.append(j)
         else:
             reused.append(_summary_from_meta(meta))
-    return exp_dir, cfg_hash, todo, reused, stale
+    return todo, reused, stale
 
 
-def share(cfg: DictConfig, exp_dir: Path, cfg_hash: str,
-          todo: list[int]) -> tuple[list[int], list[dict]]:
+def share(exp: Experiment, todo: list[int]) -> tuple[list[int], list[dict]]:
     """Take the runs of `todo` that another study under the same results_dir holds (see the
     module docstring): (runs still to compute, summaries of the runs taken). Call with this
     experiment's lock held."""
+    cfg, cfg_hash = exp.cfg, exp.config_hash
     if not cfg.runner.share_runs or cfg.runner.overwrite or not todo:
         return todo, []
-    root, version, engine = results_root(cfg), predrl.__version__, storage.engine_fingerprint()
+    version, engine = predrl.__version__, storage.engine_fingerprint()
     left, taken = [], []
     for j in todo:
-        final = exp_dir / storage.run_filename(j)
-        for src in storage.shared_candidates(root, cfg, j):
+        final = exp.run_path(j)
+        for src in storage.shared_candidates(exp.root, cfg, j):
             meta, reason = storage.reusable(src, config_hash=cfg_hash, run=j, version=version,
                                             engine=engine)
             if meta is None:
@@ -430,28 +452,27 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
     from joblib.externals.loky import get_reusable_executor
     from tqdm.auto import tqdm
 
-    validate(cfg)
-    limits.check(cfg)
+    preflight.check_values(cfg)  # (nothing again for a job the pre-flight check passed)
     t0 = time.perf_counter()
-    exp_dir = storage.experiment_dir(results_root(cfg), cfg)
+    exp = Experiment.resolve(cfg)
+    exp_dir = exp.directory
     with ExperimentLock(exp_dir, wait=bool(cfg.runner.wait_for_lock)) as held:
-        moved = storage.migrate_legacy(results_root(cfg), cfg)
+        moved = storage.migrate_legacy(exp.root, cfg)
         if moved:
             log.info("moved %d run file(s) of the earlier layout into %s", moved, exp_dir)
-        exp_dir, cfg_hash, todo, reused, stale = pending_runs(cfg)
+        todo, reused, stale = pending_runs(exp)
         removed = storage.clean_temp_files(exp_dir)
         if removed:
             log.info("removed %d leftover temporary file(s) in %s", len(removed), exp_dir)
-        result = ExperimentResult(directory=exp_dir, config_hash=cfg_hash, runs=list(reused),
-                                  stale=stale)
-        cfg_json = json.dumps(to_plain(cfg), sort_keys=True)
+        result = ExperimentResult(directory=exp_dir, config_hash=exp.config_hash,
+                                  runs=list(reused), stale=stale)
         episode = episode or _episode
         bar = tqdm(total=cfg.experiment.runs, initial=len(reused), desc=describe(cfg),
                    unit="run", disable=not cfg.runner.progress, file=sys.stderr,
                    dynamic_ncols=True)
         executor = None
         try:
-            todo, linked = share(cfg, exp_dir, cfg_hash, todo)
+            todo, linked = share(exp, todo)
             result.runs += linked
             bar.update(len(linked))
             if todo:
@@ -459,9 +480,9 @@ def run_experiment(cfg: DictConfig, *, episode=None) -> ExperimentResult:
                 executor = get_reusable_executor(max_workers=n, timeout=300,
                                                  initializer=_die_with_parent,
                                                  initargs=(os.getpid(),))
-                futures = [executor.submit(execute_run, cfg_json, j,
-                                           str(exp_dir / storage.run_filename(j)), episode,
-                                           os.getpid(), held.token) for j in todo]
+                futures = [executor.submit(execute_run, exp.cfg_json, exp.config_hash, j,
+                                           str(exp.run_path(j)), episode, os.getpid(),
+                                           held.token) for j in todo]
                 # while the workers start (they import for seconds before they compile): the
                 # check imports the engine's modules here (~1 s), which would delay them
                 compiling.announce(cfg, write=lambda line: bar.write(line, file=sys.stderr))
@@ -489,9 +510,7 @@ def hydra_task(cfg: DictConfig) -> int | float:
     of failed runs (`failed`) or the median total cost (`median_cost`, see
     ExperimentResult.median_cost), the value a searching sweeper (Optuna) minimises."""
     try:
-        validate(cfg)
-        check_schema(cfg)
-        res = run_experiment(cfg)
+        res = run_experiment(cfg)  # checks the config first (once: `preflight.check_values`)
         progress.experiment_done(cfg)
         if cfg.runner.objective == "median_cost":
             log.info("%s: objective median cost %.12g over %d runs (a run that did not end ok "
@@ -507,16 +526,15 @@ def count_failed(cfgs: list[DictConfig]) -> tuple[int, int]:
     """(runs stored as failed or not stored at all, total runs) over experiments, from disk."""
     bad = total = 0
     for cfg in cfgs:
-        exp_dir = storage.experiment_dir(results_root(cfg), cfg)
-        cfg_hash = config_hash(cfg)
+        exp = Experiment.resolve(cfg)
         for j in range(cfg.experiment.runs):
             total += 1
-            path = exp_dir / storage.run_filename(j)
+            path = exp.run_path(j)
             try:
                 meta = storage.read_meta(path)
             except storage.StorageError:
                 bad += 1
                 continue
-            if meta["status"] == "failed" or meta["config_hash"] != cfg_hash:
+            if meta["status"] == "failed" or meta["config_hash"] != exp.config_hash:
                 bad += 1
     return bad, total

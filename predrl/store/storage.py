@@ -66,16 +66,17 @@ def study_dir(results_dir: str | os.PathLike, study: str) -> Path:
     return Path(results_dir) / study
 
 
-def _experiment_parts(cfg, sep: str) -> list[str]:
+def _experiment_parts(cfg, sep: str, cfg_hash: str | None = None) -> list[str]:
     return F.experiment_parts({"agent": cfg.agent.name, "sampling_time": cfg.sampling_time,
                                "step_multiplier": cfg.step_multiplier, "horizon": cfg.horizon,
-                               "config": config_hash(cfg)}, sep)
+                               "config": cfg_hash or config_hash(cfg)}, sep)
 
 
-def experiment_dir(results_dir: str | os.PathLike, cfg) -> Path:
+def experiment_dir(results_dir: str | os.PathLike, cfg, cfg_hash: str | None = None) -> Path:
     """Directory of one experiment (one resolved config): the partition values plus the config
-    hash, as `key-value` folder names."""
-    return study_dir(results_dir, cfg.study).joinpath(RUNS_DIR, *_experiment_parts(cfg, "-"))
+    hash (`cfg_hash` when the caller has it), as `key-value` folder names."""
+    return study_dir(results_dir, cfg.study).joinpath(
+        RUNS_DIR, *_experiment_parts(cfg, "-", cfg_hash))
 
 
 def legacy_experiment_dir(results_dir: str | os.PathLike, cfg) -> Path:
