@@ -264,6 +264,16 @@ def _check_bounds(bounds) -> None:
 
 def validate(cfg: DictConfig) -> None:
     """Raise ConfigError (one line: key, value, what is allowed) on the first bad value."""
+    _check_choices(cfg)
+    _check_sizes(cfg)
+    _check_critic(cfg)
+    _check_plant(cfg)
+    _check_system(cfg)
+    _check_outputs(cfg)
+
+
+def _check_choices(cfg: DictConfig) -> None:
+    """The keys of a fixed set of values."""
     a = cfg.agent
     if a.name not in AGENTS:
         _fail("agent.name", a.name, f"allowed: {', '.join(AGENTS)}")
@@ -277,6 +287,11 @@ def validate(cfg: DictConfig) -> None:
         v = OmegaConf.select(cfg, key)
         if v not in allowed:
             _fail(key, v, f"allowed: {', '.join(allowed)}")
+
+
+def _check_sizes(cfg: DictConfig) -> None:
+    """Time, step, horizon, runs, seed and the actor's settings."""
+    a = cfg.agent
     e = cfg.experiment
     for key, v in [("sampling_time", cfg.sampling_time), ("step_multiplier", cfg.step_multiplier),
                    ("experiment.t_final", e.t_final), ("agent.gamma", a.gamma)]:
@@ -298,6 +313,11 @@ def validate(cfg: DictConfig) -> None:
         _fail("agent.max_iter", a.max_iter, "must be an integer >= 1")
     if not a.tol > 0:
         _fail("agent.tol", a.tol, "must be > 0")
+
+
+def _check_critic(cfg: DictConfig) -> None:
+    """The critic's settings and the SLSQP tolerances."""
+    a = cfg.agent
     c = a.critic
     if c.buffer_size < 1:
         _fail("agent.critic.buffer_size", c.buffer_size, "must be an integer >= 1")
@@ -326,6 +346,10 @@ def validate(cfg: DictConfig) -> None:
     ftol = a.slsqp.ftol
     if ftol is not None and not (math.isfinite(ftol) and ftol > 0):
         _fail("agent.slsqp.ftol", ftol, "must be null (agent.tol squared) or a finite number > 0")
+
+
+def _check_plant(cfg: DictConfig) -> None:
+    """The plant's integrator settings."""
     p = cfg.plant
     for key, v in [("plant.rtol", p.rtol), ("plant.atol", p.atol),
                    ("plant.max_step", p.max_step), ("plant.first_step", p.first_step)]:
@@ -336,6 +360,10 @@ def validate(cfg: DictConfig) -> None:
     if p.first_step > p.max_step * cfg.sampling_time:
         _fail("plant.first_step", p.first_step,
               f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
+
+
+def _check_system(cfg: DictConfig) -> None:
+    """The system node (against its module) and the model error, noise and disturbance."""
     _check_bounds(cfg.system.action_bounds)
     for key, v in dict(cfg.system.goal).items():
         if key.endswith("angle_deg") and _number(v) and not v <= 180:
@@ -347,6 +375,11 @@ def validate(cfg: DictConfig) -> None:
 
     check_system(cfg, _fail)
     uncertainty.check(cfg, module_of(cfg.system), _fail)
+
+
+def _check_outputs(cfg: DictConfig) -> None:
+    """The limits, the log interval, the workers and where results go."""
+    e = cfg.experiment
     if not (math.isfinite(e.max_state_norm) and e.max_state_norm > 0):
         _fail("experiment.max_state_norm", e.max_state_norm, "must be a finite number > 0")
     if not (math.isfinite(cfg.log.interval) and cfg.log.interval >= 0):

@@ -169,7 +169,7 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--window", type=float, default=3.0,
                    help="seconds of closed loop timed for both solvers (default 3)")
@@ -180,49 +180,45 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--systems", nargs="*", default=["kinematic", "pendulum"],
                    help="other systems timed at N = 5 (the systems table); none: skip it")
     p.add_argument("--out", default="results/bench")
-    args = p.parse_args(argv)
-    base = [f"{k}={format_value(BASELINE[k])}" for k in ("sampling_time", "step_multiplier")]
-    base.append("log.interval=1")
-    rows = []
-    work = []
-    fast_mpc = {}
-    from tqdm.auto import tqdm
+    return p.parse_args(argv)
 
-    cells = [(agent, N) for agent in args.agents for N in args.horizons]
-    bar = tqdm(cells, desc="bench", unit="cell", file=sys.stderr, dynamic_ncols=True,
-               bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
-                          "[{elapsed} elapsed, {remaining} left]")
-    for agent, N in bar:
-        common = base + [f"agent={agent}", f"horizon={N}"]
-        window = common + [f"experiment.t_final={args.window}"]
-        fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
-        if agent == "mpc":
-            fast_mpc[N] = {"us": round(fast_us, 2),
-                           "iters": round(fs["solver"]["iterations_mean"], 2)}
-        slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
-        full_us, _, s = _time_loop(common + ["agent.solver=fast",
-                                             f"experiment.t_final={args.long}"], repeats=1)
-        row = {
-            "agent": agent, "N": N,
-            "fast_us": round(fast_us, 2), "slsqp_us": round(slsqp_us, 1),
-            "slsqp/fast": round(slsqp_us / fast_us, 1),
-            "critic_us": None, "actor slsqp/fast": None,
-            "fast_long_us": round(full_us, 2),
-            "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
-            "status_long": s["status"], "setup_ms": round(setup_ms, 2),
-        }
-        if agent != "mpc":
-            critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
-            row["critic_us"] = round(critic_us, 2)
-            if fast_us > critic_us:
-                row["actor slsqp/fast"] = round(
-                    (slsqp_us - critic_us) / (fast_us - critic_us), 1)
-        else:
-            row["actor slsqp/fast"] = row["slsqp/fast"]
-        rows.append(row)
-        work.append({"agent": agent, "N": N, "iterations": row["fast_long_iters"],
-                     **{k: round(v, 2) for k, v in s["work"].items()}})
-        bar.write(str(rows[-1]))
+
+def _time_cell(args, base: list[str], agent: str, N: int, fast_mpc: dict) -> tuple[dict, dict]:
+    """One agent x horizon cell: the row of the table and the fast solver's work per step
+    (`fast_mpc[N]` gets MPC's fast time for the anchor table)."""
+    common = base + [f"agent={agent}", f"horizon={N}"]
+    window = common + [f"experiment.t_final={args.window}"]
+    fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
+    if agent == "mpc":
+        fast_mpc[N] = {"us": round(fast_us, 2),
+                       "iters": round(fs["solver"]["iterations_mean"], 2)}
+    slsqp_us, _, _ = _time_loop(window + ["agent.solver=slsqp"], repeats=3)
+    full_us, _, s = _time_loop(common + ["agent.solver=fast",
+                                         f"experiment.t_final={args.long}"], repeats=1)
+    row = {
+        "agent": agent, "N": N,
+        "fast_us": round(fast_us, 2), "slsqp_us": round(slsqp_us, 1),
+        "slsqp/fast": round(slsqp_us / fast_us, 1),
+        "critic_us": None, "actor slsqp/fast": None,
+        "fast_long_us": round(full_us, 2),
+        "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
+        "status_long": s["status"], "setup_ms": round(setup_ms, 2),
+    }
+    if agent != "mpc":
+        critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
+        row["critic_us"] = round(critic_us, 2)
+        if fast_us > critic_us:
+            row["actor slsqp/fast"] = round(
+                (slsqp_us - critic_us) / (fast_us - critic_us), 1)
+    else:
+        row["actor slsqp/fast"] = row["slsqp/fast"]
+    work = {"agent": agent, "N": N, "iterations": row["fast_long_iters"],
+            **{k: round(v, 2) for k, v in s["work"].items()}}
+    return row, work
+
+
+def _report(args, base: list[str], rows: list[dict], work: list[dict], fast_mpc: dict):
+    """(bench.md's text, the tables: cells, work, anchor or None, systems or None)."""
     df = pd.DataFrame(rows)
     head = (f"machine: {os.cpu_count()} cores, {_cpu_model()}; δ = 0.01 s, s = 2; µs per "
             f"control step of the compiled loop, fast and slsqp over the first {args.window:g} s "
@@ -240,7 +236,6 @@ def main(argv: list[str] | None = None) -> int:
              "Hessian builds; box QPs solved, their active-set iterations (one Cholesky "
              "factorization each) and the QPs that failed (a model not positive-definite on "
              "the free set)\n\n" + _markdown(work_df) + "\n")
-    out = Path(args.out)
     anchor = None
     if "mpc" in args.agents:
         anchor = pd.DataFrame(_anchor_rows(args, base, fast_mpc))
@@ -259,6 +254,27 @@ def main(argv: list[str] | None = None) -> int:
                  f"solver at N = 5, over the first {args.window:g} s of run 0 (best of 10) and "
                  "over the whole run of the system's committed studies (STUDY_SIZE t_final; "
                  "*_long), with the solver's iterations per step\n\n" + _markdown(systems) + "\n")
+    return text, df, work_df, anchor, systems
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse_args(argv)
+    base = [f"{k}={format_value(BASELINE[k])}" for k in ("sampling_time", "step_multiplier")]
+    base.append("log.interval=1")
+    rows, work, fast_mpc = [], [], {}
+    from tqdm.auto import tqdm
+
+    cells = [(agent, N) for agent in args.agents for N in args.horizons]
+    bar = tqdm(cells, desc="bench", unit="cell", file=sys.stderr, dynamic_ncols=True,
+               bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
+                          "[{elapsed} elapsed, {remaining} left]")
+    for agent, N in bar:
+        row, w = _time_cell(args, base, agent, N, fast_mpc)
+        rows.append(row)
+        work.append(w)
+        bar.write(str(rows[-1]))
+    text, df, work_df, anchor, systems = _report(args, base, rows, work, fast_mpc)
+    out = Path(args.out)
     print()
     print(text, end="")
     out.mkdir(parents=True, exist_ok=True)
