@@ -8,7 +8,7 @@ defaults:
   - _self_
 
 study: horizon
-# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
+# the hyper-parameters not swept stay at the baseline (predrl/studies/baseline.py)
 experiment:
   runs: 30
   t_final: 600.0       # [s]

@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 study: sensitivity
-# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
+# the hyper-parameters not swept stay at the baseline (predrl/studies/baseline.py)
 experiment:
   runs: 5
   t_final: 30.0        # [s]
