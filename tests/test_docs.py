@@ -82,9 +82,11 @@ def test_configuration_reference_matches_the_schema():
     for key, default in keys:
         assert key in rows, f"configuration reference lacks {key}"
         shown = rows[key]
-        if isinstance(default, dict) or default == []:
-            # filled by conf/system/endi.yaml: the page shows the composed default
-            value = OmegaConf.to_container(OmegaConf.select(composed, key))
+        if isinstance(default, dict) or default == [] or default == "???":
+            # empty or required (MISSING) in the schema, filled by conf/system/endi.yaml: the
+            # page shows the composed default
+            value = OmegaConf.select(composed, key)
+            value = OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
             assert yaml.safe_load(shown) == value, f"{key}: page {shown}, config {value}"
         elif default is None:
             assert shown == "null", key
