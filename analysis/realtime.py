@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.load import agent_sort_key, agents_in
-from predrl.baseline import HP_KEYS
+from predrl.studies.baseline import HP_KEYS
 
 
 def realtime_table(runs: pd.DataFrame) -> pd.DataFrame:

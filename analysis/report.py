@@ -910,7 +910,8 @@ PAPER_STUDIES = ("sampling", "step", "horizon")
 
 def _systems_section(paper_dir: Path, overall: dict[int, str], system: str) -> list[str]:
     """The claims per system: this report's overall verdicts (its system) beside those of each
-    sub-folder holding the paper's studies run on another system (`predrl.paper --system`)."""
+    sub-folder holding the paper's studies run on another system
+    (`predrl.studies.paper --system`)."""
     systems = []
     for d in sorted(p for p in paper_dir.iterdir() if p.is_dir()):
         docs = []

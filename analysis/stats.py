@@ -30,7 +30,7 @@ import pandas as pd
 from scipy import stats
 
 from analysis.load import HP_KEYS, agents_in, sort_runs
-from predrl.baseline import AGENTS
+from predrl.studies.baseline import AGENTS
 
 LEVEL = 0.95
 ALPHA = 1 - LEVEL
@@ -45,7 +45,7 @@ def agent_pairs(agents) -> list[tuple[str, str]]:
     return [(a, b) for i, b in enumerate(agents) for a in reversed(agents[i + 1:])]
 
 
-# the pairs of the built-in agents (predrl.baseline.AGENTS): sql − mpc, rql − mpc, sql − rql
+# the pairs of the built-in agents (predrl.studies.baseline.AGENTS): sql − mpc, rql − mpc, sql − rql
 COMPARISONS = tuple(agent_pairs(AGENTS))
 
 

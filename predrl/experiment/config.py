@@ -16,15 +16,15 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf
 
-from predrl.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
+from predrl.studies.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
 
 
 def data_dir(name: str) -> Path:
     """A folder of YAML files shipped with predrl: `predrl/<name>` in an installed package
     (the wheel maps conf/ and sweeps/ there), else `<checkout>/<name>` beside the package."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # predrl/
     for d in (here / name, here.parent / name):
         if d.is_dir():
             return d
@@ -96,7 +96,7 @@ class CriticConfig:
 
 @dataclass
 class ModelConfig:
-    """The predictor's model when it differs from the plant (predrl.uncertainty): per
+    """The predictor's model when it differs from the plant (predrl.experiment.uncertainty): per
     parameter of system.params, a relative error (p̂ = p (1 + error)) or an absolute value."""
     # relative errors: one number for every parameter, or {name: error, ...} (e.g.
     # {mass: -0.2}: the predictor's mass 20 % low); the predictor uses p (1 + error)
@@ -110,9 +110,9 @@ class AgentConfig:
     name: str = "mpc"  # mpc | rql | sql
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
     warm_start: bool = True  # start from the previous plan shifted by one step
-    initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # the action
-    #                                   of the first / cold-started plan (ENDI: u_min/10; set by
-    #                                   the system's YAML)
+    initial_action: list[float] = field(default_factory=list)  # the action of the first /
+    #                                   cold-started plan, one number per action (set by the
+    #                                   system's YAML, conf/system/<name>.yaml)
     predictor: str = "euler"  # euler (paper: Φ, Euler) | rk4
     gamma: float = 1.0  # discount factor, 0 < γ <= 1 (paper: γ)
     max_iter: int = 100  # actor iterations per control step
@@ -129,8 +129,8 @@ class AgentConfig:
 @dataclass
 class SystemConfig:
     """The controlled system (conf/system/<name>.yaml; README, "Other systems")."""
-    name: str = "endi"  # endi | kinematic | pendulum | your own
-    module: str = "predrl.systems.endi"  # the compiled model: a module path or a .py file
+    name: str = MISSING  # endi | kinematic | pendulum | your own (conf/system/<name>.yaml)
+    module: str = MISSING  # the compiled model: a module path or a .py file
     params: dict[str, float] = field(default_factory=dict)  # the module's PARAMS (ENDI: mass
     #                                                           m [kg], inertia I [kg m²])
     action_bounds: list[Any] = field(default_factory=list)  # [lo, hi] per action (ENDI: F [N],
@@ -144,9 +144,8 @@ class SystemConfig:
 
 @dataclass
 class CostConfig:
-    R: list[float] = field(default_factory=lambda: [1.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # the
-    #   diagonal of R over χ = [state | action] (ENDI: x, y, α, v, ω, F, M), ρ = χᵀRχ; set by
-    #   the system's YAML
+    R: list[float] = field(default_factory=list)  # the diagonal of R over χ = [state |
+    #   action] (ENDI: x, y, α, v, ω, F, M), ρ = χᵀRχ; set by the system's YAML
 
 
 @dataclass
@@ -165,13 +164,14 @@ class PlantConfig:
 
 @dataclass
 class NoiseConfig:
-    """Measurement noise on the state the agent sees (predrl.uncertainty)."""
+    """Measurement noise on the state the agent sees (predrl.experiment.uncertainty)."""
     std: Any = 0.0  # Gaussian std: one number for every state component, or one per component
 
 
 @dataclass
 class DisturbanceConfig:
-    """Additive actuator disturbance on the action the plant receives (predrl.uncertainty)."""
+    """Additive actuator disturbance on the action the plant receives
+    (predrl.experiment.uncertainty)."""
     std: Any = 0.0  # Gaussian std, drawn per sample and held: one number or one per action
     bias: Any = 0.0  # constant offset: one number or one per action
 
@@ -206,7 +206,7 @@ class RunnerConfig:
 @dataclass
 class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
-    # the baseline's defaults: predrl.baseline.BASELINE
+    # the baseline's defaults: predrl.studies.baseline.BASELINE
     sampling_time: float = BASELINE["sampling_time"]  # [s] the action is held on [kδ, (k+1)δ)
     #                                                   (paper: δ)
     step_multiplier: float = BASELINE["step_multiplier"]  # the predictor steps by s·δ, s >= 1
@@ -264,6 +264,16 @@ def _check_bounds(bounds) -> None:
 
 def validate(cfg: DictConfig) -> None:
     """Raise ConfigError (one line: key, value, what is allowed) on the first bad value."""
+    _check_choices(cfg)
+    _check_sizes(cfg)
+    _check_critic(cfg)
+    _check_plant(cfg)
+    _check_system(cfg)
+    _check_outputs(cfg)
+
+
+def _check_choices(cfg: DictConfig) -> None:
+    """The keys of a fixed set of values."""
     a = cfg.agent
     if a.name not in AGENTS:
         _fail("agent.name", a.name, f"allowed: {', '.join(AGENTS)}")
@@ -277,6 +287,11 @@ def validate(cfg: DictConfig) -> None:
         v = OmegaConf.select(cfg, key)
         if v not in allowed:
             _fail(key, v, f"allowed: {', '.join(allowed)}")
+
+
+def _check_sizes(cfg: DictConfig) -> None:
+    """Time, step, horizon, runs, seed and the actor's settings."""
+    a = cfg.agent
     e = cfg.experiment
     for key, v in [("sampling_time", cfg.sampling_time), ("step_multiplier", cfg.step_multiplier),
                    ("experiment.t_final", e.t_final), ("agent.gamma", a.gamma)]:
@@ -298,6 +313,11 @@ def validate(cfg: DictConfig) -> None:
         _fail("agent.max_iter", a.max_iter, "must be an integer >= 1")
     if not a.tol > 0:
         _fail("agent.tol", a.tol, "must be > 0")
+
+
+def _check_critic(cfg: DictConfig) -> None:
+    """The critic's settings and the SLSQP tolerances."""
+    a = cfg.agent
     c = a.critic
     if c.buffer_size < 1:
         _fail("agent.critic.buffer_size", c.buffer_size, "must be an integer >= 1")
@@ -326,6 +346,10 @@ def validate(cfg: DictConfig) -> None:
     ftol = a.slsqp.ftol
     if ftol is not None and not (math.isfinite(ftol) and ftol > 0):
         _fail("agent.slsqp.ftol", ftol, "must be null (agent.tol squared) or a finite number > 0")
+
+
+def _check_plant(cfg: DictConfig) -> None:
+    """The plant's integrator settings."""
     p = cfg.plant
     for key, v in [("plant.rtol", p.rtol), ("plant.atol", p.atol),
                    ("plant.max_step", p.max_step), ("plant.first_step", p.first_step)]:
@@ -336,17 +360,26 @@ def validate(cfg: DictConfig) -> None:
     if p.first_step > p.max_step * cfg.sampling_time:
         _fail("plant.first_step", p.first_step,
               f"must be <= plant.max_step * sampling_time ({p.max_step * cfg.sampling_time})")
+
+
+def _check_system(cfg: DictConfig) -> None:
+    """The system node (against its module) and the model error, noise and disturbance."""
     _check_bounds(cfg.system.action_bounds)
     for key, v in dict(cfg.system.goal).items():
         if key.endswith("angle_deg") and _number(v) and not v <= 180:
             _fail(f"system.goal.{key}", v, "must be <= 180 (a wrapped angle's magnitude never "
                   "exceeds 180 degrees)")
-    from predrl import uncertainty
+    from predrl.experiment import uncertainty
     from predrl.systems import check as check_system
     from predrl.systems import module_of
 
     check_system(cfg, _fail)
     uncertainty.check(cfg, module_of(cfg.system), _fail)
+
+
+def _check_outputs(cfg: DictConfig) -> None:
+    """The limits, the log interval, the workers and where results go."""
+    e = cfg.experiment
     if not (math.isfinite(e.max_state_norm) and e.max_state_norm > 0):
         _fail("experiment.max_state_norm", e.max_state_norm, "must be a finite number > 0")
     if not (math.isfinite(cfg.log.interval) and cfg.log.interval >= 0):
@@ -484,7 +517,7 @@ def config_hash(cfg: DictConfig) -> str:
     (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
     only when they change something, so a run without them keeps the hash it had before they
     existed (`uncertainty.without_effect`)."""
-    from predrl.uncertainty import without_effect
+    from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
