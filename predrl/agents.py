@@ -100,6 +100,16 @@ class Agent:
         self.slsqp_physical = a.slsqp.variables == "physical"
         self.uses_critic = self.kind != A.MPC
         self.last_solve: dict = {}
+        self.actor_settings = A.ActorSettings(
+            kind=self.kind, solver=self.solver, method=self.method, warm_start=self.warm_start,
+            init_action=self.initial_action, lo=self.lo, hi=self.hi, R=self.R,
+            gamma=self.gamma, max_iter=self.max_iter, tol=self.tol, horizon=self.horizon,
+            pred_step=self.pred_step, predictor_start=self.predictor_start,
+            fallback=self.fallback, slsqp_ftol=self.slsqp_ftol,
+            slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical)
+        # the actor's workspace (`engine.actor.ActorWork`) for `plan`: its stage matrices are
+        # this agent's current ones (`_P`)
+        self.work = self._A.actor_work(self.actor_settings, self.model_params)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -131,7 +141,7 @@ class Agent:
         nz = self.nx + self.nu
         PQ = np.zeros((nz, nz))
         self._C.critic_matrix(self._theta, PQ)
-        self._P = np.empty((self.horizon, nz, nz))
+        self._P = self.work.P
         self._O.stage_weights(self.kind, self.R, PQ, self.gamma, self._P)
 
     # ------------------------------------------------------------------ math
@@ -167,11 +177,8 @@ class Agent:
         that is not NX finite numbers raises ValueError."""
         x = _state(state, self.system.state_names)
         tally = np.zeros(self._A.NTALLY, dtype=np.int64)
-        it, conv, failed, J = self._A.actor_step(
-            x, x, self._plan, self._P, self.pred_step, self.model_params, self.method,
-            self.center, self.radius, self._scale(self.initial_action), self.warm_start,
-            self.solver, self.max_iter, self.tol, self.fallback, self.slsqp_ftol,
-            self.slsqp_numerical, self.slsqp_physical, tally)
+        it, conv, failed, J = self._A.actor_step(x, x, self._plan, self.actor_settings,
+                                                 self.work, tally)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
                            "failed": bool(failed), "objective": float(J),
                            **{k: int(v) for k, v in zip(WORK, tally, strict=True)}}
@@ -193,13 +200,7 @@ class Agent:
             atol=float(p.atol), max_step=float(p.max_step) * self.dt,
             first_step=float(p.first_step), clock=_CODES["clock"][p.clock],
             cost=_CODES["cost"][p.cost])
-        actor = A.ActorSettings(
-            kind=self.kind, solver=self.solver, method=self.method, warm_start=self.warm_start,
-            init_action=self.initial_action, lo=self.lo, hi=self.hi, R=self.R,
-            gamma=self.gamma, max_iter=self.max_iter, tol=self.tol, horizon=self.horizon,
-            pred_step=self.pred_step, predictor_start=self.predictor_start,
-            fallback=self.fallback, slsqp_ftol=self.slsqp_ftol,
-            slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical)
+        actor = self.actor_settings
         run = RunSettings(n_steps=n_steps, t_final=float(e.t_final),
                                      log_every=log_every, goal=self.system.goal,
                                      max_state_norm=float(e.max_state_norm))
@@ -214,11 +215,9 @@ class Agent:
         K × NX, and actions, K × NU) without the actor; returns the final weights (RQL, SQL)."""
         if not self.uses_critic:
             raise AttributeError("MPC has no critic")
-        c = self.critic_settings
         return self._C.critic_replay(
             np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
-            self.R, c.initial_weight, self.gamma, c.buffer_size, c.period, c.ridge,
-            c.weight_min, c.weight_max, c.psd_projection, c.eigenvalue_max)
+            self.R, self.gamma, self.critic_settings)
 
 
 def make_agent(cfg: DictConfig) -> Agent:

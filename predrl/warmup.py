@@ -45,8 +45,8 @@ def warm(system: str) -> None:
     eng = ag.system.engine
     n = ag.horizon * ag.nu
     W = np.zeros((ag.horizon, ag.nu))
-    eng.actor.model_hessian(x, x, W, ag._P, ag.pred_step, ag.params, ag.method, ag.center,
-                            ag.radius, np.empty((n, n)), np.empty((n, n)))
+    eng.actor.model_hessian(x, x, W, ag.actor_settings, ag.work, np.empty((n, n)),
+                            np.empty((n, n)))
     eng.model.plant_step(x, U[0], 0.01, ag.params, np.empty_like(x))
 
 

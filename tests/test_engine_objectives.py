@@ -130,8 +130,8 @@ def test_model_hessian_against_finite_differences(name, method, N):
         W = rng.uniform(-1.0, 1.0, (N, 2))
         H = np.empty((n, n))
         C = np.empty((n, n))
-        exact = actor.model_hessian(x, x, W, ag._P, h, ag.params, ag.method,
-                                    ag.center, ag.radius, H, C)
+        exact = actor.model_hessian(x, x, W, ag.actor_settings._replace(pred_step=h),
+                                    ag.work._replace(params=ag.params), H, C)
         assert exact == (method == "euler")
 
         def z_of(wf, x=x):

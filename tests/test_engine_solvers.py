@@ -7,6 +7,7 @@ from scipy.optimize import lsq_linear
 
 from predrl.agents import Agent
 from predrl.engine import critic, linalg
+from predrl.engine import critic_variants as V
 from tests.conftest import make_cfg, random_state
 
 
@@ -251,7 +252,13 @@ def test_critic_replay_matches_least_squares_rebuilt_every_step(period):
     Xs = rng.normal(size=(n, 5))
     Us = rng.normal(size=(n, 2)) * [30, 10]
     R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
-    ours = critic.critic_replay(Xs, Us, R, 1.0, 0.9, M, period, 1e-3, -1e9, 1e9, False, 1e3)
+    settings = critic.CriticSettings(
+        buffer_size=M, period=period, ridge=1e-3, weight_min=-1e9, weight_max=1e9,
+        initial_weight=1.0, psd_projection=False, eigenvalue_max=1e3, learning=True,
+        optimizer=V.OPT_LSQ, data=V.DATA_LATEST, buffer_rows=M, pair=V.PAIR_APPLIED,
+        slsqp_restart_initial=False,
+        slsqp_tol=1e-6, slsqp_max_iter=100, slsqp_numerical=False)
+    ours = critic.critic_replay(Xs, Us, R, 0.9, settings)
     ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, period, 1e-3)
     np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
 

@@ -112,8 +112,8 @@ def test_exact_hessian_matches_finite_differences(system, agent):
         W = rng.uniform(-0.8, 0.8, (N, nu))
         B = np.empty((n, n))
         Cv = np.empty((n, n))
-        assert A.model_hessian(x, x, W, ag._P, h, ag.params, ag.method, ag.center,
-                               ag.radius, B, Cv)
+        assert A.model_hessian(x, x, W, ag.actor_settings._replace(pred_step=h),
+                               ag.work._replace(params=ag.params), B, Cv)
         H = B + Cv
 
         def grad(w, x=x):

@@ -6,11 +6,16 @@
   gradient, and J_MPC, J_RQL, J_SQL as `mpc_objective`, `rql_objective`, `sql_objective`;
 - `linalg`: Cholesky, the box-constrained QP;
 - `critic`: features φ, critic matrix, `td_error`, `critic_cost`, the TD least squares,
-  spectrum projection, per-step update, `CriticSettings`;
-- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the agent /
-  solver / predictor codes, `ActorSettings`;
-- `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
+  spectrum projection, per-step update, `CriticSettings` and its run state `CriticWork`;
+- `critic_variants`: rcognita's critic (the reproduction switches), `critic_refit`;
+- `actor`: the fast solver (box SQP) in named steps, the SLSQP reference, one actor update,
+  the agent / solver / predictor codes, `ActorSettings` and its workspace `ActorWork`;
+- `loop`: the closed loop `episode` in named steps (one sample, one advance per clock, one
+  logged row), `RunSettings`, `LoopState`, `EpisodeResult`, `EpisodeStats`;
 - `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
+
+Compiled functions take these records whole (settings, then workspace), e.g.
+`actor_step(x, xp, plan, actor, work, tally)`; a new setting is a new field of its record.
 
 numba's on-disk cache does not notice changes in other modules whose functions a cached one
 inlined, so the cache folder is one per engine fingerprint, set here before any compiled module

@@ -27,7 +27,9 @@ FAST, SLSQP = 0, 1  # the actor's solvers
 # initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
 # gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
-# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools).
+# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools). The compiled functions take
+# the record whole: a new agent's setting is a new field here (kind selects the objective's
+# stage matrices, `objective.stage_weights`, from R, gamma and the critic).
 ActorSettings = namedtuple("ActorSettings", [
     "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
@@ -48,9 +50,49 @@ def _zero(v):
         v[i] = 0.0
 
 
+# The actor's workspace, made once per run (`actor_work`) and reused at every control step:
+# the stage matrices P (N × NZ × NZ: `objective.stage_weights`, kept current by the caller as
+# the critic learns), the predictor's model parameters, the action box's center and radius
+# and the scaled initial action w_init (NU each); then scratch: of `actor_step` (shifted, W, G:
+# N × NU), of the fast solver's vectors (wn, gn, d, qlo, qhi, mg, s, y, Bs: N·NU each; flat:
+# bool), its model B and the curvature part of the exact Hessian (mats: 2 × n × n), its two
+# predictions (Us, Xs, Dss: actions, states, Jacobians of the current point and of the line
+# search's trial, swapped on acceptance), the predictor's (work: 16 × NZ), the Hessian's
+# sensitivities (Sall: N × NX × n, sb: 2 × NZ × n) and the box QP's (fqp, iqp).
+ActorWork = namedtuple("ActorWork", [
+    "P", "params", "center", "radius", "w_init", "shifted", "W", "G", "wn", "gn", "d", "qlo",
+    "qhi", "mg", "s", "y", "Bs", "flat", "mats", "Us", "Xs", "Dss", "work", "Sall", "sb", "fqp",
+    "iqp"])
+
+
 @njit(cache=True)
-def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout, Cout):
-    """Hessian of the scaled objective for the solver's quadratic model, in two parts.
+def actor_work(actor, params):
+    """The `ActorWork` of the actor `actor` (`ActorSettings`) predicting with the model
+    parameters params; P is allocated, not filled (`objective.stage_weights`)."""
+    N = actor.horizon
+    n = N * NU
+    center = np.empty(NU)
+    radius = np.empty(NU)
+    w_init = np.empty(NU)
+    for a in range(NU):
+        center[a] = 0.5 * (actor.hi[a] + actor.lo[a])
+        radius[a] = 0.5 * (actor.hi[a] - actor.lo[a])
+        w_init[a] = (actor.init_action[a] - center[a]) / radius[a]
+    return ActorWork(
+        np.empty((N, NZ, NZ)), params, center, radius, w_init, np.empty((N, NU)),
+        np.empty((N, NU)), np.empty((N, NU)), np.empty(n), np.empty(n), np.empty(n),
+        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+        np.zeros(n, dtype=np.bool_), np.empty((2, n, n)), np.empty((2, N, NU)),
+        np.empty((2, N, NX)), np.empty((2, N, NX, NZ)), np.empty((16, NZ)),
+        np.empty((N, NX, n)), np.empty((2, NZ, n)), np.empty(n * n + n),
+        np.empty(2 * n, dtype=np.int64))
+
+
+@njit(cache=True)
+def model_hessian(x0, xp0, W, actor, aw, Hout, Cout):
+    """Hessian of the scaled objective for the solver's quadratic model, in two parts, at the
+    scaled actions W (N × NU) for the actor `actor` (`ActorSettings`) on its workspace aw
+    (`ActorWork`: stage matrices, model parameters, scaling, scratch).
 
     Hout (2N × 2N) receives the Gauss–Newton part Σ_i S_iᵀ (2 P_i) S_i, with the forward
     sensitivities S_i = ∂z_i/∂W (7 × 2N) of the prediction; it is positive semi-definite
@@ -63,28 +105,60 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
     U = np.empty((N, NU))
     X = np.empty((N, NX))
     Ds = np.empty((N, NX, NZ))
-    work = np.empty((16, NZ))
+    work = aw.work
     for i in range(N):
         for a in range(NU):
-            U[i, a] = center[a] + radius[a] * W[i, a]
+            U[i, a] = aw.center[a] + aw.radius[a] * W[i, a]
     X[0, :] = x0
     for i in range(N - 1):
         xi = xp0 if i == 0 else X[i]
-        predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
-    Sall = np.empty((N, NX, N * NU))
-    sb = np.empty((2, NZ, N * NU))
-    return hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout,
-                        Sall, sb, work)
+        predict_step(xi, U[i], actor.pred_step, aw.params, actor.method, X[i + 1], Ds[i], work)
+    return hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout)
+
+
+@njit(cache=True, inline="always")
+def _hessian_stage(i, P, S, Hout, radius, Sz, PS, rowused):
+    """Stage i's Gauss–Newton term of `hessian_into`: Sz = [S_i; the action rows], PS =
+    (2 P_i) Sz, Hout += Szᵀ PS (upper triangle); rows as contiguous updates, zero entries
+    (diagonal stage costs, the sparse action rows of Sz) skipped."""
+    m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+    for r in range(NX):
+        for c in range(m):
+            Sz[r, c] = S[r, c]
+    for r in range(NU):
+        for c in range(m):
+            Sz[NX + r, c] = 0.0
+        Sz[NX + r, NU * i + r] = radius[r]
+    for r in range(NZ):
+        for c in range(m):
+            PS[r, c] = 0.0
+        nz = False
+        for k in range(NZ):
+            p = 2.0 * P[i, r, k]
+            if p != 0.0:
+                nz = True
+                for c in range(m):
+                    PS[r, c] += p * Sz[k, c]
+        rowused[r] = 1.0 if nz else 0.0
+    for k in range(NZ):
+        if rowused[k] == 0.0:  # a zero row of P_i adds nothing
+            continue
+        for r in range(m):
+            sk = Sz[k, r]
+            if sk != 0.0:
+                for c in range(r, m):
+                    Hout[r, c] += sk * PS[k, c]
 
 
 @njit(cache=True)
-def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout, Sall, sb,
-                 work):
+def hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout):
     """`model_hessian` from the prediction of the actions U (N × NU): the predicted states X
     and the predictor's Jacobians Ds (rows i < N - 1), as `objective_into` leaves them; on the
-    caller's scratch Sall (N × NX × N·NU), sb (2 × NZ × N·NU), work (16 × NZ)."""
+    scratch of aw (`ActorWork`: Sall, sb, work)."""
     N = U.shape[0]
     n = N * NU
+    P, params, radius, method = aw.P, aw.params, aw.radius, actor.method
+    Sall, sb, work = aw.Sall, aw.sb, aw.work
     lam = work[12, :NX]
     newlam = work[13, :NX]
     gz = work[14]
@@ -92,40 +166,11 @@ def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout
     rowused = work[11]  # 1.0: the row of P_i is not zero
     _zero(Sall.reshape(Sall.size))  # S_i = ∂x̂_i/∂W
     _zero(sb.reshape(sb.size))
-    Sz = sb[0]
-    PS = sb[1]
     _zero(Hout.reshape(n * n))
     for i in range(N):
-        m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+        m = NU * (i + 1)
         S = Sall[i]
-        for r in range(NX):
-            for c in range(m):
-                Sz[r, c] = S[r, c]
-        for r in range(NU):
-            for c in range(m):
-                Sz[NX + r, c] = 0.0
-            Sz[NX + r, NU * i + r] = radius[r]
-        # PS = (2 P_i) Sz, then H += Szᵀ PS (upper triangle); rows as contiguous updates,
-        # zero entries (diagonal stage costs, the sparse action rows of Sz) skipped
-        for r in range(NZ):
-            for c in range(m):
-                PS[r, c] = 0.0
-            nz = False
-            for k in range(NZ):
-                p = 2.0 * P[i, r, k]
-                if p != 0.0:
-                    nz = True
-                    for c in range(m):
-                        PS[r, c] += p * Sz[k, c]
-            rowused[r] = 1.0 if nz else 0.0
-        for k in range(NZ):
-            if rowused[k] == 0.0:  # a zero row of P_i adds nothing
-                continue
-            for r in range(m):
-                sk = Sz[k, r]
-                if sk != 0.0:
-                    for c in range(r, m):
-                        Hout[r, c] += sk * PS[k, c]
+        _hessian_stage(i, P, S, Hout, radius, sb[0], sb[1], rowused)
         if i < N - 1:
             D = Ds[i]
             Sn = Sall[i + 1]
@@ -146,8 +191,8 @@ def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout
             if i < N - 1:
                 # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) (the system's)
                 xi = xp0 if i == 0 else X[i]
-                euler_curvature(xi, U[i], params, lam, pred_step, Sall[i], NU * i, radius,
-                                NU * (i + 1), Cout)
+                euler_curvature(xi, U[i], params, lam, actor.pred_step, Sall[i], NU * i,
+                                radius, NU * (i + 1), Cout)
             _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, gz[:0])
     for r in range(n):
         for c in range(r):
@@ -165,23 +210,199 @@ def _tally_qp(tally, iterations, ok):
         tally[TALLY_QP_FAILED] += 1
 
 
+@njit(cache=True, inline="always")
+def _evaluate(x0, xp0, W, G, k, actor, aw, tally):
+    """J at the scaled actions W with its gradient into G, its prediction kept in aw's
+    prediction k (Us[k], Xs[k], Dss[k]) for the Hessian."""
+    tally[TALLY_OBJECTIVES] += 1
+    return objective_scaled_into(x0, xp0, W, aw.P, actor.pred_step, aw.params, actor.method,
+                                 aw.center, aw.radius, G, aw.Us[k], aw.Xs[k], aw.Dss[k],
+                                 aw.work)
+
+
 @njit(cache=True)
-def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, tol, G,
-               tally):
+def _model_step(xp0, cur, g, aw, actor, tally):
+    """A new quadratic model at the current point (prediction cur) and its box-QP step into
+    aw.d: the exact Hessian (Euler) when the box QP can use it (positive-definite on the free
+    set), else the Gauss–Newton one with Levenberg–Marquardt damping, raised until the QP
+    succeeds. Flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
+    actions under a position-only R) get a zero-width box until the next rebuild (aw.flat).
+    Returns (which of aw.mats is the model B, the QP succeeded)."""
+    n = g.shape[0]
+    B = aw.mats[0]
+    Cv = aw.mats[1]
+    qlo, qhi, mg, Bs, d, flat = aw.qlo, aw.qhi, aw.mg, aw.Bs, aw.d, aw.flat
+    exact = hessian_into(xp0, aw.Us[cur], aw.Xs[cur], aw.Dss[cur], actor, aw, B, Cv)
+    tally[TALLY_HESSIANS] += 1
+    for i in range(n):
+        flat[i] = B[i, i] == 0.0 and g[i] == 0.0
+        if flat[i]:
+            qlo[i] = 0.0
+            qhi[i] = 0.0
+    which = 0
+    ok = False
+    if exact:
+        # Cv = the exact Hessian, tried first (undamped but for the floor)
+        bmax = 0.0
+        for i in range(n):
+            for j in range(n):
+                Cv[i, j] += B[i, j]
+            bmax = max(bmax, abs(Cv[i, i]))
+        floor = 1e-15 * max(1.0, bmax)
+        for i in range(n):
+            Cv[i, i] += floor
+            Bs[i] = 0.0
+        qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, aw.iqp, aw.fqp)
+        _tally_qp(tally, qit, ok)
+        if ok:
+            which = 1
+    if not ok:
+        bmax = 0.0
+        for i in range(n):
+            bmax = max(bmax, abs(B[i, i]))
+        # relative (Levenberg–Marquardt) damping, with a floor for flat directions
+        rel = 1e-9
+        floor = 1e-15 * max(1.0, bmax)
+        for i in range(n):
+            d[i] = B[i, i]  # keep the undamped diagonal
+        for _ in range(8):
+            for i in range(n):
+                B[i, i] = d[i] * (1.0 + rel) + floor
+            for i in range(n):
+                Bs[i] = 0.0
+            qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, aw.iqp, aw.fqp)
+            _tally_qp(tally, qit, ok)
+            if ok:
+                break
+            rel *= 1000.0
+            floor *= 1000.0
+    for i in range(n):
+        d[i] = Bs[i]
+    return which, ok
+
+
+@njit(cache=True, inline="always")
+def _qp_step(w, g, B, have_model, aw, tally):
+    """The box of the step d (w + d in [-1, 1], zero width for flat variables) and the
+    negative gradient into aw.qlo, aw.qhi, aw.mg; with a model, its box-QP step into aw.d.
+    Returns whether that QP succeeded (False without a model)."""
+    n = w.shape[0]
+    qlo, qhi, mg, d, flat = aw.qlo, aw.qhi, aw.mg, aw.d, aw.flat
+    for i in range(n):
+        qlo[i] = -1.0 - w[i]
+        qhi[i] = 1.0 - w[i]
+        if flat[i]:
+            qlo[i] = 0.0
+            qhi[i] = 0.0
+        mg[i] = -g[i]
+    ok = False
+    if have_model:
+        for i in range(n):
+            d[i] = 0.0
+        qit, ok = box_qp_into(B, mg, qlo, qhi, d, aw.iqp, aw.fqp)
+        _tally_qp(tally, qit, ok)
+    return ok
+
+
+@njit(cache=True, inline="always")
+def _direction(w, g, d, ok, tol):
+    """The search direction d: the model's step if its QP succeeded (ok) and it descends,
+    else the projected-gradient step. Returns (slope gᵀd, the model's step is used,
+    converged: the model's step moves no scaled action by more than tol, or the
+    projected-gradient step does not descend)."""
+    n = w.shape[0]
+    slope = 0.0
+    for i in range(n):
+        slope += g[i] * d[i]
+    if not (ok and slope < 0.0):
+        # no usable model: projected-gradient step, model rebuilt next iteration
+        slope = 0.0
+        for i in range(n):
+            d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
+            slope += g[i] * d[i]
+        return slope, False, not slope < 0.0
+    dmax = 0.0
+    for i in range(n):
+        dmax = max(dmax, abs(d[i]))
+    return slope, True, dmax <= tol
+
+
+@njit(cache=True, inline="always")
+def _line_search(x0, xp0, w, J, slope, k, actor, aw, tally):
+    """Armijo backtracking from w along aw.d (halving, at most 40 trials), each trial point
+    clipped to the box into aw.wn, its gradient into aw.gn, its prediction into aw's
+    prediction k. Returns (accepted, J at the last trial)."""
+    n = w.shape[0]
+    d, wn = aw.d, aw.wn
+    Wn = wn.reshape((n // NU, NU))
+    Gn = aw.gn.reshape((n // NU, NU))
+    t = 1.0
+    Jn = J
+    for _ in range(40):
+        for i in range(n):
+            wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
+        Jn = _evaluate(x0, xp0, Wn, Gn, k, actor, aw, tally)
+        if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
+            return True, Jn
+        t *= 0.5
+    return False, Jn
+
+
+@njit(cache=True, inline="always")
+def _accept(w, g, B, have_model, aw):
+    """Move to the accepted trial point (w, g ← aw.wn, aw.gn) and, with a model, refine it by
+    the damped BFGS update (Powell's: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs), which keeps
+    it positive-definite; s = the step, y = the change of the gradient."""
+    n = w.shape[0]
+    s, y, Bs, wn, gn = aw.s, aw.y, aw.Bs, aw.wn, aw.gn
+    sy = 0.0
+    for i in range(n):
+        s[i] = wn[i] - w[i]
+        y[i] = gn[i] - g[i]
+        sy += s[i] * y[i]
+        w[i] = wn[i]
+        g[i] = gn[i]
+    if not have_model:
+        return
+    sBs = 0.0
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += B[i, j] * s[j]
+        Bs[i] = acc
+        sBs += s[i] * acc
+    if sBs > 0.0:
+        phi = 1.0
+        if sy < 0.2 * sBs:
+            phi = 0.8 * sBs / (sBs - sy)
+        sr = 0.0
+        for i in range(n):
+            y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
+            sr += s[i] * y[i]
+        if sr > 0.0:
+            for i in range(n):
+                for j in range(n):
+                    B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
+
+
+@njit(cache=True)
+def solve_fast(x0, xp0, W, G, actor, aw, tally):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
-    [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
-    the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
-    else as the Gauss–Newton Hessian with Levenberg–Marquardt damping (raised until the QP
-    succeeds). It is rebuilt so whenever the QP on the current model fails, and otherwise
-    refined by damped BFGS updates (Powell), which keep it positive-definite. Each iteration
-    minimizes gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches
-    along d (Armijo backtracking).
+    [-1, 1]^{2N}), in place on W (the starting point on entry), for the actor `actor`
+    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`). The
+    Hessian model B starts at the starting point as the exact Hessian (`model_hessian`,
+    Euler) if the box QP can use it, else as the Gauss–Newton Hessian with
+    Levenberg–Marquardt damping (raised until the QP succeeds) (`_model_step`). It is rebuilt
+    so whenever the QP on the current model fails, and otherwise refined by damped BFGS
+    updates (Powell), which keep it positive-definite (`_accept`). Each iteration minimizes
+    gᵀd + ½ dᵀBd over the box with the active-set method `box_qp` (`_qp_step`), then searches
+    along d (Armijo backtracking, `_line_search`).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
-    half-range, whatever the size of J). A flat
-    objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
-    iteration 0 and returns the starting point unchanged.
+    half-range, whatever the size of J; `_direction`). A flat objective (zero gradient, e.g.
+    MPC at N = 1, 2 under a position-only R) is converged at iteration 0 and returns the
+    starting point unchanged.
     G (N × NU) receives the gradient at the returned W; the work done is added to tally
     (TALLY_*). Returns (iterations, converged, J, J at the starting point)."""
     N = W.shape[0]
@@ -190,180 +411,36 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
-    # scratch: the model B and the curvature part of the exact Hessian; nine vectors of n;
-    # two predictions (actions U, states X, Jacobians Ds: the current point's and the line
-    # search's trial, swapped on acceptance), kept for the Hessian; the Hessian's
-    # sensitivities; the box QP's
-    mats = np.empty((2, n, n))
-    buf = np.empty(9 * n)
-    Us = np.empty((2, N, NU))
-    Xs = np.empty((2, N, NX))
-    Dss = np.empty((2, N, NX, NZ))
-    work = np.empty((16, NZ))
-    Sall = np.empty((N, NX, n))
-    sb = np.empty((2, NZ, n))
-    fqp = np.empty(n * n + n)
-    iqp = np.empty(2 * n, dtype=np.int64)
+    tol = actor.tol
     cur = 0  # which of the two predictions is the current point's
-    J = objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G,
-                              Us[cur], Xs[cur], Dss[cur], work)
-    tally[TALLY_OBJECTIVES] += 1
+    J = _evaluate(x0, xp0, W, G, cur, actor, aw, tally)
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
-    B = mats[0]
-    Cv = mats[1]
-    wn = buf[:n]
-    Wn = wn.reshape((N, NU))
-    gn = buf[n:2 * n]
-    Gn = gn.reshape((N, NU))
-    d = buf[2 * n:3 * n]
-    qlo = buf[3 * n:4 * n]
-    qhi = buf[4 * n:5 * n]
-    mg = buf[5 * n:6 * n]
-    s = buf[6 * n:7 * n]
-    y = buf[7 * n:8 * n]
-    Bs = buf[8 * n:9 * n]
-    flat = np.zeros(n, dtype=np.bool_)
+    B = aw.mats[0]
+    aw.flat[:] = False
     have_model = False
-    for it in range(max_iter):
+    for it in range(actor.max_iter):
         scale = 1.0 + abs(J)
         pgn = 0.0
         for i in range(n):
             pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
         if pgn == 0.0:
             return it, True, J, J0
-        for i in range(n):
-            qlo[i] = -1.0 - w[i]
-            qhi[i] = 1.0 - w[i]
-            if flat[i]:
-                qlo[i] = 0.0
-                qhi[i] = 0.0
-            mg[i] = -g[i]
-        ok = False
-        if have_model:
-            for i in range(n):
-                d[i] = 0.0
-            qit, ok = box_qp_into(B, mg, qlo, qhi, d, iqp, fqp)
-            _tally_qp(tally, qit, ok)
+        ok = _qp_step(w, g, B, have_model, aw, tally)
         if not ok:
-            # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
-            # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
-            B = mats[0]
-            Cv = mats[1]
-            exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], P, pred_step, params,
-                                 method, radius, B, Cv, Sall, sb, work)
-            tally[TALLY_HESSIANS] += 1
-            # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
-            # actions under a position-only R) stay where they are, until the next rebuild
-            for i in range(n):
-                flat[i] = B[i, i] == 0.0 and g[i] == 0.0
-                if flat[i]:
-                    qlo[i] = 0.0
-                    qhi[i] = 0.0
-            if exact:
-                # Cv = the exact Hessian, tried first (undamped but for the floor)
-                bmax = 0.0
-                for i in range(n):
-                    for j in range(n):
-                        Cv[i, j] += B[i, j]
-                    bmax = max(bmax, abs(Cv[i, i]))
-                floor = 1e-15 * max(1.0, bmax)
-                for i in range(n):
-                    Cv[i, i] += floor
-                    Bs[i] = 0.0
-                qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
-                _tally_qp(tally, qit, ok)
-                if ok:
-                    B = mats[1]
-            if not ok:
-                bmax = 0.0
-                for i in range(n):
-                    bmax = max(bmax, abs(B[i, i]))
-                # relative (Levenberg–Marquardt) damping, with a floor for flat directions
-                rel = 1e-9
-                floor = 1e-15 * max(1.0, bmax)
-                for i in range(n):
-                    d[i] = B[i, i]  # keep the undamped diagonal
-                for _ in range(8):
-                    for i in range(n):
-                        B[i, i] = d[i] * (1.0 + rel) + floor
-                    for i in range(n):
-                        Bs[i] = 0.0
-                    qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, iqp, fqp)
-                    _tally_qp(tally, qit, ok)
-                    if ok:
-                        break
-                    rel *= 1000.0
-                    floor *= 1000.0
-            for i in range(n):
-                d[i] = Bs[i]
-            have_model = ok
-        slope = 0.0
-        for i in range(n):
-            slope += g[i] * d[i]
-        if not (ok and slope < 0.0):
-            # no usable model: projected-gradient step, model rebuilt next iteration
-            have_model = False
-            slope = 0.0
-            for i in range(n):
-                d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
-                slope += g[i] * d[i]
-            if not slope < 0.0:
-                return it, True, J, J0
-        else:
-            dmax = 0.0
-            for i in range(n):
-                dmax = max(dmax, abs(d[i]))
-            if dmax <= tol:
-                return it, True, J, J0
-        t = 1.0
-        accepted = False
-        Jn = J
-        for _ in range(40):
-            for i in range(n):
-                wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-            Jn = objective_scaled_into(x0, xp0, Wn, P, pred_step, params, method, center,
-                                       radius, Gn, Us[1 - cur], Xs[1 - cur], Dss[1 - cur],
-                                       work)
-            tally[TALLY_OBJECTIVES] += 1
-            if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
-                accepted = True
-                break
-            t *= 0.5
+            which, ok = _model_step(xp0, cur, g, aw, actor, tally)
+            B = aw.mats[which]
+        slope, have_model, converged = _direction(w, g, aw.d, ok, tol)
+        if converged:
+            return it, True, J, J0
+        accepted, Jn = _line_search(x0, xp0, w, J, slope, 1 - cur, actor, aw, tally)
         if not accepted:
             return it + 1, pgn <= math.sqrt(tol) * scale, J, J0
-        sy = 0.0
-        for i in range(n):
-            s[i] = wn[i] - w[i]
-            y[i] = gn[i] - g[i]
-            sy += s[i] * y[i]
-            w[i] = wn[i]
-            g[i] = gn[i]
+        _accept(w, g, B, have_model, aw)
         J = Jn
         cur = 1 - cur
-        if have_model:
-            sBs = 0.0
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += B[i, j] * s[j]
-                Bs[i] = acc
-                sBs += s[i] * acc
-            if sBs > 0.0:
-                # Powell's damping: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs
-                phi = 1.0
-                if sy < 0.2 * sBs:
-                    phi = 0.8 * sBs / (sBs - sy)
-                sr = 0.0
-                for i in range(n):
-                    y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
-                    sr += s[i] * y[i]
-                if sr > 0.0:
-                    for i in range(n):
-                        for j in range(n):
-                            B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
-    return max_iter, False, J, J0
+    return actor.max_iter, False, J, J0
 
 
 @njit(cache=True)
@@ -396,15 +473,20 @@ def objective_fd(v, x0, xp0, P, pred_step, params, method, center, radius, physi
         v1[i] = v[i]
 
 
-def solve_slsqp(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter,
-                ftol, numerical, physical):
-    """scipy SLSQP on the same objective, in place on W (scaled actions). By default on the
-    scaled objective with the analytic adjoint gradient; `numerical`: scipy's finite
-    differences instead (rcognita); `physical`: over the actions in N and N m within their
-    bounds instead of the scaled ones (rcognita). ftol is SLSQP's (the caller passes tol² or
-    rcognita's 1e-7). Returns (iterations, converged, J)."""
+def solve_slsqp(x0, xp0, W, actor, aw):
+    """scipy SLSQP on the same objective, in place on W (scaled actions), for the actor
+    `actor` (`ActorSettings`: max_iter, slsqp_ftol, slsqp_numerical, slsqp_physical, the
+    predictor) with the stage matrices, model parameters and scaling of aw (`ActorWork`).
+    By default on the scaled objective with the analytic adjoint gradient; `numerical`:
+    scipy's finite differences instead (rcognita); `physical`: over the actions in N and N m
+    within their bounds instead of the scaled ones (rcognita). ftol is SLSQP's (tol² or
+    rcognita's 1e-7, `ActorSettings.slsqp_ftol`). Returns (iterations, converged, J)."""
     from scipy.optimize import Bounds, minimize
 
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius = aw.center, aw.radius
+    max_iter, ftol = actor.max_iter, actor.slsqp_ftol
+    numerical, physical = actor.slsqp_numerical, actor.slsqp_physical
     N = W.shape[0]
     shape = (N, NU)
     G = np.empty(shape)
@@ -483,53 +565,48 @@ def fill_flat_tail(plan, G):
 
 
 @njit(cache=True)
-def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init,
-               warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
-               slsqp_physical, tally):
+def actor_step(x, xp, plan, actor, aw, tally):
     """One actor update at the state x (prediction from xp, see `objective`), in place on plan
-    (N × NU, scaled): start from the previous plan shifted by one step (warm start) or from
-    w_init in every row; solve with the fast or the SLSQP solver. A solve whose result is not
-    finite, or (with `fallback`) worse than its starting point, has failed: the shifted
-    previous plan is kept; without `fallback` (rcognita) a finite result is applied whatever
-    it is, and counted as failed if worse. The fast solver's work, and every objective
-    evaluation made here, is added to tally (TALLY_*; SLSQP's own evaluations are not
-    counted). Returns (iterations, converged, failed, J)."""
+    (N × NU, scaled), for the actor `actor` (`ActorSettings`) on its workspace aw
+    (`ActorWork`, whose stage matrices P are the current ones): start from the previous plan
+    shifted by one step (warm start) or from w_init in every row; solve with the fast or the
+    SLSQP solver. A solve whose result is not finite, or (with `fallback`) worse than its
+    starting point, has failed: the shifted previous plan is kept; without `fallback`
+    (rcognita) a finite result is applied whatever it is, and counted as failed if worse. The
+    fast solver's work, and every objective evaluation made here, is added to tally
+    (TALLY_*; SLSQP's own evaluations are not counted). Returns (iterations, converged,
+    failed, J)."""
     N = plan.shape[0]
-    buf = np.empty(3 * N * NU)
-    shifted = buf[:N * NU].reshape((N, NU))
-    W = buf[N * NU:2 * N * NU].reshape((N, NU))
-    G = buf[2 * N * NU:].reshape((N, NU))
+    shifted, W, G = aw.shifted, aw.W, aw.G
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius = aw.center, aw.radius
     for i in range(N - 1):
         shifted[i, :] = plan[i + 1]
     shifted[N - 1, :] = plan[N - 1]
-    if warm_start:
+    if actor.warm_start:
         W[:, :] = shifted
     else:
         for i in range(N):
-            W[i, :] = w_init
-    if solver == FAST:
-        it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, params, method, center,
-                                          radius, max_iter, tol, G, tally)
+            W[i, :] = aw.w_init
+    if actor.solver == FAST:
+        it, conv, J, J_start = solve_fast(x, xp, W, G, actor, aw, tally)
     else:
-        J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center,
-                                   radius, G[:0])
+        J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center, radius,
+                                   G[:0])
         tally[TALLY_OBJECTIVES] += 1
         with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
-                                      radius, max_iter, slsqp_ftol, slsqp_numerical,
-                                      slsqp_physical)
+            it, conv, J = solve_slsqp(x, xp, W, actor, aw)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
-    if worse and (fallback or not math.isfinite(J)):
+    if worse and (actor.fallback or not math.isfinite(J)):
         plan[:, :] = shifted
         J = objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G[:0])
         tally[TALLY_OBJECTIVES] += 1
     else:
         plan[:, :] = W
-        if solver != FAST or worse:
-            objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
-                             G)
+        if actor.solver != FAST or worse:
+            objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius, G)
             tally[TALLY_OBJECTIVES] += 1
         fill_flat_tail(plan, G)
     return it, conv, failed, J

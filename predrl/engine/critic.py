@@ -253,28 +253,44 @@ def psd_project(theta, emax):
             n += 1
 
 
-@njit(cache=True)
-def critic_state(buf_size, initial_weight):
-    """The critic's state at the start of a run: the ring buffer of the last buf_size + 2
-    applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the
-    TD least squares (see `critic_update`), the weights (all initial_weight) and a spare vector."""
-    nb = buf_size + 2
-    return (np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)),
-            np.zeros((NFEAT, NFEAT)), np.zeros(NFEAT), np.full(NFEAT, initial_weight),
-            np.empty(NFEAT))
+# The critic's state over a run (`critic_work`): the ring buffer of the last buffer_size + 2
+# applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the TD
+# least squares (see `critic_update`), the weights theta (all initial_weight at the start),
+# a spare vector theta_new and the initial weights theta_init; for the other reproduction
+# switches (`critic_variants.critic_refit`): the history of pushed pairs (hphi, hrho; a ring of
+# max(buffer_size, buffer_rows) + 2 rows) and the TD rows of an update (rows_prev, rows_next,
+# rows_rho; buffer_size rows).
+CriticWork = namedtuple("CriticWork", [
+    "bphi", "brho", "H", "C", "d", "theta", "theta_new", "theta_init", "hphi", "hrho",
+    "rows_prev", "rows_next", "rows_rho"])
 
 
 @njit(cache=True)
-def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma, ridge,
-                  wmin, wmax, psd, emax):
-    """The critic's part of control step k, in place on theta: bring the sufficient
-    statistics H, C, d up to the transitions j = max(1, k - buf_size) .. k - 1 (pairs
-    j-1 -> j, both applied; updated as transitions enter and leave, recomputed every
-    buf_size steps) of the ring buffer bphi, brho (features and stage costs of the applied
-    pairs, row j % len), then, every `period` steps, solve the TD least squares and, if psd,
-    clip the critic matrix's spectrum to [0, emax]. Returns (solved, solve succeeded)."""
+def critic_work(critic):
+    """The `CriticWork` of a run of the critic `critic` (`CriticSettings`) at its start."""
+    nb = critic.buffer_size + 2
+    nh = max(critic.buffer_size, critic.buffer_rows) + 2
+    theta = np.full(NFEAT, critic.initial_weight)
+    return CriticWork(
+        np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)), np.zeros((NFEAT, NFEAT)),
+        np.zeros(NFEAT), theta, np.empty(NFEAT), theta.copy(), np.zeros((nh, NFEAT)),
+        np.zeros(nh), np.empty((critic.buffer_size, NFEAT)),
+        np.empty((critic.buffer_size, NFEAT)), np.empty(critic.buffer_size))
+
+
+@njit(cache=True)
+def critic_update(k, critic, cw, gamma):
+    """The critic's part of control step k, in place on cw.theta (`CriticWork`; settings
+    `CriticSettings`, discount gamma): bring the sufficient statistics H, C, d up to the
+    transitions j = max(1, k - M) .. k - 1 (M = buffer_size; pairs j-1 -> j, both applied;
+    updated as transitions enter and leave, recomputed every M steps) of the ring buffer bphi,
+    brho (features and stage costs of the applied pairs, row j % len), then, every `period`
+    steps, solve the TD least squares and, if psd_projection, clip the critic matrix's spectrum
+    to [0, eigenvalue_max]. Returns (solved, solve succeeded)."""
     if k < 2:
         return False, True
+    bphi, brho, H, C, d = cw.bphi, cw.brho, cw.H, cw.C, cw.d
+    buf_size = critic.buffer_size
     nb = bphi.shape[0]
     if (k - 1) % buf_size == 0:
         H[:, :] = 0.0
@@ -291,26 +307,34 @@ def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, ga
         if jo >= 1:
             critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
                               brho[(jo - 1) % nb], -1.0)
-    if k % period != 0:
+    if k % critic.period != 0:
         return False, True
-    ok = critic_solve(H, C, d, theta, gamma, ridge, wmin, wmax, theta_new)
+    ok = critic_solve(H, C, d, cw.theta, gamma, critic.ridge, critic.weight_min,
+                      critic.weight_max, cw.theta_new)
     if ok:
-        theta[:] = theta_new
-        if psd:
-            psd_project(theta, emax)
+        cw.theta[:] = cw.theta_new
+        if critic.psd_projection:
+            psd_project(cw.theta, critic.eigenvalue_max)
     return True, ok
 
 
+@njit(cache=True, inline="always")
+def critic_push(k, x, u, rho, cw):
+    """Store the applied pair of step k (its features φ(x, u), its stage cost rho) in the ring
+    buffer of cw (row k % len)."""
+    nb = cw.bphi.shape[0]
+    features(x, u, cw.bphi[k % nb])
+    cw.brho[k % nb] = rho
+
+
 @njit(cache=True)
-def critic_replay(Xs, Us, R, initial_weight, gamma, buf_size, period, ridge, wmin, wmax, psd, emax):
+def critic_replay(Xs, Us, R, gamma, critic):
     """The critic updates of a closed loop replayed on its applied pairs (x_k, u_k), rows of
-    Xs and Us, without the actor: what the critic costs per step (the benchmark times it).
-    Returns the final weights."""
-    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight)
-    nb = bphi.shape[0]
+    Xs and Us, without the actor: what the critic costs per step (the benchmark times it);
+    stage-cost weights R, discount gamma, settings `CriticSettings`. Returns the final
+    weights."""
+    cw = critic_work(critic)
     for k in range(Xs.shape[0]):
-        critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma,
-                      ridge, wmin, wmax, psd, emax)
-        features(Xs[k], Us[k], bphi[k % nb])
-        brho[k % nb] = stage_cost(Xs[k], Us[k], R)
-    return theta
+        critic_update(k, critic, cw, gamma)
+        critic_push(k, Xs[k], Us[k], stage_cost(Xs[k], Us[k], R), cw)
+    return cw.theta

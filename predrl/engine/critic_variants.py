@@ -15,9 +15,9 @@ History: the pairs pushed so far, q_0 … q_{n-1} (features φ and stage costs �
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
 
-from .critic import NFEAT
+from .critic import NFEAT, critic_fit, features, psd_project
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
@@ -55,6 +55,25 @@ def history_rows(hphi, hrho, n, data, buffer_size, buffer_rows, Phi_prev, Phi_ne
         Phi_next[m, :] = hphi[inx % nh]
         m += 1
     return m
+
+
+@njit(cache=True, inline="always")
+def sliding_sums(critic):
+    """Whether the critic of `CriticSettings` is the default one (exact least squares over the
+    latest transitions of applied pairs), which runs on sliding sums (`critic.critic_update`);
+    every other combination of the switches refits from the history (`critic_refit`)."""
+    return (critic.optimizer == OPT_LSQ and critic.data == DATA_LATEST
+            and critic.pair == PAIR_APPLIED)
+
+
+@njit(cache=True, inline="always")
+def history_push(n, x, u, rho, cw):
+    """Push the pair (x, u) with stage cost rho onto the history of n pushed pairs of cw
+    (`CriticWork`: hphi, hrho; pair n into row n % len). Returns n + 1."""
+    nh = cw.hphi.shape[0]
+    features(x, u, cw.hphi[n % nh])
+    cw.hrho[n % nh] = rho
+    return n + 1
 
 
 @njit(cache=True)
@@ -153,3 +172,40 @@ def critic_slsqp(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, w
                    options={"maxiter": int(max_iter)})
     out[:] = np.clip(res.x, wmin, wmax)
     return int(res.status)
+
+
+@njit(cache=True)
+def critic_refit(n, critic, cw, gamma):
+    """One critic update from the history of n pushed pairs under the reproduction switches
+    (settings `CriticSettings`, state `CriticWork`, discount gamma): the TD rows of
+    `agent.critic.data`, then the exact least squares or rcognita's SLSQP, then
+    (psd_projection) the spectrum clip. Returns (fitted, succeeded): fitted is False when no
+    row has data (the weights stay, or restart from the initial ones under SLSQP's restart
+    rule, which is what SLSQP returns on a constant cost)."""
+    theta, theta_new = cw.theta, cw.theta_new
+    m = history_rows(cw.hphi, cw.hrho, n, critic.data, critic.buffer_size, critic.buffer_rows,
+                     cw.rows_prev, cw.rows_next, cw.rows_rho)
+    if m == 0:
+        if critic.optimizer == OPT_SLSQP and critic.slsqp_restart_initial:
+            theta[:] = cw.theta_init
+        return False, True
+    ok = True
+    if critic.optimizer == OPT_LSQ:
+        ok = critic_fit(cw.rows_prev[:m], cw.rows_next[:m], cw.rows_rho[:m], theta, gamma,
+                        critic.ridge, critic.weight_min, critic.weight_max, theta_new)
+    else:
+        start = cw.theta_init if critic.slsqp_restart_initial else theta
+        P0 = cw.rows_prev[:m]
+        P1 = cw.rows_next[:m]
+        r0 = cw.rows_rho[:m]
+        wmin, wmax = critic.weight_min, critic.weight_max
+        tol, maxit, numer = critic.slsqp_tol, critic.slsqp_max_iter, critic.slsqp_numerical
+        with objmode(status="int64"):
+            status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
+                                  numer, theta_new)
+        ok = status == 0  # rcognita uses the result whatever the status
+    if ok or critic.optimizer == OPT_SLSQP:
+        theta[:] = theta_new
+        if critic.psd_projection:
+            psd_project(theta, critic.eigenvalue_max)
+    return True, ok

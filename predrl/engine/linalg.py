@@ -133,18 +133,27 @@ def box_qp_into(H, q, lo, hi, x, ibuf, fbuf):
                 state[i] = 1
             continue
         # free-set minimizer is feasible: release the bound with the worst multiplier
-        worst = 0.0
-        wi = -1
-        for i in range(n):
-            if state[i] != 0:
-                gi = -q[i]
-                for j in range(n):
-                    gi += H[i, j] * x[j]
-                viol = -gi if state[i] == -1 else gi  # > 0: moving inside decreases the cost
-                if viol > worst * (1.0 + 1e-12) and viol > 1e-12 * (1.0 + abs(H[i, i])):
-                    worst = viol
-                    wi = i
+        wi = _worst_bound(H, q, x, state)
         if wi < 0:
             return it + 1, True
         state[wi] = 0
     return 3 * n + 10, False
+
+
+@njit(cache=True, inline="always")
+def _worst_bound(H, q, x, state):
+    """The active bound of `box_qp` whose multiplier is the most violated (moving inside
+    decreases the cost the most), or -1 if none is (beyond 1e-12 of the diagonal)."""
+    n = x.shape[0]
+    worst = 0.0
+    wi = -1
+    for i in range(n):
+        if state[i] != 0:
+            gi = -q[i]
+            for j in range(n):
+                gi += H[i, j] * x[j]
+            viol = -gi if state[i] == -1 else gi  # > 0: moving inside decreases the cost
+            if viol > worst * (1.0 + 1e-12) and viol > 1e-12 * (1.0 + abs(H[i, i])):
+                worst = viol
+                wi = i
+    return wi
