@@ -60,9 +60,8 @@ def test_objective_and_hessian_into_on_dirty_scratch_against_finite_differences(
             fdh[:, j] = (grad(W.ravel() + e, x) - grad(W.ravel() - e, x)) / (2 * eps)
         assert val == J(W.ravel(), x)
         np.testing.assert_allclose(G.ravel(), fdg, rtol=1e-6, atol=1e-7)
-        aw = ag.work._replace(Sall=sc["Sall"], sb=sc["sb"], work=sc["work"])
-        exact = actor.hessian_into(x, sc["U"], sc["X"], sc["Ds"], ag.actor_settings, aw,
-                                   sc["H"], sc["C"])
+        exact = actor.hessian_into(x, sc["U"], sc["X"], sc["Ds"], ag.actor_settings, ag.work,
+                                   sc["H"], sc["C"], sc["Sall"], sc["sb"], sc["work"])
         assert exact
         np.testing.assert_allclose(sc["H"] + sc["C"], fdh, rtol=1e-5, atol=1e-6)
         # the Gauss–Newton part alone is positive semi-definite for MPC's diagonal P_i

@@ -50,27 +50,40 @@ def _zero(v):
         v[i] = 0.0
 
 
-# The actor's workspace, made once per run (`actor_work`) and reused at every control step:
-# the stage matrices P (N × NZ × NZ: `objective.stage_weights`, kept current by the caller as
-# the critic learns), the predictor's model parameters, the action box's center and radius
-# and the scaled initial action w_init (NU each); then scratch: of `actor_step` (shifted, W, G:
-# N × NU), of the fast solver's vectors (wn, gn, d, qlo, qhi, mg, s, y, Bs: N·NU each; flat:
-# bool), its model B and the curvature part of the exact Hessian (mats: 2 × n × n), its two
-# predictions (Us, Xs, Dss: actions, states, Jacobians of the current point and of the line
-# search's trial, swapped on acceptance), the predictor's (work: 16 × NZ), the Hessian's
-# sensitivities (Sall: N × NX × n, sb: 2 × NZ × n) and the box QP's (fqp, iqp).
-ActorWork = namedtuple("ActorWork", [
-    "P", "params", "center", "radius", "w_init", "shifted", "W", "G", "wn", "gn", "d", "qlo",
-    "qhi", "mg", "s", "y", "Bs", "flat", "mats", "Us", "Xs", "Dss", "work", "Sall", "sb", "fqp",
-    "iqp"])
+# The actor's workspace over a run, made once (`actor_work`): the stage matrices P
+# (N × NZ × NZ: `objective.stage_weights`, kept current by the caller as the critic learns),
+# the predictor's model parameters, the action box's center and radius and the scaled
+# initial action w_init (NU each).
+ActorWork = namedtuple("ActorWork", ["P", "params", "center", "radius", "w_init"])
+
+# The fast solver's scratch within one solve (`solve_fast`, allocated per solve: cheaper than
+# handing it down from the loop): its vectors of n = N·NU (wn, gn: the trial point and its
+# gradient; d: the step; qlo, qhi, mg: the QP's box and right-hand side; s, y, Bs: the BFGS
+# update's; flat: the variables held), its model B and the curvature part of the exact Hessian
+# (mats: 2 × n × n), its two predictions (Us, Xs, Dss: actions, states, Jacobians of the current
+# point and of the line search's trial, swapped on acceptance), the predictor's scratch (work:
+# 16 × NZ), the Hessian's sensitivities (Sall: N × NX × n, sb: 2 × NZ × n), the box QP's (fqp,
+# iqp).
+SolverScratch = namedtuple("SolverScratch", [
+    "wn", "gn", "d", "qlo", "qhi", "mg", "s", "y", "Bs", "flat", "mats", "Us", "Xs", "Dss",
+    "work", "Sall", "sb", "fqp", "iqp"])
+
+
+@njit(cache=True, inline="always")
+def _solver_scratch(N):
+    n = N * NU
+    return SolverScratch(
+        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+        np.empty(n), np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_),
+        np.empty((2, n, n)), np.empty((2, N, NU)), np.empty((2, N, NX)),
+        np.empty((2, N, NX, NZ)), np.empty((16, NZ)), np.empty((N, NX, n)),
+        np.empty((2, NZ, n)), np.empty(n * n + n), np.empty(2 * n, dtype=np.int64))
 
 
 @njit(cache=True)
 def actor_work(actor, params):
     """The `ActorWork` of the actor `actor` (`ActorSettings`) predicting with the model
     parameters params; P is allocated, not filled (`objective.stage_weights`)."""
-    N = actor.horizon
-    n = N * NU
     center = np.empty(NU)
     radius = np.empty(NU)
     w_init = np.empty(NU)
@@ -78,14 +91,7 @@ def actor_work(actor, params):
         center[a] = 0.5 * (actor.hi[a] + actor.lo[a])
         radius[a] = 0.5 * (actor.hi[a] - actor.lo[a])
         w_init[a] = (actor.init_action[a] - center[a]) / radius[a]
-    return ActorWork(
-        np.empty((N, NZ, NZ)), params, center, radius, w_init, np.empty((N, NU)),
-        np.empty((N, NU)), np.empty((N, NU)), np.empty(n), np.empty(n), np.empty(n),
-        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-        np.zeros(n, dtype=np.bool_), np.empty((2, n, n)), np.empty((2, N, NU)),
-        np.empty((2, N, NX)), np.empty((2, N, NX, NZ)), np.empty((16, NZ)),
-        np.empty((N, NX, n)), np.empty((2, NZ, n)), np.empty(n * n + n),
-        np.empty(2 * n, dtype=np.int64))
+    return ActorWork(np.empty((actor.horizon, NZ, NZ)), params, center, radius, w_init)
 
 
 @njit(cache=True)
@@ -105,7 +111,7 @@ def model_hessian(x0, xp0, W, actor, aw, Hout, Cout):
     U = np.empty((N, NU))
     X = np.empty((N, NX))
     Ds = np.empty((N, NX, NZ))
-    work = aw.work
+    work = np.empty((16, NZ))
     for i in range(N):
         for a in range(NU):
             U[i, a] = aw.center[a] + aw.radius[a] * W[i, a]
@@ -113,7 +119,9 @@ def model_hessian(x0, xp0, W, actor, aw, Hout, Cout):
     for i in range(N - 1):
         xi = xp0 if i == 0 else X[i]
         predict_step(xi, U[i], actor.pred_step, aw.params, actor.method, X[i + 1], Ds[i], work)
-    return hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout)
+    Sall = np.empty((N, NX, N * NU))
+    sb = np.empty((2, NZ, N * NU))
+    return hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout, Sall, sb, work)
 
 
 @njit(cache=True, inline="always")
@@ -151,14 +159,13 @@ def _hessian_stage(i, P, S, Hout, radius, Sz, PS, rowused):
 
 
 @njit(cache=True)
-def hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout):
+def hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout, Sall, sb, work):
     """`model_hessian` from the prediction of the actions U (N × NU): the predicted states X
     and the predictor's Jacobians Ds (rows i < N - 1), as `objective_into` leaves them; on the
-    scratch of aw (`ActorWork`: Sall, sb, work)."""
+    caller's scratch Sall (N × NX × N·NU), sb (2 × NZ × N·NU), work (16 × NZ)."""
     N = U.shape[0]
     n = N * NU
     P, params, radius, method = aw.P, aw.params, aw.radius, actor.method
-    Sall, sb, work = aw.Sall, aw.sb, aw.work
     lam = work[12, :NX]
     newlam = work[13, :NX]
     gz = work[14]
@@ -211,28 +218,29 @@ def _tally_qp(tally, iterations, ok):
 
 
 @njit(cache=True, inline="always")
-def _evaluate(x0, xp0, W, G, k, actor, aw, tally):
-    """J at the scaled actions W with its gradient into G, its prediction kept in aw's
-    prediction k (Us[k], Xs[k], Dss[k]) for the Hessian."""
+def _evaluate(x0, xp0, W, G, k, actor, aw, sc, tally):
+    """J at the scaled actions W with its gradient into G, its prediction kept in the
+    scratch's prediction k (sc.Us[k], sc.Xs[k], sc.Dss[k]) for the Hessian."""
     tally[TALLY_OBJECTIVES] += 1
     return objective_scaled_into(x0, xp0, W, aw.P, actor.pred_step, aw.params, actor.method,
-                                 aw.center, aw.radius, G, aw.Us[k], aw.Xs[k], aw.Dss[k],
-                                 aw.work)
+                                 aw.center, aw.radius, G, sc.Us[k], sc.Xs[k], sc.Dss[k],
+                                 sc.work)
 
 
-@njit(cache=True)
-def _model_step(xp0, cur, g, aw, actor, tally):
+@njit(cache=True, inline="always")
+def _model_step(xp0, cur, g, actor, aw, sc, tally):
     """A new quadratic model at the current point (prediction cur) and its box-QP step into
-    aw.d: the exact Hessian (Euler) when the box QP can use it (positive-definite on the free
+    sc.d: the exact Hessian (Euler) when the box QP can use it (positive-definite on the free
     set), else the Gauss–Newton one with Levenberg–Marquardt damping, raised until the QP
     succeeds. Flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
-    actions under a position-only R) get a zero-width box until the next rebuild (aw.flat).
-    Returns (which of aw.mats is the model B, the QP succeeded)."""
+    actions under a position-only R) get a zero-width box until the next rebuild (sc.flat).
+    Returns (which of sc.mats is the model B, the QP succeeded)."""
     n = g.shape[0]
-    B = aw.mats[0]
-    Cv = aw.mats[1]
-    qlo, qhi, mg, Bs, d, flat = aw.qlo, aw.qhi, aw.mg, aw.Bs, aw.d, aw.flat
-    exact = hessian_into(xp0, aw.Us[cur], aw.Xs[cur], aw.Dss[cur], actor, aw, B, Cv)
+    B = sc.mats[0]
+    Cv = sc.mats[1]
+    qlo, qhi, mg, Bs, d, flat = sc.qlo, sc.qhi, sc.mg, sc.Bs, sc.d, sc.flat
+    exact = hessian_into(xp0, sc.Us[cur], sc.Xs[cur], sc.Dss[cur], actor, aw, B, Cv, sc.Sall,
+                         sc.sb, sc.work)
     tally[TALLY_HESSIANS] += 1
     for i in range(n):
         flat[i] = B[i, i] == 0.0 and g[i] == 0.0
@@ -252,7 +260,7 @@ def _model_step(xp0, cur, g, aw, actor, tally):
         for i in range(n):
             Cv[i, i] += floor
             Bs[i] = 0.0
-        qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, aw.iqp, aw.fqp)
+        qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, sc.iqp, sc.fqp)
         _tally_qp(tally, qit, ok)
         if ok:
             which = 1
@@ -270,7 +278,7 @@ def _model_step(xp0, cur, g, aw, actor, tally):
                 B[i, i] = d[i] * (1.0 + rel) + floor
             for i in range(n):
                 Bs[i] = 0.0
-            qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, aw.iqp, aw.fqp)
+            qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, sc.iqp, sc.fqp)
             _tally_qp(tally, qit, ok)
             if ok:
                 break
@@ -282,12 +290,12 @@ def _model_step(xp0, cur, g, aw, actor, tally):
 
 
 @njit(cache=True, inline="always")
-def _qp_step(w, g, B, have_model, aw, tally):
+def _qp_step(w, g, B, have_model, sc, tally):
     """The box of the step d (w + d in [-1, 1], zero width for flat variables) and the
-    negative gradient into aw.qlo, aw.qhi, aw.mg; with a model, its box-QP step into aw.d.
+    negative gradient into sc.qlo, sc.qhi, sc.mg; with a model, its box-QP step into sc.d.
     Returns whether that QP succeeded (False without a model)."""
     n = w.shape[0]
-    qlo, qhi, mg, d, flat = aw.qlo, aw.qhi, aw.mg, aw.d, aw.flat
+    qlo, qhi, mg, d, flat = sc.qlo, sc.qhi, sc.mg, sc.d, sc.flat
     for i in range(n):
         qlo[i] = -1.0 - w[i]
         qhi[i] = 1.0 - w[i]
@@ -299,7 +307,7 @@ def _qp_step(w, g, B, have_model, aw, tally):
     if have_model:
         for i in range(n):
             d[i] = 0.0
-        qit, ok = box_qp_into(B, mg, qlo, qhi, d, aw.iqp, aw.fqp)
+        qit, ok = box_qp_into(B, mg, qlo, qhi, d, sc.iqp, sc.fqp)
         _tally_qp(tally, qit, ok)
     return ok
 
@@ -328,20 +336,20 @@ def _direction(w, g, d, ok, tol):
 
 
 @njit(cache=True, inline="always")
-def _line_search(x0, xp0, w, J, slope, k, actor, aw, tally):
-    """Armijo backtracking from w along aw.d (halving, at most 40 trials), each trial point
-    clipped to the box into aw.wn, its gradient into aw.gn, its prediction into aw's
+def _line_search(x0, xp0, w, J, slope, k, actor, aw, sc, tally):
+    """Armijo backtracking from w along sc.d (halving, at most 40 trials), each trial point
+    clipped to the box into sc.wn, its gradient into sc.gn, its prediction into the scratch's
     prediction k. Returns (accepted, J at the last trial)."""
     n = w.shape[0]
-    d, wn = aw.d, aw.wn
+    d, wn = sc.d, sc.wn
     Wn = wn.reshape((n // NU, NU))
-    Gn = aw.gn.reshape((n // NU, NU))
+    Gn = sc.gn.reshape((n // NU, NU))
     t = 1.0
     Jn = J
     for _ in range(40):
         for i in range(n):
             wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-        Jn = _evaluate(x0, xp0, Wn, Gn, k, actor, aw, tally)
+        Jn = _evaluate(x0, xp0, Wn, Gn, k, actor, aw, sc, tally)
         if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
             return True, Jn
         t *= 0.5
@@ -349,12 +357,12 @@ def _line_search(x0, xp0, w, J, slope, k, actor, aw, tally):
 
 
 @njit(cache=True, inline="always")
-def _accept(w, g, B, have_model, aw):
-    """Move to the accepted trial point (w, g ← aw.wn, aw.gn) and, with a model, refine it by
+def _accept(w, g, B, have_model, sc):
+    """Move to the accepted trial point (w, g ← sc.wn, sc.gn) and, with a model, refine it by
     the damped BFGS update (Powell's: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs), which keeps
     it positive-definite; s = the step, y = the change of the gradient."""
     n = w.shape[0]
-    s, y, Bs, wn, gn = aw.s, aw.y, aw.Bs, aw.wn, aw.gn
+    s, y, Bs, wn, gn = sc.s, sc.y, sc.Bs, sc.wn, sc.gn
     sy = 0.0
     for i in range(n):
         s[i] = wn[i] - w[i]
@@ -389,7 +397,8 @@ def _accept(w, g, B, have_model, aw):
 def solve_fast(x0, xp0, W, G, actor, aw, tally):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry), for the actor `actor`
-    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`). The
+    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`), with
+    its scratch allocated here (`SolverScratch`). The
     Hessian model B starts at the starting point as the exact Hessian (`model_hessian`,
     Euler) if the box QP can use it, else as the Gauss–Newton Hessian with
     Levenberg–Marquardt damping (raised until the QP succeeds) (`_model_step`). It is rebuilt
@@ -412,13 +421,13 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
     tol = actor.tol
+    sc = _solver_scratch(N)
     cur = 0  # which of the two predictions is the current point's
-    J = _evaluate(x0, xp0, W, G, cur, actor, aw, tally)
+    J = _evaluate(x0, xp0, W, G, cur, actor, aw, sc, tally)
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
-    B = aw.mats[0]
-    aw.flat[:] = False
+    B = sc.mats[0]
     have_model = False
     for it in range(actor.max_iter):
         scale = 1.0 + abs(J)
@@ -427,17 +436,17 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
             pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
         if pgn == 0.0:
             return it, True, J, J0
-        ok = _qp_step(w, g, B, have_model, aw, tally)
+        ok = _qp_step(w, g, B, have_model, sc, tally)
         if not ok:
-            which, ok = _model_step(xp0, cur, g, aw, actor, tally)
-            B = aw.mats[which]
-        slope, have_model, converged = _direction(w, g, aw.d, ok, tol)
+            which, ok = _model_step(xp0, cur, g, actor, aw, sc, tally)
+            B = sc.mats[which]
+        slope, have_model, converged = _direction(w, g, sc.d, ok, tol)
         if converged:
             return it, True, J, J0
-        accepted, Jn = _line_search(x0, xp0, w, J, slope, 1 - cur, actor, aw, tally)
+        accepted, Jn = _line_search(x0, xp0, w, J, slope, 1 - cur, actor, aw, sc, tally)
         if not accepted:
             return it + 1, pgn <= math.sqrt(tol) * scale, J, J0
-        _accept(w, g, B, have_model, aw)
+        _accept(w, g, B, have_model, sc)
         J = Jn
         cur = 1 - cur
     return actor.max_iter, False, J, J0
@@ -577,7 +586,10 @@ def actor_step(x, xp, plan, actor, aw, tally):
     (TALLY_*; SLSQP's own evaluations are not counted). Returns (iterations, converged,
     failed, J)."""
     N = plan.shape[0]
-    shifted, W, G = aw.shifted, aw.W, aw.G
+    buf = np.empty(3 * N * NU)
+    shifted = buf[:N * NU].reshape((N, NU))
+    W = buf[N * NU:2 * N * NU].reshape((N, NU))
+    G = buf[2 * N * NU:].reshape((N, NU))
     P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
     center, radius = aw.center, aw.radius
     for i in range(N - 1):

@@ -92,7 +92,11 @@ LOG_WIDTH = NZ + 3
 
 
 
-# The run's settings in one record, as the loop's steps take them.
+# The run's settings in one record, as the loop's steps take them. The steps are inlined
+# into `episode` (numba's inline="always"): called, each would take the records through a
+# call and be optimized again with everything it calls (numba links and re-optimizes every
+# callee into each caller's module), which made the loop about 2x slower for MPC at N = 5
+# and its compilation about 1.5x longer (measured on this refactoring).
 LoopSettings = namedtuple("LoopSettings", ["plant", "actor", "critic", "run", "world"])
 
 # The loop's state between its steps (`loop_state`): the plant's state x, the next one xn and
@@ -166,7 +170,7 @@ def _observe(k, ls, s):
     return ls.x_obs, ls.xp_obs
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _learn(k, xo, ls, s):
     """The critic's part of sample k (RQL, SQL, unless learning is off), at the observed state
     xo: the default critic's sliding update (`critic.critic_update`), or under the other
@@ -196,7 +200,7 @@ def _learn(k, xo, ls, s):
         stage_weights(actor.kind, actor.R, ls.PQ, actor.gamma, ls.actor.P)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sample(k, t, ls, s):
     """Sample k, at time t, at the plant state ls.x: the agent observes (`_observe`), its
     critic learns (`_learn`), its actor solves (`actor.actor_step`, warm-started from the
@@ -251,7 +255,7 @@ def _log_row(row, t, rho, ls, plant):
     row[2 + NZ] = ls.acc[cost]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _advance_exact(k, rho, ls, s):
     """The plant over [kδ, (k+1)δ) under the held action (exact clock), from ls.x into ls.xn:
     exactly (`model.plant_step`) or by RK45 steps ending at (k+1)δ; adds to the cost sums
@@ -285,7 +289,7 @@ def _advance_exact(k, rho, ls, s):
     return okstep
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _run_exact(ls, s):
     """The exact clock: sample k at t_k = kδ, u_k held over [kδ, (k+1)δ) (`_advance_exact`);
     a row logged every log_every-th sample, at the last one and when the run diverges (the
@@ -304,7 +308,7 @@ def _run_exact(ls, s):
     return STATUS_OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _advance_rcognita(t, ls, s):
     """One integrator step of rcognita's clock from time t under the held action (exact
     plant: the step min(h, max_step, t_final - t), the next h ten times longer up to
@@ -334,7 +338,7 @@ def _advance_rcognita(t, ls, s):
     return t_new, okstep
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _run_rcognita(ls, s):
     """rcognita's clock: the plant advances one integrator step at a time under the held
     action (`_advance_rcognita`), and a sample comes whenever t − (time of the last sample)
@@ -392,7 +396,7 @@ def episode(x0, plant, actor, critic, run, world):
     return _result(ls, s, status, t_end)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _result(ls, s, status, t_end):
     """The `EpisodeResult` of the loop state ls at the end of a run."""
     stats, tally, acc, counts = ls.stats, ls.tally, ls.acc, ls.counts
