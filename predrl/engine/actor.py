@@ -56,30 +56,6 @@ def _zero(v):
 # initial action w_init (NU each).
 ActorWork = namedtuple("ActorWork", ["P", "params", "center", "radius", "w_init"])
 
-# The fast solver's scratch within one solve (`solve_fast`, allocated per solve: cheaper than
-# handing it down from the loop): its vectors of n = N·NU (wn, gn: the trial point and its
-# gradient; d: the step; qlo, qhi, mg: the QP's box and right-hand side; s, y, Bs: the BFGS
-# update's; flat: the variables held), its model B and the curvature part of the exact Hessian
-# (mats: 2 × n × n), its two predictions (Us, Xs, Dss: actions, states, Jacobians of the current
-# point and of the line search's trial, swapped on acceptance), the predictor's scratch (work:
-# 16 × NZ), the Hessian's sensitivities (Sall: N × NX × n, sb: 2 × NZ × n), the box QP's (fqp,
-# iqp).
-SolverScratch = namedtuple("SolverScratch", [
-    "wn", "gn", "d", "qlo", "qhi", "mg", "s", "y", "Bs", "flat", "mats", "Us", "Xs", "Dss",
-    "work", "Sall", "sb", "fqp", "iqp"])
-
-
-@njit(cache=True, inline="always")
-def _solver_scratch(N):
-    n = N * NU
-    return SolverScratch(
-        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-        np.empty(n), np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_),
-        np.empty((2, n, n)), np.empty((2, N, NU)), np.empty((2, N, NX)),
-        np.empty((2, N, NX, NZ)), np.empty((16, NZ)), np.empty((N, NX, n)),
-        np.empty((2, NZ, n)), np.empty(n * n + n), np.empty(2 * n, dtype=np.int64))
-
-
 @njit(cache=True)
 def actor_work(actor, params):
     """The `ActorWork` of the actor `actor` (`ActorSettings`) predicting with the model
@@ -217,239 +193,215 @@ def _tally_qp(tally, iterations, ok):
         tally[TALLY_QP_FAILED] += 1
 
 
-@njit(cache=True, inline="always")
-def _evaluate(x0, xp0, W, G, k, actor, aw, sc, tally):
-    """J at the scaled actions W with its gradient into G, its prediction kept in the
-    scratch's prediction k (sc.Us[k], sc.Xs[k], sc.Dss[k]) for the Hessian."""
-    tally[TALLY_OBJECTIVES] += 1
-    return objective_scaled_into(x0, xp0, W, aw.P, actor.pred_step, aw.params, actor.method,
-                                 aw.center, aw.radius, G, sc.Us[k], sc.Xs[k], sc.Dss[k],
-                                 sc.work)
-
-
-@njit(cache=True, inline="always")
-def _model_step(xp0, cur, g, actor, aw, sc, tally):
-    """A new quadratic model at the current point (prediction cur) and its box-QP step into
-    sc.d: the exact Hessian (Euler) when the box QP can use it (positive-definite on the free
-    set), else the Gauss–Newton one with Levenberg–Marquardt damping, raised until the QP
-    succeeds. Flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
-    actions under a position-only R) get a zero-width box until the next rebuild (sc.flat).
-    Returns (which of sc.mats is the model B, the QP succeeded)."""
-    n = g.shape[0]
-    B = sc.mats[0]
-    Cv = sc.mats[1]
-    qlo, qhi, mg, Bs, d, flat = sc.qlo, sc.qhi, sc.mg, sc.Bs, sc.d, sc.flat
-    exact = hessian_into(xp0, sc.Us[cur], sc.Xs[cur], sc.Dss[cur], actor, aw, B, Cv, sc.Sall,
-                         sc.sb, sc.work)
-    tally[TALLY_HESSIANS] += 1
-    for i in range(n):
-        flat[i] = B[i, i] == 0.0 and g[i] == 0.0
-        if flat[i]:
-            qlo[i] = 0.0
-            qhi[i] = 0.0
-    which = 0
-    ok = False
-    if exact:
-        # Cv = the exact Hessian, tried first (undamped but for the floor)
-        bmax = 0.0
-        for i in range(n):
-            for j in range(n):
-                Cv[i, j] += B[i, j]
-            bmax = max(bmax, abs(Cv[i, i]))
-        floor = 1e-15 * max(1.0, bmax)
-        for i in range(n):
-            Cv[i, i] += floor
-            Bs[i] = 0.0
-        qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, sc.iqp, sc.fqp)
-        _tally_qp(tally, qit, ok)
-        if ok:
-            which = 1
-    if not ok:
-        bmax = 0.0
-        for i in range(n):
-            bmax = max(bmax, abs(B[i, i]))
-        # relative (Levenberg–Marquardt) damping, with a floor for flat directions
-        rel = 1e-9
-        floor = 1e-15 * max(1.0, bmax)
-        for i in range(n):
-            d[i] = B[i, i]  # keep the undamped diagonal
-        for _ in range(8):
-            for i in range(n):
-                B[i, i] = d[i] * (1.0 + rel) + floor
-            for i in range(n):
-                Bs[i] = 0.0
-            qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, sc.iqp, sc.fqp)
-            _tally_qp(tally, qit, ok)
-            if ok:
-                break
-            rel *= 1000.0
-            floor *= 1000.0
-    for i in range(n):
-        d[i] = Bs[i]
-    return which, ok
-
-
-@njit(cache=True, inline="always")
-def _qp_step(w, g, B, have_model, sc, tally):
-    """The box of the step d (w + d in [-1, 1], zero width for flat variables) and the
-    negative gradient into sc.qlo, sc.qhi, sc.mg; with a model, its box-QP step into sc.d.
-    Returns whether that QP succeeded (False without a model)."""
-    n = w.shape[0]
-    qlo, qhi, mg, d, flat = sc.qlo, sc.qhi, sc.mg, sc.d, sc.flat
-    for i in range(n):
-        qlo[i] = -1.0 - w[i]
-        qhi[i] = 1.0 - w[i]
-        if flat[i]:
-            qlo[i] = 0.0
-            qhi[i] = 0.0
-        mg[i] = -g[i]
-    ok = False
-    if have_model:
-        for i in range(n):
-            d[i] = 0.0
-        qit, ok = box_qp_into(B, mg, qlo, qhi, d, sc.iqp, sc.fqp)
-        _tally_qp(tally, qit, ok)
-    return ok
-
-
-@njit(cache=True, inline="always")
-def _direction(w, g, d, ok, tol):
-    """The search direction d: the model's step if its QP succeeded (ok) and it descends,
-    else the projected-gradient step. Returns (slope gᵀd, the model's step is used,
-    converged: the model's step moves no scaled action by more than tol, or the
-    projected-gradient step does not descend)."""
-    n = w.shape[0]
-    slope = 0.0
-    for i in range(n):
-        slope += g[i] * d[i]
-    if not (ok and slope < 0.0):
-        # no usable model: projected-gradient step, model rebuilt next iteration
-        slope = 0.0
-        for i in range(n):
-            d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
-            slope += g[i] * d[i]
-        return slope, False, not slope < 0.0
-    dmax = 0.0
-    for i in range(n):
-        dmax = max(dmax, abs(d[i]))
-    return slope, True, dmax <= tol
-
-
-@njit(cache=True, inline="always")
-def _line_search(x0, xp0, w, J, slope, k, actor, aw, sc, tally):
-    """Armijo backtracking from w along sc.d (halving, at most 40 trials), each trial point
-    clipped to the box into sc.wn, its gradient into sc.gn, its prediction into the scratch's
-    prediction k. Returns (accepted, J at the last trial)."""
-    n = w.shape[0]
-    d, wn = sc.d, sc.wn
-    Wn = wn.reshape((n // NU, NU))
-    Gn = sc.gn.reshape((n // NU, NU))
-    t = 1.0
-    Jn = J
-    for _ in range(40):
-        for i in range(n):
-            wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
-        Jn = _evaluate(x0, xp0, Wn, Gn, k, actor, aw, sc, tally)
-        if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
-            return True, Jn
-        t *= 0.5
-    return False, Jn
-
-
-@njit(cache=True, inline="always")
-def _accept(w, g, B, have_model, sc):
-    """Move to the accepted trial point (w, g ← sc.wn, sc.gn) and, with a model, refine it by
-    the damped BFGS update (Powell's: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs), which keeps
-    it positive-definite; s = the step, y = the change of the gradient."""
-    n = w.shape[0]
-    s, y, Bs, wn, gn = sc.s, sc.y, sc.Bs, sc.wn, sc.gn
-    sy = 0.0
-    for i in range(n):
-        s[i] = wn[i] - w[i]
-        y[i] = gn[i] - g[i]
-        sy += s[i] * y[i]
-        w[i] = wn[i]
-        g[i] = gn[i]
-    if not have_model:
-        return
-    sBs = 0.0
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += B[i, j] * s[j]
-        Bs[i] = acc
-        sBs += s[i] * acc
-    if sBs > 0.0:
-        phi = 1.0
-        if sy < 0.2 * sBs:
-            phi = 0.8 * sBs / (sBs - sy)
-        sr = 0.0
-        for i in range(n):
-            y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
-            sr += s[i] * y[i]
-        if sr > 0.0:
-            for i in range(n):
-                for j in range(n):
-                    B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
-
-
 @njit(cache=True)
 def solve_fast(x0, xp0, W, G, actor, aw, tally):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
     [-1, 1]^{2N}), in place on W (the starting point on entry), for the actor `actor`
-    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`), with
-    its scratch allocated here (`SolverScratch`). The
-    Hessian model B starts at the starting point as the exact Hessian (`model_hessian`,
-    Euler) if the box QP can use it, else as the Gauss–Newton Hessian with
-    Levenberg–Marquardt damping (raised until the QP succeeds) (`_model_step`). It is rebuilt
-    so whenever the QP on the current model fails, and otherwise refined by damped BFGS
-    updates (Powell), which keep it positive-definite (`_accept`). Each iteration minimizes
-    gᵀd + ½ dᵀBd over the box with the active-set method `box_qp` (`_qp_step`), then searches
-    along d (Armijo backtracking, `_line_search`).
+    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`: stage
+    matrices, model parameters, scaling). The Hessian model B starts at the starting point as
+    the exact Hessian (`model_hessian`, Euler) if the box QP can use it, else as the
+    Gauss–Newton Hessian with Levenberg–Marquardt damping (raised until the QP succeeds). It
+    is rebuilt so whenever the QP on the current model fails, and otherwise refined by damped
+    BFGS updates (Powell), which keep it positive-definite. Each iteration minimizes
+    gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches along d
+    (Armijo backtracking).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
-    half-range, whatever the size of J; `_direction`). A flat objective (zero gradient, e.g.
-    MPC at N = 1, 2 under a position-only R) is converged at iteration 0 and returns the
-    starting point unchanged.
+    half-range, whatever the size of J). A flat
+    objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
+    iteration 0 and returns the starting point unchanged.
     G (N × NU) receives the gradient at the returned W; the work done is added to tally
-    (TALLY_*). Returns (iterations, converged, J, J at the starting point)."""
+    (TALLY_*). Returns (iterations, converged, J, J at the starting point).
+
+    One function (over 80 lines) for speed: split into named steps (model, box-QP step,
+    direction, line search, BFGS update as inlined functions on a scratch record) it took
+    20.1 µs per actor update against 15.9 µs whole (ENDI, MPC, N = 5, an update of 5
+    objective evaluations, 1 Hessian, 6 box QPs; CPU time, best of 7 × 20000): binding a
+    record of arrays to an inlined function's parameter counts a reference to each of its
+    arrays, at every call in the iteration."""
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius, max_iter, tol = aw.center, aw.radius, actor.max_iter, actor.tol
     N = W.shape[0]
     n = N * NU
     w = W.reshape(n)
     for i in range(n):
         w[i] = min(1.0, max(-1.0, w[i]))
     g = G.reshape(n)
-    tol = actor.tol
-    sc = _solver_scratch(N)
+    # scratch: the model B and the curvature part of the exact Hessian; nine vectors of n;
+    # two predictions (actions U, states X, Jacobians Ds: the current point's and the line
+    # search's trial, swapped on acceptance), kept for the Hessian; the Hessian's
+    # sensitivities; the box QP's
+    mats = np.empty((2, n, n))
+    buf = np.empty(9 * n)
+    Us = np.empty((2, N, NU))
+    Xs = np.empty((2, N, NX))
+    Dss = np.empty((2, N, NX, NZ))
+    work = np.empty((16, NZ))
+    Sall = np.empty((N, NX, n))
+    sb = np.empty((2, NZ, n))
+    fqp = np.empty(n * n + n)
+    iqp = np.empty(2 * n, dtype=np.int64)
     cur = 0  # which of the two predictions is the current point's
-    J = _evaluate(x0, xp0, W, G, cur, actor, aw, sc, tally)
+    J = objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G,
+                              Us[cur], Xs[cur], Dss[cur], work)
+    tally[TALLY_OBJECTIVES] += 1
     J0 = J
     if not math.isfinite(J):
         return 0, False, J, J0
-    B = sc.mats[0]
+    B = mats[0]
+    Cv = mats[1]
+    wn = buf[:n]
+    Wn = wn.reshape((N, NU))
+    gn = buf[n:2 * n]
+    Gn = gn.reshape((N, NU))
+    d = buf[2 * n:3 * n]
+    qlo = buf[3 * n:4 * n]
+    qhi = buf[4 * n:5 * n]
+    mg = buf[5 * n:6 * n]
+    s = buf[6 * n:7 * n]
+    y = buf[7 * n:8 * n]
+    Bs = buf[8 * n:9 * n]
+    flat = np.zeros(n, dtype=np.bool_)
     have_model = False
-    for it in range(actor.max_iter):
+    for it in range(max_iter):
         scale = 1.0 + abs(J)
         pgn = 0.0
         for i in range(n):
             pgn = max(pgn, abs(w[i] - min(1.0, max(-1.0, w[i] - g[i]))))
         if pgn == 0.0:
             return it, True, J, J0
-        ok = _qp_step(w, g, B, have_model, sc, tally)
+        for i in range(n):
+            qlo[i] = -1.0 - w[i]
+            qhi[i] = 1.0 - w[i]
+            if flat[i]:
+                qlo[i] = 0.0
+                qhi[i] = 0.0
+            mg[i] = -g[i]
+        ok = False
+        if have_model:
+            for i in range(n):
+                d[i] = 0.0
+            qit, ok = box_qp_into(B, mg, qlo, qhi, d, iqp, fqp)
+            _tally_qp(tally, qit, ok)
         if not ok:
-            which, ok = _model_step(xp0, cur, g, actor, aw, sc, tally)
-            B = sc.mats[which]
-        slope, have_model, converged = _direction(w, g, sc.d, ok, tol)
-        if converged:
-            return it, True, J, J0
-        accepted, Jn = _line_search(x0, xp0, w, J, slope, 1 - cur, actor, aw, sc, tally)
+            # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
+            # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
+            B = mats[0]
+            Cv = mats[1]
+            exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv, Sall, sb,
+                                 work)
+            tally[TALLY_HESSIANS] += 1
+            # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
+            # actions under a position-only R) stay where they are, until the next rebuild
+            for i in range(n):
+                flat[i] = B[i, i] == 0.0 and g[i] == 0.0
+                if flat[i]:
+                    qlo[i] = 0.0
+                    qhi[i] = 0.0
+            if exact:
+                # Cv = the exact Hessian, tried first (undamped but for the floor)
+                bmax = 0.0
+                for i in range(n):
+                    for j in range(n):
+                        Cv[i, j] += B[i, j]
+                    bmax = max(bmax, abs(Cv[i, i]))
+                floor = 1e-15 * max(1.0, bmax)
+                for i in range(n):
+                    Cv[i, i] += floor
+                    Bs[i] = 0.0
+                qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
+                _tally_qp(tally, qit, ok)
+                if ok:
+                    B = mats[1]
+            if not ok:
+                bmax = 0.0
+                for i in range(n):
+                    bmax = max(bmax, abs(B[i, i]))
+                # relative (Levenberg–Marquardt) damping, with a floor for flat directions
+                rel = 1e-9
+                floor = 1e-15 * max(1.0, bmax)
+                for i in range(n):
+                    d[i] = B[i, i]  # keep the undamped diagonal
+                for _ in range(8):
+                    for i in range(n):
+                        B[i, i] = d[i] * (1.0 + rel) + floor
+                    for i in range(n):
+                        Bs[i] = 0.0
+                    qit, ok = box_qp_into(B, mg, qlo, qhi, Bs, iqp, fqp)
+                    _tally_qp(tally, qit, ok)
+                    if ok:
+                        break
+                    rel *= 1000.0
+                    floor *= 1000.0
+            for i in range(n):
+                d[i] = Bs[i]
+            have_model = ok
+        slope = 0.0
+        for i in range(n):
+            slope += g[i] * d[i]
+        if not (ok and slope < 0.0):
+            # no usable model: projected-gradient step, model rebuilt next iteration
+            have_model = False
+            slope = 0.0
+            for i in range(n):
+                d[i] = min(1.0, max(-1.0, w[i] - g[i])) - w[i]
+                slope += g[i] * d[i]
+            if not slope < 0.0:
+                return it, True, J, J0
+        else:
+            dmax = 0.0
+            for i in range(n):
+                dmax = max(dmax, abs(d[i]))
+            if dmax <= tol:
+                return it, True, J, J0
+        t = 1.0
+        accepted = False
+        Jn = J
+        for _ in range(40):
+            for i in range(n):
+                wn[i] = min(1.0, max(-1.0, w[i] + t * d[i]))
+            Jn = objective_scaled_into(x0, xp0, Wn, P, pred_step, params, method, center,
+                                       radius, Gn, Us[1 - cur], Xs[1 - cur], Dss[1 - cur],
+                                       work)
+            tally[TALLY_OBJECTIVES] += 1
+            if math.isfinite(Jn) and Jn <= J + 1e-4 * t * slope:
+                accepted = True
+                break
+            t *= 0.5
         if not accepted:
             return it + 1, pgn <= math.sqrt(tol) * scale, J, J0
-        _accept(w, g, B, have_model, sc)
+        sy = 0.0
+        for i in range(n):
+            s[i] = wn[i] - w[i]
+            y[i] = gn[i] - g[i]
+            sy += s[i] * y[i]
+            w[i] = wn[i]
+            g[i] = gn[i]
         J = Jn
         cur = 1 - cur
-    return actor.max_iter, False, J, J0
+        if have_model:
+            sBs = 0.0
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += B[i, j] * s[j]
+                Bs[i] = acc
+                sBs += s[i] * acc
+            if sBs > 0.0:
+                # Powell's damping: r = φ y + (1 - φ) B s with sᵀr ≥ 0.2 sᵀBs
+                phi = 1.0
+                if sy < 0.2 * sBs:
+                    phi = 0.8 * sBs / (sBs - sy)
+                sr = 0.0
+                for i in range(n):
+                    y[i] = phi * y[i] + (1.0 - phi) * Bs[i]
+                    sr += s[i] * y[i]
+                if sr > 0.0:
+                    for i in range(n):
+                        for j in range(n):
+                            B[i, j] += y[i] * y[j] / sr - Bs[i] * Bs[j] / sBs
+    return max_iter, False, J, J0
 
 
 @njit(cache=True)

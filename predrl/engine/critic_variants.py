@@ -17,7 +17,7 @@ History: the pairs pushed so far, q_0 … q_{n-1} (features φ and stage costs �
 import numpy as np
 from numba import njit, objmode
 
-from .critic import NFEAT, critic_fit, features, psd_project
+from .critic import NFEAT, critic_fit, psd_project
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
@@ -64,16 +64,6 @@ def sliding_sums(critic):
     every other combination of the switches refits from the history (`critic_refit`)."""
     return (critic.optimizer == OPT_LSQ and critic.data == DATA_LATEST
             and critic.pair == PAIR_APPLIED)
-
-
-@njit(cache=True, inline="always")
-def history_push(n, x, u, rho, cw):
-    """Push the pair (x, u) with stage cost rho onto the history of n pushed pairs of cw
-    (`CriticWork`: hphi, hrho; pair n into row n % len). Returns n + 1."""
-    nh = cw.hphi.shape[0]
-    features(x, u, cw.hphi[n % nh])
-    cw.hrho[n % nh] = rho
-    return n + 1
 
 
 @njit(cache=True)
