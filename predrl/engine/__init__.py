@@ -8,14 +8,15 @@
 - `critic`: features φ, critic matrix, `td_error`, `critic_cost`, the TD least squares,
   spectrum projection, per-step update, `CriticSettings` and its run state `CriticWork`;
 - `critic_variants`: rcognita's critic (the reproduction switches), `critic_refit`;
-- `actor`: the fast solver (box SQP) in named steps, the SLSQP reference, one actor update,
-  the agent / solver / predictor codes, `ActorSettings` and its workspace `ActorWork`;
-- `loop`: the closed loop `episode` in named steps (one sample, one advance per clock, one
-  logged row), `RunSettings`, `LoopState`, `EpisodeResult`, `EpisodeStats`;
+- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the agent /
+  solver / predictor codes, `ActorSettings` and its workspace `ActorWork`;
+- `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
 - `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
 
 Compiled functions take these records whole (settings, then workspace), e.g.
-`actor_step(x, xp, plan, actor, work, tally)`; a new setting is a new field of its record.
+`actor_step(x, xp, plan, actor, work, tally)`, `critic_update(k, critic, work, gamma)`; a new
+setting is a new field of its record. `episode` and `solve_fast` stay one function each, for
+speed (measured in their docstrings).
 
 numba's on-disk cache does not notice changes in other modules whose functions a cached one
 inlined, so the cache folder is one per engine fingerprint, set here before any compiled module
