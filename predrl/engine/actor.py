@@ -27,7 +27,9 @@ FAST, SLSQP = 0, 1  # the actor's solvers
 # initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
 # gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
-# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools).
+# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools). The compiled functions take
+# the record whole: a new agent's setting is a new field here (kind selects the objective's
+# stage matrices, `objective.stage_weights`, from R, gamma and the critic).
 ActorSettings = namedtuple("ActorSettings", [
     "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
@@ -48,9 +50,31 @@ def _zero(v):
         v[i] = 0.0
 
 
+# The actor's workspace over a run, made once (`actor_work`): the stage matrices P
+# (N × NZ × NZ: `objective.stage_weights`, kept current by the caller as the critic learns),
+# the predictor's model parameters, the action box's center and radius and the scaled
+# initial action w_init (NU each).
+ActorWork = namedtuple("ActorWork", ["P", "params", "center", "radius", "w_init"])
+
 @njit(cache=True)
-def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout, Cout):
-    """Hessian of the scaled objective for the solver's quadratic model, in two parts.
+def actor_work(actor, params):
+    """The `ActorWork` of the actor `actor` (`ActorSettings`) predicting with the model
+    parameters params; P is allocated, not filled (`objective.stage_weights`)."""
+    center = np.empty(NU)
+    radius = np.empty(NU)
+    w_init = np.empty(NU)
+    for a in range(NU):
+        center[a] = 0.5 * (actor.hi[a] + actor.lo[a])
+        radius[a] = 0.5 * (actor.hi[a] - actor.lo[a])
+        w_init[a] = (actor.init_action[a] - center[a]) / radius[a]
+    return ActorWork(np.empty((actor.horizon, NZ, NZ)), params, center, radius, w_init)
+
+
+@njit(cache=True)
+def model_hessian(x0, xp0, W, actor, aw, Hout, Cout):
+    """Hessian of the scaled objective for the solver's quadratic model, in two parts, at the
+    scaled actions W (N × NU) for the actor `actor` (`ActorSettings`) on its workspace aw
+    (`ActorWork`: stage matrices, model parameters, scaling, scratch).
 
     Hout (2N × 2N) receives the Gauss–Newton part Σ_i S_iᵀ (2 P_i) S_i, with the forward
     sensitivities S_i = ∂z_i/∂W (7 × 2N) of the prediction; it is positive semi-definite
@@ -66,25 +90,58 @@ def model_hessian(x0, xp0, W, P, pred_step, params, method, center, radius, Hout
     work = np.empty((16, NZ))
     for i in range(N):
         for a in range(NU):
-            U[i, a] = center[a] + radius[a] * W[i, a]
+            U[i, a] = aw.center[a] + aw.radius[a] * W[i, a]
     X[0, :] = x0
     for i in range(N - 1):
         xi = xp0 if i == 0 else X[i]
-        predict_step(xi, U[i], pred_step, params, method, X[i + 1], Ds[i], work)
+        predict_step(xi, U[i], actor.pred_step, aw.params, actor.method, X[i + 1], Ds[i], work)
     Sall = np.empty((N, NX, N * NU))
     sb = np.empty((2, NZ, N * NU))
-    return hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout,
-                        Sall, sb, work)
+    return hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout, Sall, sb, work)
+
+
+@njit(cache=True, inline="always")
+def _hessian_stage(i, P, S, Hout, radius, Sz, PS, rowused):
+    """Stage i's Gauss–Newton term of `hessian_into`: Sz = [S_i; the action rows], PS =
+    (2 P_i) Sz, Hout += Szᵀ PS (upper triangle); rows as contiguous updates, zero entries
+    (diagonal stage costs, the sparse action rows of Sz) skipped."""
+    m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+    for r in range(NX):
+        for c in range(m):
+            Sz[r, c] = S[r, c]
+    for r in range(NU):
+        for c in range(m):
+            Sz[NX + r, c] = 0.0
+        Sz[NX + r, NU * i + r] = radius[r]
+    for r in range(NZ):
+        for c in range(m):
+            PS[r, c] = 0.0
+        nz = False
+        for k in range(NZ):
+            p = 2.0 * P[i, r, k]
+            if p != 0.0:
+                nz = True
+                for c in range(m):
+                    PS[r, c] += p * Sz[k, c]
+        rowused[r] = 1.0 if nz else 0.0
+    for k in range(NZ):
+        if rowused[k] == 0.0:  # a zero row of P_i adds nothing
+            continue
+        for r in range(m):
+            sk = Sz[k, r]
+            if sk != 0.0:
+                for c in range(r, m):
+                    Hout[r, c] += sk * PS[k, c]
 
 
 @njit(cache=True)
-def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout, Sall, sb,
-                 work):
+def hessian_into(xp0, U, X, Ds, actor, aw, Hout, Cout, Sall, sb, work):
     """`model_hessian` from the prediction of the actions U (N × NU): the predicted states X
     and the predictor's Jacobians Ds (rows i < N - 1), as `objective_into` leaves them; on the
     caller's scratch Sall (N × NX × N·NU), sb (2 × NZ × N·NU), work (16 × NZ)."""
     N = U.shape[0]
     n = N * NU
+    P, params, radius, method = aw.P, aw.params, aw.radius, actor.method
     lam = work[12, :NX]
     newlam = work[13, :NX]
     gz = work[14]
@@ -92,40 +149,11 @@ def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout
     rowused = work[11]  # 1.0: the row of P_i is not zero
     _zero(Sall.reshape(Sall.size))  # S_i = ∂x̂_i/∂W
     _zero(sb.reshape(sb.size))
-    Sz = sb[0]
-    PS = sb[1]
     _zero(Hout.reshape(n * n))
     for i in range(N):
-        m = NU * (i + 1)  # x̂_i and u_i depend on u_1 .. u_i only
+        m = NU * (i + 1)
         S = Sall[i]
-        for r in range(NX):
-            for c in range(m):
-                Sz[r, c] = S[r, c]
-        for r in range(NU):
-            for c in range(m):
-                Sz[NX + r, c] = 0.0
-            Sz[NX + r, NU * i + r] = radius[r]
-        # PS = (2 P_i) Sz, then H += Szᵀ PS (upper triangle); rows as contiguous updates,
-        # zero entries (diagonal stage costs, the sparse action rows of Sz) skipped
-        for r in range(NZ):
-            for c in range(m):
-                PS[r, c] = 0.0
-            nz = False
-            for k in range(NZ):
-                p = 2.0 * P[i, r, k]
-                if p != 0.0:
-                    nz = True
-                    for c in range(m):
-                        PS[r, c] += p * Sz[k, c]
-            rowused[r] = 1.0 if nz else 0.0
-        for k in range(NZ):
-            if rowused[k] == 0.0:  # a zero row of P_i adds nothing
-                continue
-            for r in range(m):
-                sk = Sz[k, r]
-                if sk != 0.0:
-                    for c in range(r, m):
-                        Hout[r, c] += sk * PS[k, c]
+        _hessian_stage(i, P, S, Hout, radius, sb[0], sb[1], rowused)
         if i < N - 1:
             D = Ds[i]
             Sn = Sall[i + 1]
@@ -146,8 +174,8 @@ def hessian_into(xp0, U, X, Ds, P, pred_step, params, method, radius, Hout, Cout
             if i < N - 1:
                 # λ_{i+1} weights the curvature of x̂_{i+1} = Φ(x̂_i, u_i) (the system's)
                 xi = xp0 if i == 0 else X[i]
-                euler_curvature(xi, U[i], params, lam, pred_step, Sall[i], NU * i, radius,
-                                NU * (i + 1), Cout)
+                euler_curvature(xi, U[i], params, lam, actor.pred_step, Sall[i], NU * i,
+                                radius, NU * (i + 1), Cout)
             _adjoint_step(P[i], X[i], U[i], Ds[i], i < N - 1, lam, z, gz, newlam, gz[:0])
     for r in range(n):
         for c in range(r):
@@ -166,16 +194,17 @@ def _tally_qp(tally, iterations, ok):
 
 
 @njit(cache=True)
-def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, tol, G,
-               tally):
+def solve_fast(x0, xp0, W, G, actor, aw, tally):
     """Box-constrained quasi-Newton (sequential quadratic programming over the box
-    [-1, 1]^{2N}), in place on W (the starting point on entry). The Hessian model B starts at
-    the starting point as the exact Hessian (`model_hessian`, Euler) if the box QP can use it,
-    else as the Gauss–Newton Hessian with Levenberg–Marquardt damping (raised until the QP
-    succeeds). It is rebuilt so whenever the QP on the current model fails, and otherwise
-    refined by damped BFGS updates (Powell), which keep it positive-definite. Each iteration
-    minimizes gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches
-    along d (Armijo backtracking).
+    [-1, 1]^{2N}), in place on W (the starting point on entry), for the actor `actor`
+    (`ActorSettings`: max_iter, tol, the predictor) on its workspace aw (`ActorWork`: stage
+    matrices, model parameters, scaling). The Hessian model B starts at the starting point as
+    the exact Hessian (`model_hessian`, Euler) if the box QP can use it, else as the
+    Gauss–Newton Hessian with Levenberg–Marquardt damping (raised until the QP succeeds). It
+    is rebuilt so whenever the QP on the current model fails, and otherwise refined by damped
+    BFGS updates (Powell), which keep it positive-definite. Each iteration minimizes
+    gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches along d
+    (Armijo backtracking).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
@@ -183,7 +212,16 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
     objective (zero gradient, e.g. MPC at N = 1, 2 under a position-only R) is converged at
     iteration 0 and returns the starting point unchanged.
     G (N × NU) receives the gradient at the returned W; the work done is added to tally
-    (TALLY_*). Returns (iterations, converged, J, J at the starting point)."""
+    (TALLY_*). Returns (iterations, converged, J, J at the starting point).
+
+    One function (over 80 lines) for speed: split into named steps (model, box-QP step,
+    direction, line search, BFGS update as inlined functions on a scratch record) it took
+    20.1 µs per actor update against 15.9 µs whole (ENDI, MPC, N = 5, an update of 5
+    objective evaluations, 1 Hessian, 6 box QPs; CPU time, best of 7 × 20000): binding a
+    record of arrays to an inlined function's parameter counts a reference to each of its
+    arrays, at every call in the iteration."""
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius, max_iter, tol = aw.center, aw.radius, actor.max_iter, actor.tol
     N = W.shape[0]
     n = N * NU
     w = W.reshape(n)
@@ -251,8 +289,8 @@ def solve_fast(x0, xp0, W, P, pred_step, params, method, center, radius, max_ite
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
             B = mats[0]
             Cv = mats[1]
-            exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], P, pred_step, params,
-                                 method, radius, B, Cv, Sall, sb, work)
+            exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv, Sall, sb,
+                                 work)
             tally[TALLY_HESSIANS] += 1
             # flat variables (no gradient, no Gauss–Newton curvature: e.g. MPC's trailing
             # actions under a position-only R) stay where they are, until the next rebuild
@@ -396,15 +434,20 @@ def objective_fd(v, x0, xp0, P, pred_step, params, method, center, radius, physi
         v1[i] = v[i]
 
 
-def solve_slsqp(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter,
-                ftol, numerical, physical):
-    """scipy SLSQP on the same objective, in place on W (scaled actions). By default on the
-    scaled objective with the analytic adjoint gradient; `numerical`: scipy's finite
-    differences instead (rcognita); `physical`: over the actions in N and N m within their
-    bounds instead of the scaled ones (rcognita). ftol is SLSQP's (the caller passes tol² or
-    rcognita's 1e-7). Returns (iterations, converged, J)."""
+def solve_slsqp(x0, xp0, W, actor, aw):
+    """scipy SLSQP on the same objective, in place on W (scaled actions), for the actor
+    `actor` (`ActorSettings`: max_iter, slsqp_ftol, slsqp_numerical, slsqp_physical, the
+    predictor) with the stage matrices, model parameters and scaling of aw (`ActorWork`).
+    By default on the scaled objective with the analytic adjoint gradient; `numerical`:
+    scipy's finite differences instead (rcognita); `physical`: over the actions in N and N m
+    within their bounds instead of the scaled ones (rcognita). ftol is SLSQP's (tol² or
+    rcognita's 1e-7, `ActorSettings.slsqp_ftol`). Returns (iterations, converged, J)."""
     from scipy.optimize import Bounds, minimize
 
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius = aw.center, aw.radius
+    max_iter, ftol = actor.max_iter, actor.slsqp_ftol
+    numerical, physical = actor.slsqp_numerical, actor.slsqp_physical
     N = W.shape[0]
     shape = (N, NU)
     G = np.empty(shape)
@@ -483,53 +526,51 @@ def fill_flat_tail(plan, G):
 
 
 @njit(cache=True)
-def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init,
-               warm_start, solver, max_iter, tol, fallback, slsqp_ftol, slsqp_numerical,
-               slsqp_physical, tally):
+def actor_step(x, xp, plan, actor, aw, tally):
     """One actor update at the state x (prediction from xp, see `objective`), in place on plan
-    (N × NU, scaled): start from the previous plan shifted by one step (warm start) or from
-    w_init in every row; solve with the fast or the SLSQP solver. A solve whose result is not
-    finite, or (with `fallback`) worse than its starting point, has failed: the shifted
-    previous plan is kept; without `fallback` (rcognita) a finite result is applied whatever
-    it is, and counted as failed if worse. The fast solver's work, and every objective
-    evaluation made here, is added to tally (TALLY_*; SLSQP's own evaluations are not
-    counted). Returns (iterations, converged, failed, J)."""
+    (N × NU, scaled), for the actor `actor` (`ActorSettings`) on its workspace aw
+    (`ActorWork`, whose stage matrices P are the current ones): start from the previous plan
+    shifted by one step (warm start) or from w_init in every row; solve with the fast or the
+    SLSQP solver. A solve whose result is not finite, or (with `fallback`) worse than its
+    starting point, has failed: the shifted previous plan is kept; without `fallback`
+    (rcognita) a finite result is applied whatever it is, and counted as failed if worse. The
+    fast solver's work, and every objective evaluation made here, is added to tally
+    (TALLY_*; SLSQP's own evaluations are not counted). Returns (iterations, converged,
+    failed, J)."""
     N = plan.shape[0]
     buf = np.empty(3 * N * NU)
     shifted = buf[:N * NU].reshape((N, NU))
     W = buf[N * NU:2 * N * NU].reshape((N, NU))
     G = buf[2 * N * NU:].reshape((N, NU))
+    P, pred_step, params, method = aw.P, actor.pred_step, aw.params, actor.method
+    center, radius = aw.center, aw.radius
     for i in range(N - 1):
         shifted[i, :] = plan[i + 1]
     shifted[N - 1, :] = plan[N - 1]
-    if warm_start:
+    if actor.warm_start:
         W[:, :] = shifted
     else:
         for i in range(N):
-            W[i, :] = w_init
-    if solver == FAST:
-        it, conv, J, J_start = solve_fast(x, xp, W, P, pred_step, params, method, center,
-                                          radius, max_iter, tol, G, tally)
+            W[i, :] = aw.w_init
+    if actor.solver == FAST:
+        it, conv, J, J_start = solve_fast(x, xp, W, G, actor, aw, tally)
     else:
-        J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center,
-                                   radius, G[:0])
+        J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center, radius,
+                                   G[:0])
         tally[TALLY_OBJECTIVES] += 1
         with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
-                                      radius, max_iter, slsqp_ftol, slsqp_numerical,
-                                      slsqp_physical)
+            it, conv, J = solve_slsqp(x, xp, W, actor, aw)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
-    if worse and (fallback or not math.isfinite(J)):
+    if worse and (actor.fallback or not math.isfinite(J)):
         plan[:, :] = shifted
         J = objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
                              G[:0])
         tally[TALLY_OBJECTIVES] += 1
     else:
         plan[:, :] = W
-        if solver != FAST or worse:
-            objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius,
-                             G)
+        if actor.solver != FAST or worse:
+            objective_scaled(x, xp, plan, P, pred_step, params, method, center, radius, G)
             tally[TALLY_OBJECTIVES] += 1
         fill_flat_tail(plan, G)
     return it, conv, failed, J
