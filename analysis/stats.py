@@ -73,9 +73,30 @@ def wilcoxon_p(d) -> float:
         return math.nan
     if not np.any(d != 0):
         return 1.0
+    return signed_rank_p(d)
+
+
+def signed_rank_p(x: np.ndarray, alternative: str = "two-sided") -> float:
+    """scipy.stats.wilcoxon(x, alternative=alternative).pvalue, bit for bit. With ties or
+    zeros and n <= 13 scipy takes its permutation test (all 2^n sign flips) but computes the
+    statistic one flip at a time (seconds per call): here the same test with the same
+    statistic over the same flips, all at once."""
+    nz = np.abs(x[x != 0])
+    if x.size <= 13 and (nz.size < x.size or np.unique(nz).size < nz.size):
+        return float(stats.permutation_test((x,), _rank_sum_plus, permutation_type="samples",
+                                            vectorized=True, alternative=alternative,
+                                            axis=-1).pvalue)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # small-sample / ties notes from scipy
-        return float(stats.wilcoxon(d).pvalue)
+        return float(stats.wilcoxon(x, alternative=alternative).pvalue)
+
+
+def _rank_sum_plus(d: np.ndarray, axis: int = -1) -> np.ndarray:
+    """The signed-rank statistic R+ along the last axis as scipy's wilcoxon computes it: the
+    average ranks of |d| over the non-zero d (zeros discarded), summed over d > 0."""
+    a = np.abs(d)
+    r = stats.rankdata(np.where(a == 0, np.inf, a), axis=-1)  # zeros last, as scipy's NaNs
+    return np.sum((d > 0) * r, axis=-1)
 
 
 def min_p(n: int) -> float:
@@ -129,25 +150,7 @@ def _one_sided(x: np.ndarray, alternative: str) -> float:
     """One-sided Wilcoxon signed-rank p of x against 0 (1.0 when every x is 0)."""
     if not np.any(x != 0):
         return 1.0
-    nz = np.abs(x[x != 0])
-    if x.size <= 13 and (nz.size < x.size or np.unique(nz).size < nz.size):
-        # scipy's wilcoxon takes its permutation test here (ties or zeros, n <= 13: all 2^n
-        # sign flips) but computes the statistic one flip at a time (seconds per call); the
-        # same test with the same statistic over the same flips, all at once
-        return float(stats.permutation_test((x,), _rank_sum_plus, permutation_type="samples",
-                                            vectorized=True, alternative=alternative,
-                                            axis=-1).pvalue)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return float(stats.wilcoxon(x, alternative=alternative).pvalue)
-
-
-def _rank_sum_plus(d: np.ndarray, axis: int = -1) -> np.ndarray:
-    """The signed-rank statistic R+ along the last axis as scipy's wilcoxon computes it: the
-    average ranks of |d| over the non-zero d (zeros discarded), summed over d > 0."""
-    a = np.abs(d)
-    r = stats.rankdata(np.where(a == 0, np.inf, a), axis=-1)  # zeros last, as scipy's NaNs
-    return np.sum((d > 0) * r, axis=-1)
+    return signed_rank_p(x, alternative)
 
 
 def geo_mean_ci(values, level: float = LEVEL) -> tuple[float, float, float]:

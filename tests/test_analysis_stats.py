@@ -151,21 +151,22 @@ def test_paired_identical_agents_give_zero_differences(tmp_path):
     assert (pc["ties"] == 6).all() and (pc["parking_p"] == 1.0).all()
 
 
-def test_one_sided_wilcoxon_with_ties_and_zeros_is_scipys():
+def test_wilcoxon_with_ties_and_zeros_is_scipys():
     """The vectorised permutation branch (ties or zeros, n <= 13) gives scipy's wilcoxon p
     bit for bit, as do the branches left to scipy (no ties: exact; n > 13: asymptotic)."""
-    from analysis.stats import _one_sided, tost_log_ratio
+    from analysis.stats import signed_rank_p, tost_log_ratio
     rng = np.random.default_rng(3)
-    cases = [(np.r_[np.zeros(2), np.full(3, 0.3), -0.1, 0.7], ("greater", "less")),  # zeros, ties
-             (np.full(8, np.log(1.2)) - np.log(1.05), ("greater", "less")),  # all tied
+    cases = [(np.r_[np.zeros(2), np.full(3, 0.3), -0.1, 0.7],  # zeros and ties
+              ("greater", "less", "two-sided")),
+             (np.full(8, np.log(1.2)) - np.log(1.05), ("greater", "two-sided")),  # all tied
              (rng.integers(-3, 4, 13) * 0.25, ("less",)),  # n = 13, the last permutation size
-             (rng.normal(size=9), ("greater", "less")),  # no ties: scipy's exact distribution
+             (rng.normal(size=9), ("greater", "two-sided")),  # no ties: scipy's exact distribution
              (rng.integers(-3, 4, 20) * 0.5, ("greater",))]  # n > 13 with ties: asymptotic
     for x, alternatives in cases:
         for alt in alternatives:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 ref = stats.wilcoxon(x, alternative=alt).pvalue
-            assert _one_sided(x, alt) == ref, (x, alt)
+            assert signed_rank_p(x, alt) == ref, (x, alt)
     a = np.full(12, 120.0)
     assert tost_log_ratio(a, a / 1.2, 0.05) == 1.0  # ratio 1.2 is outside ±5 %
