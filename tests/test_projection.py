@@ -49,6 +49,25 @@ def test_cells_are_the_sweep(study, n):
                 assert float(c[key]) == float(doc[key])
 
 
+def test_a_cell_is_hydras_own_composition():
+    """A cell (composed once per agent, its swept value set after) is the config Hydra composes
+    for the cell's overrides, key by key and type by type."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from predrl.experiment.config import CONF_DIR
+    cells = projection.study_cells("step", ["experiment.t_final=3"])
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(SWEEPS_DIR), version_base="1.3"):
+        ref = compose(config_name="step", overrides=[f"hydra.searchpath=[file://{CONF_DIR}]",
+                                                     "experiment.t_final=3", "agent=sql",
+                                                     "step_multiplier=6"])
+    GlobalHydra.instance().clear()
+    assert (cells[-1].agent.name, cells[-1].step_multiplier) == ("sql", 6)
+    assert OmegaConf.to_yaml(cells[-1]) == OmegaConf.to_yaml(ref)
+
+
 def test_projection_arithmetic(tmp_path, monkeypatch):
     """With fixed per-cell timings (µs per step = 1 + N, setup 2 ms): CPU, wall on 2 workers
     and the shared cells, by hand; the measured CPU and wall read beside them."""

@@ -20,6 +20,7 @@ wall time beside each study's.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import time
@@ -59,12 +60,29 @@ def study_cells(study: str, overrides: list[str] = ()) -> list[DictConfig]:
             values = list(ov.sweep_string_iterator()) if ov.is_sweep_override() else [ov.value()]
             combos = [c + [f"{ov.key_or_group}={v}"] for c in combos for v in values]
         cells = []
+        composed: dict[tuple, DictConfig] = {}
         for combo in combos:
-            cfg = compose(config_name=study, overrides=[search, *overrides, *combo])
+            cfg = _cell(composed, lambda ov: compose(config_name=study, overrides=ov),
+                        [search, *overrides], combo)
             validate(cfg)
             cells.append(cfg)
     GlobalHydra.instance().clear()
     return cells
+
+
+def _cell(composed: dict, compose, base: list[str], combo: list[str]) -> DictConfig:
+    """compose(base + combo), with Hydra composing once per choice of the config groups in
+    combo (`composed` keeps them; ~0.3 s each) and the value overrides set on a copy the way
+    Hydra sets them after composing (OmegaConf.update with merge)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    groups = tuple(o for o in combo if (CONF_DIR / o.split("=", 1)[0]).is_dir())
+    if groups not in composed:
+        composed[groups] = compose([*base, *groups])
+    cfg = copy.deepcopy(composed[groups])
+    for ov in OverridesParser.create().parse_overrides([o for o in combo if o not in groups]):
+        OmegaConf.update(cfg, ov.key_or_group, ov.value(), merge=True)
+    return cfg
 
 
 def cell_key(cfg: DictConfig) -> tuple:
