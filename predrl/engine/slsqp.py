@@ -1,0 +1,575 @@
+"""SLSQP, compiled: sequential least squares programming for box-constrained problems, as in
+D. Kraft, "A software package for sequential quadratic programming", DFVLR-FB 88-28 (1988),
+the method scipy's `minimize(method="SLSQP")` runs, with its constants, so that the two take
+the same iterates.
+
+The method (Kraft 1988; Han-Powell SQP): the Hessian of the Lagrangian is approximated by
+B = L D Lᵀ (L unit lower triangular), started as the identity and refined by a damped BFGS
+update (Powell: the curvature pair is mixed with B s so that sᵀy ≥ 0.2 sᵀBs) applied to the
+factors as two rank-one updates (Fletcher and Powell 1974). Each iteration finds the step s
+from the quadratic subproblem min ½ sᵀBs + gᵀs subject to the bounds xl - x ≤ s ≤ xu - x, as
+the least squares problem min ‖E s - f‖ (E = D^½ Lᵀ, f = -E⁻ᵀ g) with the bounds as
+inequality rows: it is turned into a least distance problem (LSI) and solved through its dual,
+a nonnegative least squares problem (LDP, NNLS; Lawson and Hanson 1974, ch. 23). The step is
+cut back by an Armijo test on the L1 merit function (with bounds only, the objective itself):
+accepted when J(x + αs) - J(x) ≤ 0.1 α gᵀs, else α ← max(0.1, quadratic interpolation), at
+most 10 cuts. Stopping rules: |gᵀs| < acc at the subproblem (converged), or after a step
+|ΔJ| < acc or ‖s‖ < acc (converged); an uphill subproblem step resets B (after 5 resets: a
+relaxed test with 10 acc); more than `max_iter` iterations (mode 9).
+
+Reverse communication, as scipy drives Kraft's code: `slsqp_start` and `slsqp_step` return a
+mode; 1: evaluate J at x and call `slsqp_step` again; -1: evaluate the gradient at x; 0:
+converged; 3-9: scipy's failure modes (3: NNLS iteration limit, 4: subproblem incompatible,
+5: singular E, 8: positive directional derivative, 9: iteration limit). The objective stays
+with the caller, so every caller is an ordinary compiled function that numba caches (an
+objective passed as a first-class function would make every caller uncacheable).
+
+Scope: box bounds only (no general constraints, hence no augmented subproblem for an
+inconsistent linearisation: with bounds only and x inside them s = 0 is always feasible; a
+numerical failure ends with mode 4), inexact line search only (scipy's, acc > 0).
+
+`slsqp_actor` and `slsqp_critic` drive it on the actor's and the critic's objectives with the
+settings of `actor.solve_slsqp` and `critic_variants.critic_slsqp` (scipy), without objmode.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import actor as _actor
+from .critic_variants import SLSQP_EPS, td_cost, td_cost_fd
+from .model import NU
+from .objective import objective_scaled
+
+EPMACH = 2.22e-16  # Kraft's machine precision constant
+NEED_F, NEED_G, CONVERGED = 1, -1, 0  # the modes that ask for a value, for a gradient; success
+# float workspace slots: step fraction α, J at the start of the line search, directional
+# derivative along the current step, merit at its start, acc, 10 acc
+_ALPHA, _F0, _H3, _T0, _ACC, _TOL = range(6)
+# integer workspace slots: iterations, their limit, Hessian resets, line search steps
+_ITER, _ITERMX, _IRESET, _LINE = range(4)
+_NF, _NI = 6, 4
+
+
+@njit(cache=True)
+def workspace(n):
+    """The state of one SLSQP solve over n variables: (float array, int array)."""
+    m = 2 * n
+    size = _NF + 2 * n * n + 6 * n + m * n + 3 * m + (n + 1) * (m + 2)
+    return np.zeros(size), np.zeros(_NI + m, dtype=np.int64)
+
+
+@njit(cache=True)
+def _views(fw, iw, n):
+    m = 2 * n
+    o = _NF
+    L = fw[o:o + n * n].reshape((n, n))  # unit lower L below the diagonal, D on it
+    o += n * n
+    E = fw[o:o + n * n].reshape((n, n))
+    o += n * n
+    vecs = fw[o:o + 6 * n].reshape((6, n))  # s, x0, u, v, f, subproblem solution
+    o += 6 * n
+    G = fw[o:o + m * n].reshape((m, n))
+    o += m * n
+    A = fw[o:o + (n + 1) * m].reshape((n + 1, m))  # the dual (NNLS) matrix
+    o += (n + 1) * m
+    h = fw[o:o + m]
+    y = fw[o + m:o + 2 * m]
+    dual = fw[o + 2 * m:o + 3 * m]
+    o += 3 * m
+    b = fw[o:o + n + 1]
+    z = fw[o + n + 1:o + 2 * n + 2]
+    return L, E, vecs, G, A, h, y, dual, b, z, iw[_NI:]
+
+
+# --------------------------------------------------------------------------- linear algebra
+
+
+@njit(cache=True)
+def _house_make(u, p, l1, m):
+    """Build the Householder reflection that zeroes u[l1:m] into u[p] (Lawson-Hanson H1): u[p]
+    receives the new pivot, the reflection is u with `up` (returned) at p; 0.0: none."""
+    if p < 0 or p >= l1 or l1 >= m:
+        return 0.0
+    cl = abs(u[p])
+    for j in range(l1, m):
+        cl = max(abs(u[j]), cl)
+    if cl <= 0.0:
+        return 0.0
+    clinv = 1.0 / cl
+    sm = (u[p] * clinv) ** 2
+    for j in range(l1, m):
+        sm += (u[j] * clinv) ** 2
+    cl = cl * math.sqrt(sm)
+    if u[p] > 0.0:
+        cl = -cl
+    up = u[p] - cl
+    u[p] = cl
+    return up
+
+
+@njit(cache=True)
+def _house_apply(u, up, p, l1, m, c):
+    """Apply the reflection of `_house_make` (u, up) to the vector c (Lawson-Hanson H2)."""
+    if p < 0 or p >= l1 or l1 >= m:
+        return
+    if abs(u[p]) <= 0.0:
+        return
+    bb = up * u[p]
+    if bb >= 0.0:
+        return
+    bb = 1.0 / bb
+    sm = c[p] * up
+    for i in range(l1, m):
+        sm += c[i] * u[i]
+    if sm == 0.0:
+        return
+    sm *= bb
+    c[p] += sm * up
+    for i in range(l1, m):
+        c[i] += sm * u[i]
+
+
+@njit(cache=True, inline="always")
+def _rotation(a, b):
+    """Givens rotation (c, s, r) with c a + s b = r, -s a + c b = 0 (LINPACK's construction)."""
+    roe = a if abs(a) > abs(b) else b
+    scale = abs(a) + abs(b)
+    if scale == 0.0:
+        return 1.0, 0.0, 0.0
+    r = scale * math.sqrt((a / scale) ** 2 + (b / scale) ** 2)
+    r = math.copysign(1.0, roe) * r
+    return a / r, b / r, r
+
+
+@njit(cache=True)
+def _nnls_remove(A, b, x, index, nsetp, jj):
+    """Move the column at position jj of the passive set out of it (its x set to zero):
+    re-triangularise the remaining columns with Givens rotations. Returns the new set size."""
+    i = index[jj]
+    x[i] = 0.0
+    for j in range(jj + 1, nsetp):
+        ii = index[j]
+        index[j - 1] = ii
+        c, s, r = _rotation(A[j - 1, ii], A[j, ii])
+        for k in range(A.shape[1]):
+            t = c * A[j - 1, k] + s * A[j, k]
+            A[j, k] = c * A[j, k] - s * A[j - 1, k]
+            A[j - 1, k] = t
+        A[j - 1, ii] = r
+        A[j, ii] = 0.0
+        t = c * b[j - 1] + s * b[j]
+        b[j] = c * b[j] - s * b[j - 1]
+        b[j - 1] = t
+    return nsetp - 1, i
+
+
+@njit(cache=True)
+def _nnls_pick(A, b, w, z, index, iz1, nsetp):
+    """The column of the zero set to free next: the largest positive dual w whose reflected
+    column is independent of the passive set and gives a positive coefficient. Returns (its
+    position in index, its reflection's up), position -1: none (the solution is optimal)."""
+    M = A.shape[0]
+    N = A.shape[1]
+    while True:
+        wmax = 0.0
+        izmax = -1
+        for iz in range(iz1, N):
+            j = index[iz]
+            if w[j] > wmax:
+                wmax = w[j]
+                izmax = iz
+        if izmax < 0:
+            return -1, 0.0
+        j = index[izmax]
+        col = A[:, j]
+        asave = col[nsetp]
+        up = _house_make(col, nsetp, nsetp + 1, M)
+        unorm = 0.0
+        for r in range(nsetp):
+            unorm += col[r] * col[r]
+        unorm = math.sqrt(unorm)
+        t = 0.01 * abs(col[nsetp])
+        if (unorm + t) - unorm > 0.0:
+            z[:] = b
+            _house_apply(col, up, nsetp, nsetp + 1, M, z)
+            if z[nsetp] / col[nsetp] > 0.0:
+                return izmax, up
+        col[nsetp] = asave
+        w[j] = 0.0
+
+
+@njit(cache=True)
+def nnls(A, b, x, w, z, index):
+    """min ‖A x - b‖ subject to x ≥ 0 (Lawson-Hanson NNLS, Kraft's revision, at most 3 N
+    inner iterations), in place on A and b (left as Q A, Q b). Returns (mode, residual norm):
+    1 solved, 3 iteration limit."""
+    M, N = A.shape
+    mode = 1
+    it = 0
+    for i in range(N):
+        index[i] = i
+        x[i] = 0.0
+    iz1 = 0
+    nsetp = 0
+    done = False
+    while not done and iz1 < N and nsetp < M:
+        for iz in range(iz1, N):
+            j = index[iz]
+            acc = 0.0
+            for r in range(nsetp, M):
+                acc += A[r, j] * b[r]
+            w[j] = acc
+        iz, up = _nnls_pick(A, b, w, z, index, iz1, nsetp)
+        if iz < 0:
+            break
+        j = index[iz]
+        b[:] = z
+        index[iz] = index[iz1]
+        index[iz1] = j
+        iz1 += 1
+        nsetp += 1
+        for jz in range(iz1, N):
+            _house_apply(A[:, j], up, nsetp - 1, nsetp, M, A[:, index[jz]])
+        for r in range(nsetp, M):
+            A[r, j] = 0.0
+        w[j] = 0.0
+        while True:  # the least squares on the passive set, cut back into x ≥ 0
+            jj = 0
+            for ip in range(nsetp - 1, -1, -1):
+                if ip != nsetp - 1:
+                    zi = -z[ip + 1]
+                    if zi != 0.0:
+                        for r in range(ip + 1):
+                            z[r] += zi * A[r, jj]
+                jj = index[ip]
+                z[ip] = z[ip] / A[ip, jj]
+            it += 1
+            if it > 3 * N:
+                mode = 3
+                done = True
+                break
+            alpha = 1.0
+            jj = -1
+            for ip in range(nsetp):
+                if z[ip] <= 0.0:
+                    k = index[ip]
+                    t = -x[k] / (z[ip] - x[k])
+                    if not alpha < t:
+                        alpha = t
+                        jj = ip
+            for ip in range(nsetp):
+                k = index[ip]
+                x[k] = (1.0 - alpha) * x[k] + alpha * z[ip]
+            if jj < 0:
+                break
+            while jj >= 0:  # remove every passive column whose x reached zero
+                nsetp, i = _nnls_remove(A, b, x, index, nsetp, jj)
+                iz1 -= 1
+                index[iz1] = i
+                if nsetp <= 0:
+                    mode = 3
+                    done = True
+                    break
+                jj = -1
+                for ip in range(nsetp):
+                    if x[index[ip]] <= 0.0:
+                        jj = ip
+                        break
+            if done:
+                break
+            z[:] = b
+    rn = 0.0
+    for r in range(nsetp, M):
+        rn += b[r] * b[r]
+    if nsetp >= M:
+        w[:] = 0.0
+    return mode, math.sqrt(rn)
+
+
+@njit(cache=True)
+def _ldp(G, h, mg, x, A, b, y, dual, z, index):
+    """min ½‖x‖² subject to the first mg rows of G x ≥ h, through the dual NNLS. Returns the
+    mode: 1 solved, 3 NNLS iteration limit, 4 incompatible."""
+    n = x.shape[0]
+    x[:] = 0.0
+    if mg == 0:
+        return 1
+    Ad = A[:, :mg]
+    for j in range(mg):
+        for i in range(n):
+            Ad[i, j] = G[j, i]
+        Ad[n, j] = h[j]
+    b[:] = 0.0
+    b[n] = 1.0
+    yd = y[:mg]
+    mode, rnorm = nnls(Ad, b, yd, dual[:mg], z, index[:mg])
+    if mode != 1:
+        return mode
+    if rnorm <= 0.0:
+        return 4
+    acc = 0.0
+    for j in range(mg):
+        acc += h[j] * yd[j]
+    fac = 1.0 - acc
+    if not (1.0 + fac) - 1.0 > 0.0:
+        return 4
+    fac = 1.0 / fac
+    for j in range(n):
+        acc = 0.0
+        for i in range(mg):
+            acc += G[i, j] * yd[i]
+        x[j] = fac * acc
+    return 1
+
+
+@njit(cache=True)
+def _subproblem(L, g, lo, hi, s, E, f, G, h, A, y, dual, b, z, index):
+    """The search direction s: min ½ sᵀ(L D Lᵀ)s + gᵀs subject to lo ≤ s ≤ hi (bounds that are
+    not finite are left out), as min ‖E s - f‖ with E = D^½ Lᵀ, f = -E⁻ᵀ g, the bounds as the
+    rows of G s ≥ h; E triangularised by reflections, the problem becomes a least distance one
+    in E s - f (LSI) solved by `_ldp`. s is then clipped into [lo, hi]. Returns the mode (1:
+    solved, 3, 4, 5: failed)."""
+    n = g.shape[0]
+    for i in range(n):
+        diag = math.sqrt(L[i, i])
+        for j in range(i):
+            E[i, j] = 0.0
+        E[i, i] = diag
+        for j in range(i + 1, n):
+            E[i, j] = diag * L[j, i]
+        acc = 0.0
+        for k in range(i):
+            acc += E[k, i] * f[k]
+        f[i] = (g[i] - acc) / diag
+    for i in range(n):
+        f[i] = -f[i]
+    mg = 0
+    for side in range(2):
+        for i in range(n):
+            bound = lo[i] if side == 0 else hi[i]
+            if math.isfinite(bound):
+                G[mg, :] = 0.0
+                G[mg, i] = 1.0 if side == 0 else -1.0
+                h[mg] = bound if side == 0 else -bound
+                mg += 1
+    for i in range(n):
+        col = E[:, i]
+        up = _house_make(col, i, i + 1, n)
+        for j in range(i + 1, n):
+            _house_apply(col, up, i, i + 1, n, E[:, j])
+        _house_apply(col, up, i, i + 1, n, f)
+    for i in range(mg):
+        for j in range(n):
+            if not abs(E[j, j]) >= EPMACH:
+                return 5
+            acc = 0.0
+            for k in range(j):
+                acc += G[i, k] * E[k, j]
+            G[i, j] = (G[i, j] - acc) / E[j, j]
+        acc = 0.0
+        for j in range(n):
+            acc += G[i, j] * f[j]
+        h[i] = h[i] - acc
+    mode = _ldp(G, h, mg, s, A, b, y, dual, z, index)
+    if mode != 1:
+        return mode
+    for i in range(n):
+        s[i] = s[i] + f[i]
+    for i in range(n - 1, -1, -1):
+        acc = 0.0
+        for j in range(i + 1, n):
+            acc += E[i, j] * s[j]
+        s[i] = (s[i] - acc) / E[i, i]
+    for i in range(n):
+        if math.isfinite(lo[i]) and s[i] < lo[i]:
+            s[i] = lo[i]
+        elif math.isfinite(hi[i]) and s[i] > hi[i]:
+            s[i] = hi[i]
+    return 1
+
+
+@njit(cache=True)
+def ldl_update(L, z, sigma, w):
+    """L D Lᵀ + σ z zᵀ in place on the factors (L below the diagonal of L, D on it), by the
+    method of Fletcher and Powell (1974) as Kraft codes it; z is overwritten, w is scratch
+    (used when σ < 0)."""
+    n = z.shape[0]
+    if sigma == 0.0:
+        return
+    t = 1.0 / sigma
+    if sigma < 0.0:
+        for i in range(n):
+            w[i] = z[i]
+        for i in range(n):
+            v = w[i]
+            t = t + v * v / L[i, i]
+            for j in range(i + 1, n):
+                w[j] = w[j] - v * L[j, i]
+        if t >= 0.0:
+            t = EPMACH / sigma
+        for j in range(n - 1, -1, -1):
+            u = w[j]
+            w[j] = t
+            t = t - u * u / L[j, j]
+    for i in range(n):
+        v = z[i]
+        delta = v / L[i, i]
+        tp = w[i] if sigma < 0.0 else t + delta * v
+        alpha = tp / t
+        L[i, i] = alpha * L[i, i]
+        if i == n - 1:
+            return
+        beta = delta / tp
+        if alpha > 4.0:
+            gamma = t / tp
+            for j in range(i + 1, n):
+                u = L[j, i]
+                L[j, i] = gamma * u + beta * z[j]
+                z[j] = z[j] - v * u
+        else:
+            for j in range(i + 1, n):
+                z[j] = z[j] - v * L[j, i]
+                L[j, i] = L[j, i] + beta * z[j]
+        t = tp
+
+
+@njit(cache=True, inline="always")
+def _norm(v):
+    acc = 0.0
+    for i in range(v.shape[0]):
+        acc += v[i] * v[i]
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def _line_step(fw, iw, x, s, x0):
+    """The next trial point x = x0 + α s of the line search (s scaled by α in place)."""
+    iw[_LINE] += 1
+    alpha = fw[_ALPHA]
+    fw[_H3] = alpha * fw[_H3]
+    for i in range(x.shape[0]):
+        s[i] = alpha * s[i]
+        x[i] = x0[i] + s[i]
+    return NEED_F
+
+
+@njit(cache=True)
+def _iterate(fw, iw, x, xl, xu, f, g, reset):
+    """From the current point (J f, gradient g): reset B first if asked; the next iteration's
+    subproblem, its convergence and uphill tests, the first trial point. Returns the mode."""
+    n = x.shape[0]
+    L, E, vecs, G, A, h, y, dual, b, z, index = _views(fw, iw, n)
+    s, x0, u, v, fv = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    while True:
+        if reset:
+            iw[_IRESET] += 1
+            if iw[_IRESET] > 5:  # relaxed test after repeated uphill directions
+                if abs(f - fw[_F0]) < fw[_TOL] or _norm(s) < fw[_TOL]:
+                    return CONVERGED
+                return 8
+            L[:, :] = 0.0
+            for i in range(n):
+                L[i, i] = 1.0
+        reset = False
+        iw[_ITER] += 1
+        if iw[_ITER] > iw[_ITERMX]:
+            return 9
+        for i in range(n):
+            u[i] = xl[i] - x[i]
+            v[i] = xu[i] - x[i]
+        mode = _subproblem(L, g, u, v, s, E, fv, G, h, A, y, dual, b, z, index)
+        if mode != 1:
+            return mode
+        gs = 0.0
+        for i in range(n):
+            v[i] = g[i]  # the gradient of the Lagrangian (no general constraints)
+            x0[i] = x[i]
+            gs += g[i] * s[i]
+        fw[_F0] = f
+        if abs(gs) < fw[_ACC]:
+            return CONVERGED
+        fw[_T0] = f
+        fw[_H3] = gs
+        if gs >= 0.0:
+            reset = True
+            continue
+        iw[_LINE] = 0
+        fw[_ALPHA] = 1.0
+        return _line_step(fw, iw, x, s, x0)
+
+
+@njit(cache=True)
+def slsqp_start(fw, iw, x, xl, xu, f, g, acc, max_iter):
+    """Start a solve from x (inside [xl, xu]; J f and gradient g there) with the accuracy acc
+    (> 0; scipy's ftol) and at most max_iter iterations, on the `workspace` (fw, iw). Returns
+    the mode (NEED_F: x holds the first trial point)."""
+    fw[_ACC] = abs(acc)
+    fw[_TOL] = 10.0 * abs(acc)
+    iw[_ITER] = 0
+    iw[_ITERMX] = max_iter
+    iw[_IRESET] = 0
+    n = x.shape[0]
+    fw[_NF + 2 * n * n:_NF + 2 * n * n + n] = 0.0  # s
+    return _iterate(fw, iw, x, xl, xu, f, g, True)
+
+
+@njit(cache=True)
+def slsqp_step(fw, iw, x, xl, xu, f, g, mode):
+    """Continue a solve after the caller has done what `mode` asked: NEED_F (f: J at x) or
+    NEED_G (g: the gradient at x). Returns the next mode."""
+    n = x.shape[0]
+    L, E, vecs, G, A, h, y, dual, b, z, index = _views(fw, iw, n)
+    s, x0, u, v = vecs[0], vecs[1], vecs[2], vecs[3]
+    if mode == NEED_F:  # the line search's Armijo test on the trial point
+        h1 = f - fw[_T0]
+        h3 = fw[_H3]
+        if h1 <= h3 / 10.0 or iw[_LINE] > 10:
+            if abs(f - fw[_F0]) < fw[_ACC] or _norm(s) < fw[_ACC]:
+                return CONVERGED
+            return NEED_G
+        fw[_ALPHA] = max(h3 / (2.0 * (h3 - h1)), 0.1)
+        return _line_step(fw, iw, x, s, x0)
+    if mode != NEED_G:
+        return mode
+    # the damped BFGS update of L D Lᵀ with s and the gradient change u
+    for i in range(n):
+        u[i] = g[i] - v[i]
+    for i in range(n):
+        acc = 0.0
+        for j in range(i + 1, n):
+            acc += L[j, i] * s[j]
+        v[i] = s[i] + acc
+    for i in range(n):
+        v[i] = L[i, i] * v[i]
+    for i in range(n - 1, -1, -1):
+        acc = 0.0
+        for j in range(i):
+            acc += L[i, j] * v[j]
+        v[i] = v[i] + acc
+    h1 = 0.0
+    h2 = 0.0
+    for i in range(n):
+        h1 += s[i] * u[i]
+        h2 += s[i] * v[i]
+    h3 = 0.2 * h2
+    if h1 < h3:
+        h4 = (h2 - h3) / (h2 - h1)
+        h1 = h3
+        for i in range(n):
+            u[i] = h4 * u[i]
+        if 1.0 - h4 != 0.0:
+            for i in range(n):
+                u[i] = u[i] + (1.0 - h4) * v[i]
+    if h1 == 0.0 or h2 == 0.0:
+        return _iterate(fw, iw, x, xl, xu, f, g, True)
+    ldl_update(L, u, 1.0 / h1, v)
+    ldl_update(L, v, -1.0 / h2, u)
+    return _iterate(fw, iw, x, xl, xu, f, g, False)
+
+
+@njit(cache=True)
+def iterations(iw):
+    """The iterations of the solve on the workspace (scipy's nit)."""
+    return iw[_ITER]
