@@ -63,7 +63,8 @@ class Agent:
         self.nx, self.nu = len(self.system.state_names), len(self.system.action_names)
         self.name = a.name
         self.kind = _KINDS[a.name]
-        self.solver = _SOLVERS[a.solver]
+        compiled = a.slsqp_impl == "compiled"
+        self.solver = A.SLSQP_COMPILED if compiled and a.solver == "slsqp" else _SOLVERS[a.solver]
         self.method = _METHODS[a.predictor]
         self.warm_start = bool(a.warm_start)
         self.horizon = int(cfg.horizon)
@@ -88,7 +89,8 @@ class Agent:
             weight_min=float(c.weight_min), weight_max=float(c.weight_max),
             initial_weight=self.initial_weight, psd_projection=bool(c.psd_projection),
             eigenvalue_max=float(c.eigenvalue_max), learning=bool(c.learning),
-            optimizer=_CODES["optimizer"][c.optimizer], data=_CODES["data"][c.data],
+            optimizer=V.OPT_SLSQP_COMPILED if compiled and c.optimizer == "slsqp"
+            else _CODES["optimizer"][c.optimizer], data=_CODES["data"][c.data],
             buffer_rows=int(c.buffer_rows), pair=_CODES["pair"][c.pair],
             slsqp_restart_initial=c.slsqp.restart == "initial", slsqp_tol=float(c.slsqp.tol),
             slsqp_max_iter=int(c.slsqp.max_iter),

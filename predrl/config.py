@@ -41,6 +41,7 @@ CHOICES = {
     "agent.predictor_start": ("current", "stale"),
     "agent.slsqp.gradient": ("analytic", "numerical"),
     "agent.slsqp.variables": ("scaled", "physical"),
+    "agent.slsqp_impl": ("scipy", "compiled"),
     "agent.critic.optimizer": ("lsq", "slsqp"),
     "agent.critic.slsqp.restart": ("previous", "initial"),
     "agent.critic.slsqp.gradient": ("analytic", "numerical"),
@@ -122,6 +123,8 @@ class AgentConfig:
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
+    slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
+    #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
     critic: CriticConfig = field(default_factory=CriticConfig)
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
@@ -487,6 +490,8 @@ def config_hash(cfg: DictConfig) -> str:
     from predrl.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
+    if d.get("agent", {}).get("slsqp_impl") == "scipy":  # hashes from before the key existed
+        _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))

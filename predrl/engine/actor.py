@@ -7,6 +7,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
+from . import slsqp as _slsqp
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
@@ -20,7 +21,7 @@ from .objective import (  # noqa: F401
 )
 from .system import HAS_CURVATURE, euler_curvature
 
-FAST, SLSQP = 0, 1  # the actor's solvers
+FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `slsqp`'s)
 
 # The actor's settings as they enter the compiled loop: kind (MPC, RQL, SQL), solver (FAST,
 # SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
@@ -514,10 +515,15 @@ def actor_step(x, xp, plan, P, pred_step, params, method, center, radius, w_init
         J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center,
                                    radius, G[:0])
         tally[TALLY_OBJECTIVES] += 1
-        with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
-                                      radius, max_iter, slsqp_ftol, slsqp_numerical,
-                                      slsqp_physical)
+        if solver == SLSQP_COMPILED:
+            it, conv, J = _slsqp.slsqp_actor(x, xp, W, P, pred_step, params, method, center,
+                                             radius, max_iter, slsqp_ftol, slsqp_numerical,
+                                             slsqp_physical)
+        else:
+            with objmode(it="int64", conv="boolean", J="float64"):
+                it, conv, J = solve_slsqp(x, xp, W, P, pred_step, params, method, center,
+                                          radius, max_iter, slsqp_ftol, slsqp_numerical,
+                                          slsqp_physical)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
     if worse and (fallback or not math.isfinite(J)):

@@ -21,7 +21,7 @@ from .critic import NFEAT
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
-OPT_LSQ, OPT_SLSQP = 0, 1
+OPT_LSQ, OPT_SLSQP, OPT_SLSQP_COMPILED = 0, 1, 2  # SLSQP: scipy's | `slsqp`'s
 SLSQP_EPS = float(np.sqrt(np.finfo(np.float64).eps))  # scipy SLSQP's default finite-difference step
 
 

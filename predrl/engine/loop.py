@@ -38,7 +38,7 @@ from .critic import (
 from .critic_variants import (
     DATA_LATEST,
     OPT_LSQ,
-    OPT_SLSQP,
+    OPT_SLSQP_COMPILED,
     PAIR_APPLIED,
     PAIR_PREVIOUS_ACTION,
     critic_slsqp,
@@ -58,6 +58,7 @@ from .model import (
     plant_step,
     runaway,
 )
+from .slsqp import slsqp_critic
 from .objective import stage_cost, stage_weights
 from .rk45 import rk45_step
 
@@ -111,7 +112,7 @@ def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows
     m = history_rows(hphi, hrho, n, critic.data, critic.buffer_size, critic.buffer_rows,
                      rows_prev, rows_next, rows_rho)
     if m == 0:
-        if critic.optimizer == OPT_SLSQP and critic.slsqp_restart_initial:
+        if critic.optimizer != OPT_LSQ and critic.slsqp_restart_initial:
             theta[:] = theta_init
         return False, True
     ok = True
@@ -125,11 +126,15 @@ def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows
         r0 = rows_rho[:m]
         wmin, wmax = critic.weight_min, critic.weight_max
         tol, maxit, numer = critic.slsqp_tol, critic.slsqp_max_iter, critic.slsqp_numerical
-        with objmode(status="int64"):
-            status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
+        if critic.optimizer == OPT_SLSQP_COMPILED:
+            status = slsqp_critic(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
                                   numer, theta_new)
+        else:
+            with objmode(status="int64"):
+                status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
+                                      numer, theta_new)
         ok = status == 0  # rcognita uses the result whatever the status
-    if ok or critic.optimizer == OPT_SLSQP:
+    if ok or critic.optimizer != OPT_LSQ:
         theta[:] = theta_new
         if critic.psd_projection:
             psd_project(theta, critic.eigenvalue_max)

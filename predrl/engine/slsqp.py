@@ -573,3 +573,116 @@ def slsqp_step(fw, iw, x, xl, xu, f, g, mode):
 def iterations(iw):
     """The iterations of the solve on the workspace (scipy's nit)."""
     return iw[_ITER]
+
+
+# --------------------------------------------------------------------------- the engine's
+
+
+@njit(cache=True)
+def _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method, center,
+                radius, physical, numerical, G, g):
+    """What `mode` asks for, as `actor.solve_slsqp` computes it at the variables v clipped
+    into [lo, hi] (scaled actions, or physical ones with physical): NEED_F: returns J;
+    NEED_G: the gradient over v into g (the adjoint one, or scipy's forward differences),
+    returns f."""
+    N = Wv.shape[0]
+    for k in range(v.shape[0]):
+        vc[k] = min(max(v[k], lo[k]), hi[k])
+    if mode == NEED_G and numerical:
+        _actor.objective_fd(vc, x0, xp0, P, pred_step, params, method, center, radius,
+                            physical, SLSQP_EPS, g)
+        return f
+    for i in range(N):
+        for a in range(NU):
+            vk = vc[i * NU + a]
+            Wv[i, a] = (vk - center[a]) / radius[a] if physical else vk
+    if mode == NEED_F:
+        return objective_scaled(x0, xp0, Wv, P, pred_step, params, method, center, radius,
+                                G[:0])
+    objective_scaled(x0, xp0, Wv, P, pred_step, params, method, center, radius, G)
+    for i in range(N):
+        for a in range(NU):
+            g[i * NU + a] = G[i, a] / radius[a] if physical else G[i, a]
+    return f
+
+
+@njit(cache=True)
+def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_iter, ftol,
+                numerical, physical):
+    """`actor.solve_slsqp` (scipy's SLSQP on the actor objective) compiled, with the same
+    arguments, bounds, start, gradients (analytic, or scipy's forward differences) and result;
+    in place on W. Returns (iterations, converged, J)."""
+    N = W.shape[0]
+    n = N * NU
+    buf = np.empty((5, n))
+    lo, hi, v, g, vc = buf[0], buf[1], buf[2], buf[3], buf[4]
+    Wv = np.empty((N, NU))
+    G = np.empty((N, NU))
+    for i in range(N):
+        for a in range(NU):
+            k = i * NU + a
+            w = min(1.0, max(-1.0, W[i, a]))
+            lo[k] = center[a] - radius[a] if physical else -1.0
+            hi[k] = center[a] + radius[a] if physical else 1.0
+            v[k] = min(max(center[a] + radius[a] * w if physical else w, lo[k]), hi[k])
+    f = 0.0
+    for mode in (NEED_F, NEED_G):
+        f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
+                        center, radius, physical, numerical, G, g)
+    fw, iw = workspace(n)
+    mode = slsqp_start(fw, iw, v, lo, hi, f, g, ftol, max_iter)
+    while mode == NEED_F or mode == NEED_G:
+        f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
+                        center, radius, physical, numerical, G, g)
+        mode = slsqp_step(fw, iw, v, lo, hi, f, g, mode)
+    for i in range(N):
+        for a in range(NU):
+            vk = min(max(v[i * NU + a], lo[i * NU + a]), hi[i * NU + a])
+            W[i, a] = (vk - center[a]) / radius[a] if physical else vk
+    J = objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G[:0])
+    return iterations(iw), mode == CONVERGED, J
+
+
+@njit(cache=True)
+def _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin,
+                 wmax, numerical, g):
+    """What `mode` asks for at x clipped into [wmin, wmax], as `critic_variants.critic_slsqp`
+    computes it: NEED_F: returns J_c; NEED_G: ∇J_c into g, returns f."""
+    for i in range(x.shape[0]):
+        xc[i] = min(max(x[i], wmin), wmax)
+    if mode == NEED_F:
+        return td_cost(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, g[:0])
+    if numerical:
+        td_cost_fd(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin, wmax,
+                   SLSQP_EPS, g)
+    else:
+        td_cost(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, g)
+    return f
+
+
+@njit(cache=True)
+def slsqp_critic(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, wmin, wmax,
+                 tol, max_iter, numerical, out):
+    """`critic_variants.critic_slsqp` (scipy's SLSQP on the TD cost within [wmin, wmax])
+    compiled, with the same start, gradients and result (out, whatever the status). Returns
+    the mode (0: converged)."""
+    n = theta_start.shape[0]
+    buf = np.empty((5, n))
+    lo, hi, x, g, xc = buf[0], buf[1], buf[2], buf[3], buf[4]
+    for i in range(n):
+        lo[i] = wmin
+        hi[i] = wmax
+        x[i] = min(max(theta_start[i], wmin), wmax)
+    f = 0.0
+    for mode in (NEED_F, NEED_G):
+        f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
+                         wmin, wmax, numerical, g)
+    fw, iw = workspace(n)
+    mode = slsqp_start(fw, iw, x, lo, hi, f, g, tol, max_iter)
+    while mode == NEED_F or mode == NEED_G:
+        f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
+                         wmin, wmax, numerical, g)
+        mode = slsqp_step(fw, iw, x, lo, hi, f, g, mode)
+    for i in range(n):
+        out[i] = min(max(x[i], wmin), wmax)
+    return mode
