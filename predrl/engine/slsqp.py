@@ -37,10 +37,9 @@ import math
 import numpy as np
 from numba import njit
 
-from . import actor as _actor
-from .critic_variants import SLSQP_EPS, td_cost, td_cost_fd
-from .model import NU
-from .objective import objective_scaled
+from .critic_variants import SLSQP_EPS, fd_step, td_cost
+from .model import NU, NX, NZ
+from .objective import objective_scaled_into
 
 EPMACH = 2.22e-16  # Kraft's machine precision constant
 NEED_F, NEED_G, CONVERGED = 1, -1, 0  # the modes that ask for a value, for a gradient; success
@@ -54,33 +53,36 @@ _NF, _NI = 6, 4
 
 @njit(cache=True)
 def workspace(n):
-    """The state of one SLSQP solve over n variables: (float array, int array)."""
-    m = 2 * n
-    size = _NF + 2 * n * n + 6 * n + m * n + 3 * m + (n + 1) * (m + 2)
+    """The state of one SLSQP solve over n variables: (float array, int array), room for the
+    n + 1 of an augmented subproblem."""
+    n1 = n + 1
+    m = 2 * n1
+    size = _NF + n * n + n1 * n1 + 6 * n1 + m * n1 + m * (n1 + 1) + 3 * m + 2 * (n1 + 1)
     return np.zeros(size), np.zeros(_NI + m, dtype=np.int64)
 
 
 @njit(cache=True)
 def _views(fw, iw, n):
-    m = 2 * n
+    n1 = n + 1
+    m = 2 * n1
     o = _NF
     L = fw[o:o + n * n].reshape((n, n))  # unit lower L below the diagonal, D on it
     o += n * n
-    E = fw[o:o + n * n].reshape((n, n))
-    o += n * n
-    vecs = fw[o:o + 6 * n].reshape((6, n))  # s, x0, u, v, f, subproblem solution
-    o += 6 * n
-    G = fw[o:o + m * n].reshape((m, n))
-    o += m * n
-    A = fw[o:o + (n + 1) * m].reshape((n + 1, m))  # the dual (NNLS) matrix
-    o += (n + 1) * m
+    E = fw[o:o + n1 * n1].reshape((n1, n1))
+    o += n1 * n1
+    vecs = fw[o:o + 6 * n1].reshape((6, n1))  # s, x0, u, v, f, scratch
+    o += 6 * n1
+    G = fw[o:o + m * n1].reshape((m, n1))
+    o += m * n1
+    At = fw[o:o + m * (n1 + 1)].reshape((m, n1 + 1))  # the dual (NNLS) matrix, transposed
+    o += m * (n1 + 1)
     h = fw[o:o + m]
     y = fw[o + m:o + 2 * m]
     dual = fw[o + 2 * m:o + 3 * m]
     o += 3 * m
-    b = fw[o:o + n + 1]
-    z = fw[o + n + 1:o + 2 * n + 2]
-    return L, E, vecs, G, A, h, y, dual, b, z, iw[_NI:]
+    b = fw[o:o + n1 + 1]
+    z = fw[o + n1 + 1:o + 2 * n1 + 2]
+    return L, E, vecs, G, At, h, y, dual, b, z, iw[_NI:]
 
 
 # --------------------------------------------------------------------------- linear algebra
@@ -144,21 +146,22 @@ def _rotation(a, b):
 
 
 @njit(cache=True)
-def _nnls_remove(A, b, x, index, nsetp, jj):
+def _nnls_remove(At, b, x, index, nsetp, jj):
     """Move the column at position jj of the passive set out of it (its x set to zero):
-    re-triangularise the remaining columns with Givens rotations. Returns the new set size."""
+    re-triangularise the remaining columns with Givens rotations. Returns (the new set size,
+    the column). At holds the matrix's columns as rows."""
     i = index[jj]
     x[i] = 0.0
     for j in range(jj + 1, nsetp):
         ii = index[j]
         index[j - 1] = ii
-        c, s, r = _rotation(A[j - 1, ii], A[j, ii])
-        for k in range(A.shape[1]):
-            t = c * A[j - 1, k] + s * A[j, k]
-            A[j, k] = c * A[j, k] - s * A[j - 1, k]
-            A[j - 1, k] = t
-        A[j - 1, ii] = r
-        A[j, ii] = 0.0
+        c, s, r = _rotation(At[ii, j - 1], At[ii, j])
+        for k in range(At.shape[0]):
+            t = c * At[k, j - 1] + s * At[k, j]
+            At[k, j] = c * At[k, j] - s * At[k, j - 1]
+            At[k, j - 1] = t
+        At[ii, j - 1] = r
+        At[ii, j] = 0.0
         t = c * b[j - 1] + s * b[j]
         b[j] = c * b[j] - s * b[j - 1]
         b[j - 1] = t
@@ -166,12 +169,11 @@ def _nnls_remove(A, b, x, index, nsetp, jj):
 
 
 @njit(cache=True)
-def _nnls_pick(A, b, w, z, index, iz1, nsetp):
+def _nnls_pick(At, b, w, z, index, iz1, nsetp):
     """The column of the zero set to free next: the largest positive dual w whose reflected
     column is independent of the passive set and gives a positive coefficient. Returns (its
     position in index, its reflection's up), position -1: none (the solution is optimal)."""
-    M = A.shape[0]
-    N = A.shape[1]
+    N, M = At.shape
     while True:
         wmax = 0.0
         izmax = -1
@@ -183,7 +185,7 @@ def _nnls_pick(A, b, w, z, index, iz1, nsetp):
         if izmax < 0:
             return -1, 0.0
         j = index[izmax]
-        col = A[:, j]
+        col = At[j]
         asave = col[nsetp]
         up = _house_make(col, nsetp, nsetp + 1, M)
         unorm = 0.0
@@ -201,11 +203,41 @@ def _nnls_pick(A, b, w, z, index, iz1, nsetp):
 
 
 @njit(cache=True)
-def nnls(A, b, x, w, z, index):
+def _nnls_passive(At, z, x, index, nsetp):
+    """The least squares solution z on the passive set (back substitution), and the step
+    from x towards it that keeps x ≥ 0. Returns (α, position of the column that limits it,
+    -1: none, x = z)."""
+    jj = 0
+    for ip in range(nsetp - 1, -1, -1):
+        if ip != nsetp - 1:
+            zi = -z[ip + 1]
+            if zi != 0.0:
+                col = At[jj]
+                for r in range(ip + 1):
+                    z[r] += zi * col[r]
+        jj = index[ip]
+        z[ip] = z[ip] / At[jj, ip]
+    alpha = 1.0
+    jj = -1
+    for ip in range(nsetp):
+        if z[ip] <= 0.0:
+            k = index[ip]
+            t = -x[k] / (z[ip] - x[k])
+            if not alpha < t:
+                alpha = t
+                jj = ip
+    for ip in range(nsetp):
+        k = index[ip]
+        x[k] = (1.0 - alpha) * x[k] + alpha * z[ip]
+    return jj
+
+
+@njit(cache=True)
+def nnls(At, b, x, w, z, index):
     """min ‖A x - b‖ subject to x ≥ 0 (Lawson-Hanson NNLS, Kraft's revision, at most 3 N
-    inner iterations), in place on A and b (left as Q A, Q b). Returns (mode, residual norm):
-    1 solved, 3 iteration limit."""
-    M, N = A.shape
+    inner iterations) for the M × N matrix A given as its columns At (N × M), in place on At
+    and b (left as Q A, Q b). Returns (mode, residual norm): 1 solved, 3 iteration limit."""
+    N, M = At.shape
     mode = 1
     it = 0
     for i in range(N):
@@ -213,15 +245,14 @@ def nnls(A, b, x, w, z, index):
         x[i] = 0.0
     iz1 = 0
     nsetp = 0
-    done = False
-    while not done and iz1 < N and nsetp < M:
+    while mode == 1 and iz1 < N and nsetp < M:
         for iz in range(iz1, N):
-            j = index[iz]
+            col = At[index[iz]]
             acc = 0.0
             for r in range(nsetp, M):
-                acc += A[r, j] * b[r]
-            w[j] = acc
-        iz, up = _nnls_pick(A, b, w, z, index, iz1, nsetp)
+                acc += col[r] * b[r]
+            w[index[iz]] = acc
+        iz, up = _nnls_pick(At, b, w, z, index, iz1, nsetp)
         if iz < 0:
             break
         j = index[iz]
@@ -231,53 +262,29 @@ def nnls(A, b, x, w, z, index):
         iz1 += 1
         nsetp += 1
         for jz in range(iz1, N):
-            _house_apply(A[:, j], up, nsetp - 1, nsetp, M, A[:, index[jz]])
-        for r in range(nsetp, M):
-            A[r, j] = 0.0
+            _house_apply(At[j], up, nsetp - 1, nsetp, M, At[index[jz]])
+        At[j, nsetp:] = 0.0
         w[j] = 0.0
-        while True:  # the least squares on the passive set, cut back into x ≥ 0
-            jj = 0
-            for ip in range(nsetp - 1, -1, -1):
-                if ip != nsetp - 1:
-                    zi = -z[ip + 1]
-                    if zi != 0.0:
-                        for r in range(ip + 1):
-                            z[r] += zi * A[r, jj]
-                jj = index[ip]
-                z[ip] = z[ip] / A[ip, jj]
+        while True:
             it += 1
-            if it > 3 * N:
+            jj = _nnls_passive(At, z, x, index, nsetp) if it <= 3 * N else -2
+            if jj == -2:
                 mode = 3
-                done = True
-                break
-            alpha = 1.0
-            jj = -1
-            for ip in range(nsetp):
-                if z[ip] <= 0.0:
-                    k = index[ip]
-                    t = -x[k] / (z[ip] - x[k])
-                    if not alpha < t:
-                        alpha = t
-                        jj = ip
-            for ip in range(nsetp):
-                k = index[ip]
-                x[k] = (1.0 - alpha) * x[k] + alpha * z[ip]
             if jj < 0:
                 break
             while jj >= 0:  # remove every passive column whose x reached zero
-                nsetp, i = _nnls_remove(A, b, x, index, nsetp, jj)
+                nsetp, i = _nnls_remove(At, b, x, index, nsetp, jj)
                 iz1 -= 1
                 index[iz1] = i
                 if nsetp <= 0:
                     mode = 3
-                    done = True
                     break
                 jj = -1
                 for ip in range(nsetp):
                     if x[index[ip]] <= 0.0:
                         jj = ip
                         break
-            if done:
+            if mode != 1:
                 break
             z[:] = b
     rn = 0.0
@@ -289,22 +296,23 @@ def nnls(A, b, x, w, z, index):
 
 
 @njit(cache=True)
-def _ldp(G, h, mg, x, A, b, y, dual, z, index):
+def _ldp(G, h, mg, x, At, b, y, dual, z, index):
     """min ½‖x‖² subject to the first mg rows of G x ≥ h, through the dual NNLS. Returns the
     mode: 1 solved, 3 NNLS iteration limit, 4 incompatible."""
     n = x.shape[0]
     x[:] = 0.0
     if mg == 0:
         return 1
-    Ad = A[:, :mg]
+    Ad = At[:mg, :n + 1]
     for j in range(mg):
         for i in range(n):
-            Ad[i, j] = G[j, i]
-        Ad[n, j] = h[j]
-    b[:] = 0.0
-    b[n] = 1.0
+            Ad[j, i] = G[j, i]
+        Ad[j, n] = h[j]
+    bd = b[:n + 1]
+    bd[:] = 0.0
+    bd[n] = 1.0
     yd = y[:mg]
-    mode, rnorm = nnls(Ad, b, yd, dual[:mg], z, index[:mg])
+    mode, rnorm = nnls(Ad, bd, yd, dual[:mg], z[:n + 1], index[:mg])
     if mode != 1:
         return mode
     if rnorm <= 0.0:
@@ -325,13 +333,13 @@ def _ldp(G, h, mg, x, A, b, y, dual, z, index):
 
 
 @njit(cache=True)
-def _subproblem(L, g, lo, hi, s, E, f, G, h, A, y, dual, b, z, index):
-    """The search direction s: min ½ sᵀ(L D Lᵀ)s + gᵀs subject to lo ≤ s ≤ hi (bounds that are
-    not finite are left out), as min ‖E s - f‖ with E = D^½ Lᵀ, f = -E⁻ᵀ g, the bounds as the
-    rows of G s ≥ h; E triangularised by reflections, the problem becomes a least distance one
-    in E s - f (LSI) solved by `_ldp`. s is then clipped into [lo, hi]. Returns the mode (1:
-    solved, 3, 4, 5: failed)."""
+def _least_squares_form(L, g, aug, E, f):
+    """E = D^½ Lᵀ and f = -E⁻ᵀ g, so that ‖E s - f‖² = sᵀ(L D Lᵀ)s + 2 gᵀs + const; with
+    aug > 0 (the augmented subproblem) one more variable, E's last diagonal entry aug, f's 0.
+    Then E is triangularised by reflections (row by row: E is upper triangular already, so each
+    reflection only changes its pivot row; the same arithmetic as the general one)."""
     n = g.shape[0]
+    na = E.shape[0]
     for i in range(n):
         diag = math.sqrt(L[i, i])
         for j in range(i):
@@ -343,50 +351,105 @@ def _subproblem(L, g, lo, hi, s, E, f, G, h, A, y, dual, b, z, index):
         for k in range(i):
             acc += E[k, i] * f[k]
         f[i] = (g[i] - acc) / diag
-    for i in range(n):
-        f[i] = -f[i]
-    mg = 0
-    for side in range(2):
-        for i in range(n):
-            bound = lo[i] if side == 0 else hi[i]
-            if math.isfinite(bound):
-                G[mg, :] = 0.0
-                G[mg, i] = 1.0 if side == 0 else -1.0
-                h[mg] = bound if side == 0 else -bound
-                mg += 1
-    for i in range(n):
-        col = E[:, i]
-        up = _house_make(col, i, i + 1, n)
-        for j in range(i + 1, n):
-            _house_apply(col, up, i, i + 1, n, E[:, j])
-        _house_apply(col, up, i, i + 1, n, f)
-    for i in range(mg):
+    if aug > 0.0:
         for j in range(n):
+            E[n, j] = 0.0
+            E[j, n] = 0.0
+        E[n, n] = aug
+        f[n] = 0.0
+    for i in range(na):
+        f[i] = -f[i]
+    for i in range(na - 1):
+        piv = E[i, i]
+        cl = abs(piv)
+        if cl <= 0.0:
+            continue
+        cl = cl * math.sqrt((piv * (1.0 / cl)) ** 2)
+        if piv > 0.0:
+            cl = -cl
+        up = piv - cl
+        E[i, i] = cl
+        bb = up * cl
+        if bb >= 0.0:
+            continue
+        bb = 1.0 / bb
+        for j in range(i + 1, na):
+            sm = E[i, j] * up
+            if sm != 0.0:
+                E[i, j] += (sm * bb) * up
+        sm = f[i] * up
+        if sm != 0.0:
+            f[i] += (sm * bb) * up
+
+
+@njit(cache=True)
+def _bound_rows(E, f, lo, hi, G, h, r):
+    """The rows of the bounds lo ≤ s ≤ hi (those that are finite; lower ones first) in the
+    variables of the least distance problem: G = ±eₖᵀ E⁻¹, h = bound ∓ G f; a lower bound's
+    row is computed once and negated for the upper one. Returns the number of rows."""
+    na = E.shape[0]
+    nlow = 0
+    for k in range(na):
+        if math.isfinite(lo[k]):
+            nlow += 1
+    il = 0
+    iu = nlow
+    for k in range(na):
+        for j in range(k):
+            r[j] = 0.0
+        for j in range(k, na):
+            acc = 0.0
+            for q in range(k, j):
+                acc += r[q] * E[q, j]
+            r[j] = ((1.0 if j == k else 0.0) - acc) / E[j, j]
+        acc = 0.0
+        for j in range(k, na):
+            acc += r[j] * f[j]
+        if math.isfinite(lo[k]):
+            G[il, :na] = r[:na]
+            h[il] = lo[k] - acc
+            il += 1
+        if math.isfinite(hi[k]):
+            for j in range(na):
+                G[iu, j] = -r[j]
+            h[iu] = -hi[k] - (-acc)
+            iu += 1
+    return iu
+
+
+@njit(cache=True)
+def _subproblem(L, g, lo, hi, s, Eb, fb, Gb, h, At, y, dual, b, z, index, r, aug):
+    """The search direction s: min ½ sᵀ(L D Lᵀ)s + gᵀs subject to lo ≤ s ≤ hi (bounds that are
+    not finite are left out), as min ‖E s - f‖ with the bounds as the rows of G s ≥ h (LSI),
+    a least distance problem in E s - f solved by `_ldp`; with aug > 0 the augmented problem
+    over one more variable in [lo[n], hi[n]] weighted by aug. s is clipped into [lo, hi].
+    Returns the mode (1: solved, 3, 4, 5: failed)."""
+    n = g.shape[0]
+    na = n + 1 if aug > 0.0 else n
+    E = Eb[:na, :na]
+    f = fb[:na]
+    _least_squares_form(L, g, aug, E, f)
+    mg = _bound_rows(E, f, lo, hi, Gb, h, r)
+    if mg > 0:
+        for j in range(na):
             if not abs(E[j, j]) >= EPMACH:
                 return 5
-            acc = 0.0
-            for k in range(j):
-                acc += G[i, k] * E[k, j]
-            G[i, j] = (G[i, j] - acc) / E[j, j]
-        acc = 0.0
-        for j in range(n):
-            acc += G[i, j] * f[j]
-        h[i] = h[i] - acc
-    mode = _ldp(G, h, mg, s, A, b, y, dual, z, index)
+    sa = s[:na]
+    mode = _ldp(Gb[:, :na], h, mg, sa, At, b, y, dual, z, index)
     if mode != 1:
         return mode
-    for i in range(n):
-        s[i] = s[i] + f[i]
-    for i in range(n - 1, -1, -1):
+    for i in range(na):
+        sa[i] = sa[i] + f[i]
+    for i in range(na - 1, -1, -1):
         acc = 0.0
-        for j in range(i + 1, n):
-            acc += E[i, j] * s[j]
-        s[i] = (s[i] - acc) / E[i, i]
-    for i in range(n):
-        if math.isfinite(lo[i]) and s[i] < lo[i]:
-            s[i] = lo[i]
-        elif math.isfinite(hi[i]) and s[i] > hi[i]:
-            s[i] = hi[i]
+        for j in range(i + 1, na):
+            acc += E[i, j] * sa[j]
+        sa[i] = (sa[i] - acc) / E[i, i]
+    for i in range(na):
+        if math.isfinite(lo[i]) and sa[i] < lo[i]:
+            sa[i] = lo[i]
+        elif math.isfinite(hi[i]) and sa[i] > hi[i]:
+            sa[i] = hi[i]
     return 1
 
 
@@ -458,15 +521,17 @@ def _line_step(fw, iw, x, s, x0):
 @njit(cache=True)
 def _iterate(fw, iw, x, xl, xu, f, g, reset):
     """From the current point (J f, gradient g): reset B first if asked; the next iteration's
-    subproblem, its convergence and uphill tests, the first trial point. Returns the mode."""
+    subproblem (augmented if the plain one is incompatible), its convergence and uphill
+    tests, the first trial point. Returns the mode."""
     n = x.shape[0]
-    L, E, vecs, G, A, h, y, dual, b, z, index = _views(fw, iw, n)
-    s, x0, u, v, fv = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    L, E, vecs, G, At, h, y, dual, b, z, index = _views(fw, iw, n)
+    s, x0, u, v, fv, r = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5]
+    badlin = False  # this iteration's subproblem needed the augmented form
     while True:
         if reset:
             iw[_IRESET] += 1
             if iw[_IRESET] > 5:  # relaxed test after repeated uphill directions
-                if abs(f - fw[_F0]) < fw[_TOL] or _norm(s) < fw[_TOL]:
+                if (abs(f - fw[_F0]) < fw[_TOL] or _norm(s[:n]) < fw[_TOL]) and not badlin:
                     return CONVERGED
                 return 8
             L[:, :] = 0.0
@@ -479,7 +544,18 @@ def _iterate(fw, iw, x, xl, xu, f, g, reset):
         for i in range(n):
             u[i] = xl[i] - x[i]
             v[i] = xu[i] - x[i]
-        mode = _subproblem(L, g, u, v, s, E, fv, G, h, A, y, dual, b, z, index)
+        mode = _subproblem(L, g, u, v, s, E, fv, G, h, At, y, dual, b, z, index, r, 0.0)
+        badlin = mode == 4
+        if badlin:  # s_{n+1} in [0, 1] relaxes the linearisation, weighted 100, 1e3, ...
+            u[n] = 0.0
+            v[n] = 1.0
+            aug = 100.0
+            for _ in range(6):
+                mode = _subproblem(L, g, u, v, s, E, fv, G, h, At, y, dual, b, z, index, r,
+                                   aug)
+                if mode != 4:
+                    break
+                aug *= 10.0
         if mode != 1:
             return mode
         gs = 0.0
@@ -488,7 +564,7 @@ def _iterate(fw, iw, x, xl, xu, f, g, reset):
             x0[i] = x[i]
             gs += g[i] * s[i]
         fw[_F0] = f
-        if abs(gs) < fw[_ACC]:
+        if abs(gs) < fw[_ACC] and not badlin:
             return CONVERGED
         fw[_T0] = f
         fw[_H3] = gs
@@ -511,7 +587,8 @@ def slsqp_start(fw, iw, x, xl, xu, f, g, acc, max_iter):
     iw[_ITERMX] = max_iter
     iw[_IRESET] = 0
     n = x.shape[0]
-    fw[_NF + 2 * n * n:_NF + 2 * n * n + n] = 0.0  # s
+    L, E, vecs, G, At, h, y, dual, b, z, index = _views(fw, iw, n)
+    vecs[0, :] = 0.0  # s
     return _iterate(fw, iw, x, xl, xu, f, g, True)
 
 
@@ -521,7 +598,7 @@ def slsqp_step(fw, iw, x, xl, xu, f, g, mode):
     NEED_G (g: the gradient at x). Returns the next mode."""
     n = x.shape[0]
     L, E, vecs, G, A, h, y, dual, b, z, index = _views(fw, iw, n)
-    s, x0, u, v = vecs[0], vecs[1], vecs[2], vecs[3]
+    s, x0, u, v = vecs[0, :n], vecs[1, :n], vecs[2, :n], vecs[3, :n]
     if mode == NEED_F:  # the line search's Armijo test on the trial point
         h1 = f - fw[_T0]
         h3 = fw[_H3]
@@ -579,30 +656,53 @@ def iterations(iw):
 
 
 @njit(cache=True)
-def _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method, center,
-                radius, physical, numerical, G, g):
-    """What `mode` asks for, as `actor.solve_slsqp` computes it at the variables v clipped
-    into [lo, hi] (scaled actions, or physical ones with physical): NEED_F: returns J;
-    NEED_G: the gradient over v into g (the adjoint one, or scipy's forward differences),
-    returns f."""
+def _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius, physical, G,
+                 scratch):
+    """J at the variables vc (scaled actions, or physical ones with physical), as
+    `actor.solve_slsqp` computes it; with G (N × NU) also its gradient in the scaled actions.
+    `objective_scaled` on scratch allocated once per solve (U, X, Ds, Ds of no rows, work)."""
+    U, X, Ds, Dn, work = scratch
     N = Wv.shape[0]
-    for k in range(v.shape[0]):
-        vc[k] = min(max(v[k], lo[k]), hi[k])
-    if mode == NEED_G and numerical:
-        _actor.objective_fd(vc, x0, xp0, P, pred_step, params, method, center, radius,
-                            physical, SLSQP_EPS, g)
-        return f
     for i in range(N):
         for a in range(NU):
             vk = vc[i * NU + a]
             Wv[i, a] = (vk - center[a]) / radius[a] if physical else vk
+    if G.shape[0] == N:
+        return objective_scaled_into(x0, xp0, Wv, P, pred_step, params, method, center, radius,
+                                     G, U, X, Ds, work)
+    return objective_scaled_into(x0, xp0, Wv, P, pred_step, params, method, center, radius, G,
+                                 U, X, Dn, work)
+
+
+@njit(cache=True)
+def _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method, center,
+                radius, physical, numerical, G, g, scratch):
+    """What `mode` asks for at the variables v clipped into [lo, hi]: NEED_F: returns J;
+    NEED_G: the gradient over v into g (the adjoint one, or the forward differences of
+    `actor.objective_fd`, scipy's: absolute step sqrt(eps), one-sided inside the bounds,
+    from f, J at v), returns f."""
+    N = Wv.shape[0]
+    n = v.shape[0]
+    for k in range(n):
+        vc[k] = min(max(v[k], lo[k]), hi[k])
     if mode == NEED_F:
-        return objective_scaled(x0, xp0, Wv, P, pred_step, params, method, center, radius,
-                                G[:0])
-    objective_scaled(x0, xp0, Wv, P, pred_step, params, method, center, radius, G)
-    for i in range(N):
-        for a in range(NU):
-            g[i * NU + a] = G[i, a] / radius[a] if physical else G[i, a]
+        return _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius,
+                            physical, G[:0], scratch)
+    if not numerical:
+        _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius, physical,
+                     G, scratch)
+        for i in range(N):
+            for a in range(NU):
+                g[i * NU + a] = G[i, a] / radius[a] if physical else G[i, a]
+        return f
+    f0 = f  # J at this point: the gradient is asked for where J was evaluated last
+    for k in range(n):
+        vk = vc[k]
+        vc[k] = vk + fd_step(vk, SLSQP_EPS, lo[k], hi[k])
+        dx = vc[k] - vk
+        g[k] = (_actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius,
+                             physical, G[:0], scratch) - f0) / dx
+        vc[k] = vk
     return f
 
 
@@ -618,6 +718,8 @@ def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
     lo, hi, v, g, vc = buf[0], buf[1], buf[2], buf[3], buf[4]
     Wv = np.empty((N, NU))
     G = np.empty((N, NU))
+    scratch = (np.empty((N, NU)), np.empty((N, NX)), np.empty((N, NX, NZ)),
+               np.empty((N, 0, 0)), np.empty((16, NZ)))
     for i in range(N):
         for a in range(NU):
             k = i * NU + a
@@ -628,35 +730,61 @@ def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
     f = 0.0
     for mode in (NEED_F, NEED_G):
         f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
-                        center, radius, physical, numerical, G, g)
+                        center, radius, physical, numerical, G, g, scratch)
     fw, iw = workspace(n)
     mode = slsqp_start(fw, iw, v, lo, hi, f, g, ftol, max_iter)
     while mode == NEED_F or mode == NEED_G:
         f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
-                        center, radius, physical, numerical, G, g)
+                        center, radius, physical, numerical, G, g, scratch)
         mode = slsqp_step(fw, iw, v, lo, hi, f, g, mode)
-    for i in range(N):
-        for a in range(NU):
-            vk = min(max(v[i * NU + a], lo[i * NU + a]), hi[i * NU + a])
-            W[i, a] = (vk - center[a]) / radius[a] if physical else vk
-    J = objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G[:0])
+    for k in range(n):
+        vc[k] = min(max(v[k], lo[k]), hi[k])
+    J = _actor_value(vc, x0, xp0, W, P, pred_step, params, method, center, radius, physical,
+                     G[:0], scratch)
     return iterations(iw), mode == CONVERGED, J
 
 
 @njit(cache=True)
+def _td_value(theta, Phi_prev, rho_prev, c, pre):
+    """rcognita's critic cost `td_cost` with c = γ ϑ⁻·φ_j precomputed per row (the same
+    arithmetic); pre[r, i] receives the partial sums of ϑ·φ_{j-1} before term i."""
+    J = 0.0
+    for r in range(Phi_prev.shape[0]):
+        a = 0.0
+        for i in range(theta.shape[0]):
+            pre[r, i] = a
+            a += theta[i] * Phi_prev[r, i]
+        e = a - c[r] - rho_prev[r]
+        J += 0.5 * e * e
+    return J
+
+
+@njit(cache=True)
 def _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin,
-                 wmax, numerical, g):
+                 wmax, numerical, g, c, pre):
     """What `mode` asks for at x clipped into [wmin, wmax], as `critic_variants.critic_slsqp`
-    computes it: NEED_F: returns J_c; NEED_G: ∇J_c into g, returns f."""
-    for i in range(x.shape[0]):
+    computes it: NEED_F: returns J_c; NEED_G: ∇J_c into g (analytic, or the forward
+    differences of `td_cost_fd`, each from the partial sums before the perturbed term),
+    returns f."""
+    n = x.shape[0]
+    for i in range(n):
         xc[i] = min(max(x[i], wmin), wmax)
     if mode == NEED_F:
-        return td_cost(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, g[:0])
-    if numerical:
-        td_cost_fd(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin, wmax,
-                   SLSQP_EPS, g)
-    else:
+        return _td_value(xc, Phi_prev, rho_prev, c, pre)
+    if not numerical:
         td_cost(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, g)
+        return f
+    f0 = f  # J_c here, and pre its partial sums: J_c was evaluated here last
+    for i in range(n):
+        t1 = xc[i] + fd_step(xc[i], SLSQP_EPS, wmin, wmax)
+        J = 0.0
+        for r in range(Phi_prev.shape[0]):
+            a = pre[r, i] + t1 * Phi_prev[r, i]
+            for q in range(i + 1, n):
+                a += xc[q] * Phi_prev[r, q]
+            e = a - c[r] - rho_prev[r]
+            J += 0.5 * e * e
+        g[i] = (J - f0) / (t1 - xc[i])
     return f
 
 
@@ -669,6 +797,13 @@ def slsqp_critic(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, w
     n = theta_start.shape[0]
     buf = np.empty((5, n))
     lo, hi, x, g, xc = buf[0], buf[1], buf[2], buf[3], buf[4]
+    c = np.empty(Phi_prev.shape[0])
+    pre = np.empty((Phi_prev.shape[0], n))
+    for r in range(Phi_prev.shape[0]):
+        b = 0.0
+        for i in range(n):
+            b += theta_prev[i] * Phi_next[r, i]
+        c[r] = gamma * b
     for i in range(n):
         lo[i] = wmin
         hi[i] = wmax
@@ -676,12 +811,12 @@ def slsqp_critic(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, w
     f = 0.0
     for mode in (NEED_F, NEED_G):
         f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
-                         wmin, wmax, numerical, g)
+                         wmin, wmax, numerical, g, c, pre)
     fw, iw = workspace(n)
     mode = slsqp_start(fw, iw, x, lo, hi, f, g, tol, max_iter)
     while mode == NEED_F or mode == NEED_G:
         f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
-                         wmin, wmax, numerical, g)
+                         wmin, wmax, numerical, g, c, pre)
         mode = slsqp_step(fw, iw, x, lo, hi, f, g, mode)
     for i in range(n):
         out[i] = min(max(x[i], wmin), wmax)
