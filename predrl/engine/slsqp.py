@@ -15,7 +15,8 @@ cut back by an Armijo test on the L1 merit function (with bounds only, the objec
 accepted when J(x + αs) - J(x) ≤ 0.1 α gᵀs, else α ← max(0.1, quadratic interpolation), at
 most 10 cuts. Stopping rules: |gᵀs| < acc at the subproblem (converged), or after a step
 |ΔJ| < acc or ‖s‖ < acc (converged); an uphill subproblem step resets B (after 5 resets: a
-relaxed test with 10 acc); more than `max_iter` iterations (mode 9).
+relaxed test with 10 acc); `max_iter` iterations reached (mode 9; as scipy 1.15 counts them,
+after max_iter - 1 steps).
 
 Reverse communication, as scipy drives Kraft's code: `slsqp_start` and `slsqp_step` return a
 mode; 1: evaluate J at x and call `slsqp_step` again; -1: evaluate the gradient at x; 0:
@@ -46,9 +47,10 @@ NEED_F, NEED_G, CONVERGED = 1, -1, 0  # the modes that ask for a value, for a gr
 # float workspace slots: step fraction α, J at the start of the line search, directional
 # derivative along the current step, merit at its start, acc, 10 acc
 _ALPHA, _F0, _H3, _T0, _ACC, _TOL = range(6)
-# integer workspace slots: iterations, their limit, Hessian resets, line search steps
-_ITER, _ITERMX, _IRESET, _LINE = range(4)
-_NF, _NI = 6, 4
+# integer workspace slots: iterations, their limit, Hessian resets, line search steps,
+# iterations whose step came from the augmented subproblem
+_ITER, _ITERMX, _IRESET, _LINE, _AUGMENTED = range(5)
+_NF, _NI = 6, 5
 
 
 @njit(cache=True)
@@ -539,7 +541,7 @@ def _iterate(fw, iw, x, xl, xu, f, g, reset):
                 L[i, i] = 1.0
         reset = False
         iw[_ITER] += 1
-        if iw[_ITER] > iw[_ITERMX]:
+        if iw[_ITER] >= iw[_ITERMX]:  # scipy 1.15: max_iter - 1 steps, then mode 9
             return 9
         for i in range(n):
             u[i] = xl[i] - x[i]
@@ -556,6 +558,8 @@ def _iterate(fw, iw, x, xl, xu, f, g, reset):
                 if mode != 4:
                     break
                 aug *= 10.0
+            if mode == 1:
+                iw[_AUGMENTED] += 1
         if mode != 1:
             return mode
         gs = 0.0
@@ -586,6 +590,7 @@ def slsqp_start(fw, iw, x, xl, xu, f, g, acc, max_iter):
     iw[_ITER] = 0
     iw[_ITERMX] = max_iter
     iw[_IRESET] = 0
+    iw[_AUGMENTED] = 0
     n = x.shape[0]
     L, E, vecs, G, At, h, y, dual, b, z, index = _views(fw, iw, n)
     vecs[0, :] = 0.0  # s
@@ -650,6 +655,12 @@ def slsqp_step(fw, iw, x, xl, xu, f, g, mode):
 def iterations(iw):
     """The iterations of the solve on the workspace (scipy's nit)."""
     return iw[_ITER]
+
+
+@njit(cache=True)
+def augmented(iw):
+    """How many of them took their step from the augmented subproblem."""
+    return iw[_AUGMENTED]
 
 
 # --------------------------------------------------------------------------- the engine's
