@@ -342,12 +342,14 @@ def test_rcognita_profile_matches_rcognita_on_average(agent, rcognita_cells):
 TRACE = Path(__file__).resolve().parent / "data" / "rcognita_trace.json"
 
 
+@pytest.mark.parametrize("impl", ["scipy", "compiled"])
 @pytest.mark.parametrize("cell", ["mpc_N5_run0", "rql_N5_run0", "sql_N5_run0"])
-def test_rcognita_profile_follows_rcognitas_own_trace(cell):
+def test_rcognita_profile_follows_rcognitas_own_trace(cell, impl):
     """The first samples of rcognita's own run (recorded from its code, tests/data): the same
     sample times, observations and actions, until the two SLSQP actors first stop at
     different points inside their tolerance (after a few samples; from then on the runs
-    differ as any two implementations of a chaotic closed loop do)."""
+    differ as any two implementations of a chaotic closed loop do); with scipy's SLSQP and
+    with the compiled one (agent.slsqp_impl)."""
     import json
     ref = json.loads(TRACE.read_text())["cells"][cell]
     agent, n, run = cell.split("_")
@@ -355,7 +357,7 @@ def test_rcognita_profile_follows_rcognitas_own_trace(cell):
     obs = np.array([[float.fromhex(v) for v in r] for r in ref["observation"]])
     act = np.array([[float.fromhex(v) for v in r] for r in ref["action"]])
     cfg = make_cfg(f"agent={agent}", f"horizon={n[1:]}", "profile=rcognita", "log.interval=0",
-                   f"experiment.t_final={t[-1] + 0.004}")
+                   f"agent.slsqp_impl={impl}", f"experiment.t_final={t[-1] + 0.004}")
     df = predrl.run_episode(cfg, int(run[3:]))[0]
     k = len(t)
     np.testing.assert_allclose(df.t.to_numpy()[:k], t, rtol=0, atol=1e-12)

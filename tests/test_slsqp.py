@@ -2,13 +2,12 @@
 iterations, exit modes, function evaluations and iterates; against hand-derived solutions of
 bounded quadratics; on the actor's and the critic's objectives against `actor.solve_slsqp` and
 `critic_variants.critic_slsqp`; and in the closed loop (agent.slsqp_impl=compiled) against the
-stored rcognita trace and the scipy-driven loop."""
+scipy-driven loop (and, in tests/test_profiles.py, against the stored rcognita trace)."""
 
 from __future__ import annotations
 
 import itertools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -202,28 +201,6 @@ def test_slsqp_impl_enters_the_hash_only_when_compiled():
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     assert config_hash(cfg) == hashlib.sha256(blob.encode()).hexdigest()[:10]
     assert config_hash(compiled) != config_hash(cfg)
-
-
-TRACE = Path(__file__).resolve().parent / "data" / "rcognita_trace.json"
-
-
-@pytest.mark.parametrize("cell", ["mpc_N5_run0", "rql_N5_run0", "sql_N5_run0"])
-def test_compiled_profile_follows_rcognitas_own_trace(cell):
-    """As tests/test_profiles.py checks the scipy-driven profile: the first samples of
-    rcognita's own run, with both SLSQPs compiled."""
-    ref = json.loads(TRACE.read_text())["cells"][cell]
-    agent, n, run = cell.split("_")
-    t = np.array([float.fromhex(v) for v in ref["t"]])
-    obs = np.array([[float.fromhex(v) for v in r] for r in ref["observation"]])
-    act = np.array([[float.fromhex(v) for v in r] for r in ref["action"]])
-    cfg = make_cfg(f"agent={agent}", f"horizon={n[1:]}", "profile=rcognita", "log.interval=0",
-                   "agent.slsqp_impl=compiled", f"experiment.t_final={t[-1] + 0.004}")
-    df = predrl.run_episode(cfg, int(run[3:]))[0]
-    k = len(t)
-    np.testing.assert_allclose(df.t.to_numpy()[:k], t, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(df[["x", "y", "alpha", "v", "omega"]].to_numpy()[:k], obs,
-                               rtol=0, atol=1e-7)
-    np.testing.assert_allclose(df[["F", "M"]].to_numpy()[:k], act, rtol=0, atol=1e-5)
 
 
 def test_compiled_loop_is_the_scipy_driven_one():
