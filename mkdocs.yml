@@ -39,6 +39,7 @@ nav:
   - Agents and the engine: agents.md
   - Analysis and statistics: analysis.md
   - Reproduction choices and the ablation: reproduction.md
+  - "rcognita's SLSQP, compiled": rcognita-speed.md
   - Benchmark: benchmark.md
   - Results: results.md
   - More:

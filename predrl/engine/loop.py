@@ -58,9 +58,9 @@ from .model import (
     plant_step,
     runaway,
 )
-from .slsqp import slsqp_critic
 from .objective import stage_cost, stage_weights
 from .rk45 import rk45_step
+from .slsqp import slsqp_critic
 
 # The run's settings: control steps of the exact clock (int) and the run's length t_final [s]
 # (float, rcognita's clock), log every log_every-th sample (int), the goal test's
