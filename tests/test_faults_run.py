@@ -20,12 +20,15 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from omegaconf import OmegaConf
 
 import predrl
-from predrl import compiling, lock, storage
-from predrl.config import ConfigError, config_hash, load_config
-from predrl.runformat import trajectory_columns
-from predrl.runner import ExperimentResult, LockLost, run_experiment, summary_line
+from analysis.load import load_study
+from predrl.experiment import compiling, lock
+from predrl.experiment.config import ConfigError, config_hash, load_config
+from predrl.experiment.runner import ExperimentResult, LockLost, run_experiment, summary_line
+from predrl.store import runformat, storage
+from predrl.store.runformat import trajectory_columns
 from predrl.systems import module_of
 from tests.test_robustness import session_alive
 
@@ -147,9 +150,9 @@ def test_lock_holds_only_for_its_own_pid_and_token(tmp_path):
 
 COLD = """
 import sys
-from predrl import compiling
-from predrl.config import load_config
-from predrl.runner import run_experiment
+from predrl.experiment import compiling
+from predrl.experiment.config import load_config
+from predrl.experiment.runner import run_experiment
 from predrl.systems import module_of
 from tests.test_faults_run import quick_episode
 cfg = load_config([f"results_dir={sys.argv[1]}", "experiment.runs=2", "experiment.t_final=1",
@@ -198,7 +201,7 @@ def test_integer_action_bounds_are_taken_as_floats_with_the_same_hash():
     assert config_hash(ints) == config_hash(floats) == config_hash(default)
     from predrl.systems import from_config
     np.testing.assert_array_equal(from_config(ints).lo, [-300.0, -100.0])
-    plain = predrl.config.to_plain(ints)["system"]["action_bounds"]
+    plain = predrl.experiment.config.to_plain(ints)["system"]["action_bounds"]
     assert plain == [[-300.0, 300.0], [-100.0, 100.0]]
     assert all(type(x) is float for p in plain for x in p)
 
@@ -262,9 +265,10 @@ def test_read_runs_of_a_committed_study_agrees_with_its_runs_parquet():
     raw = pq.read_table(study / "runs.parquet").to_pandas()
     assert len(runs) == len(raw)
     assert set(runs["system"]) == {"kinematic"}
+    # one record of a run: read_runs's columns are runs.parquet's, under the same names
+    assert tuple(runs.columns) == tuple(raw.columns) == runformat.RECORD_COLUMNS
     key = ["agent", "sampling_time", "run"]
-    m = runs.merge(raw.rename(columns={"config_hash": "config"}), on=[*key, "config"],
-                   suffixes=("", "_raw"))
+    m = runs.merge(raw, on=[*key, "config_hash", "file"], suffixes=("", "_raw"))
     assert len(m) == len(raw)
     np.testing.assert_array_equal(m["total_cost"].to_numpy(float),
                                   m["total_cost_raw"].to_numpy(float))
@@ -284,7 +288,16 @@ def test_read_runs_names_the_system_of_each_run(tmp_path):
     runs = predrl.read_runs(tmp_path / "mixed")
     assert sorted(runs["system"]) == ["endi", "endi", "kinematic", "kinematic"]
     for r in runs.itertuples():
-        assert storage.read_meta(r.path)["system"]["name"] == r.system
+        assert storage.read_meta(tmp_path / "mixed" / r.file)["system"]["name"] == r.system
+    # the analysis reads the same records: same columns, same values
+    table = load_study(tmp_path / "mixed").runs
+    assert list(table.columns) == list(runs.columns)
+    mine = runs.sort_values("file").reset_index(drop=True)
+    theirs = table.sort_values("file").reset_index(drop=True)
+    for c in runformat.RECORD_COLUMNS:
+        assert mine[c].astype(object).where(mine[c].notna(), None).tolist() == \
+            theirs[c].astype(object).where(theirs[c].notna(), None).tolist(), c
+    assert len(predrl.read_runs(tmp_path / "mixed", config_hash=mine.config_hash[0])) == 2
 
 
 def test_an_all_diverged_experiment_prints_no_mean_cost(tmp_path):
@@ -358,3 +371,28 @@ def test_regenerated_outputs_are_byte_identical_and_name_no_kernel_release(tmp_p
         for cell in re.findall(r"-?\d+\.\d+(?:e[-+]?\d+)?", first[k].decode()):
             digits = re.sub(r"e.*|[-.]", "", cell).lstrip("0")
             assert len(digits) <= 12, (k, cell)
+
+
+def test_a_job_is_validated_once(tmp_path, monkeypatch):
+    """The pre-flight check, then the run of the same job: the config is validated once (it
+    was three times: the pre-flight check, the Hydra task, run_experiment); another config, or
+    a bad one, is validated again."""
+    import predrl.systems
+    from predrl.experiment import cli, preflight
+
+    calls = []  # every validate() checks the system (predrl.systems.check), once
+    real = predrl.systems.check
+    monkeypatch.setattr(predrl.systems, "check", lambda *a: calls.append(1) or real(*a))
+    overrides = [f"results_dir={tmp_path}", "experiment.runs=1", "experiment.t_final=1",
+                 "runner.progress=false", "runner.n_jobs=1", "experiment.seed=11"]
+    jobs, multirun = cli.precheck(overrides)
+    assert len(jobs) == 1 and not multirun and len(calls) == 1
+    res = run_experiment(jobs[0], episode=quick_episode)
+    assert len(res.runs) == 1 and len(calls) == 1
+    other = load_config([*overrides, "experiment.seed=12"])  # validate: 2
+    run_experiment(other, episode=quick_episode)  # a config not checked before: 3
+    assert len(calls) == 3
+    bad = OmegaConf.create(OmegaConf.to_container(jobs[0]))
+    bad.experiment.runs = 0
+    with pytest.raises(ConfigError, match="experiment.runs=0"):
+        preflight.check_values(bad)
