@@ -14,7 +14,7 @@ import pytest
 from scipy.optimize import Bounds, minimize
 
 import predrl
-from predrl.config import config_hash, to_plain
+from predrl.experiment.config import config_hash, to_plain
 from predrl.engine import actor as A
 from predrl.engine import critic_variants as V
 from predrl.engine import objective as O
@@ -189,7 +189,7 @@ def test_critic_solver_is_scipys(numerical):
 def test_slsqp_impl_enters_the_hash_only_when_compiled():
     import hashlib
 
-    from predrl.config import NOT_AFFECTING_RESULTS, PATH_KEYS, _drop
+    from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, _drop
     from predrl.uncertainty import without_effect
 
     cfg = make_cfg("agent=rql", "profile=rcognita")
