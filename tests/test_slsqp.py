@@ -147,8 +147,10 @@ def test_actor_solver_is_scipys(kind, numerical, physical):
         x, xp, P = _actor_problem(seed, kind, N)
         W_ref = np.tile([-0.1, -0.1], (N, 1))
         W = W_ref.copy()
-        ref = A.solve_slsqp(x, xp, W_ref, P, 0.02, params, method, c, r, 300, 1e-7, numerical,
-                            physical)
+        actor = A.ActorSettings(kind, A.SLSQP, method, True, np.zeros(2), c - r, c + r,
+                                np.zeros(7), 1.0, 300, 1e-6, N, 0.02, 0, True, 1e-7,
+                                numerical, physical)
+        ref = A.solve_slsqp(x, xp, W_ref, actor, A.ActorWork(P, params, c, r, np.zeros(2)))
         got = S.slsqp_actor(x, xp, W, P, 0.02, params, method, c, r, 300, 1e-7, numerical,
                             physical)
         assert got[:2] == ref[:2]
@@ -190,7 +192,7 @@ def test_slsqp_impl_enters_the_hash_only_when_compiled():
     import hashlib
 
     from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, _drop
-    from predrl.uncertainty import without_effect
+    from predrl.experiment.uncertainty import without_effect
 
     cfg = make_cfg("agent=rql", "profile=rcognita")
     compiled = make_cfg("agent=rql", "profile=rcognita", "agent.slsqp_impl=compiled")
