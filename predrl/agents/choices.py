@@ -1,0 +1,94 @@
+"""Every choice of the agent's config as one enum whose member names are the config's values
+and whose values are the engine's integer codes (`Agent` maps the config through them; the
+schema's allowed values are their names; tests/test_agents.py checks each code against the
+engine's constant of the same meaning).
+
+Standard library only: the config schema imports it without loading the engine.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class Solver(IntEnum):
+    """agent.solver: the compiled box SQP (engine.actor.FAST) | scipy's SLSQP (SLSQP)."""
+    fast = 0
+    slsqp = 1
+
+
+class Predictor(IntEnum):
+    """agent.predictor: Φ by Euler (engine.model.EULER) | classical RK4 (RK4)."""
+    euler = 0
+    rk4 = 1
+
+
+class PredictorStart(IntEnum):
+    """agent.predictor_start: the prediction steps from the current state | from the plant
+    state one integrator step older (rcognita); engine.actor.PREDICT_FROM_*."""
+    current = 0
+    stale = 1
+
+
+class CriticOptimizer(IntEnum):
+    """agent.critic.optimizer: exact box least squares | rcognita's SLSQP
+    (engine.critic_variants.OPT_*)."""
+    lsq = 0
+    slsqp = 1
+
+
+class CriticData(IntEnum):
+    """agent.critic.data: the latest transitions | rcognita's oldest rows
+    (engine.critic_variants.DATA_*)."""
+    latest = 0
+    oldest = 1
+
+
+class CriticPair(IntEnum):
+    """agent.critic.pair: (x_k, u_k) | rcognita's (x_k, u_{k-1})
+    (engine.critic_variants.PAIR_*)."""
+    applied = 0
+    previous_action = 1
+
+
+class Integrator(IntEnum):
+    """plant.integrator: exact sample-and-hold step | RK45 (engine.model.PLANT_*)."""
+    exact = 0
+    rk45 = 1
+
+
+class Clock(IntEnum):
+    """plant.clock: samples at kδ | rcognita's clock (engine.model.CLOCK_*)."""
+    exact = 0
+    rcognita = 1
+
+
+class Cost(IntEnum):
+    """plant.cost: Σ ρ δ per sample | rcognita's sum after every integrator step
+    (engine.model.COST_*)."""
+    control = 0
+    integrator = 1
+
+
+# config key -> its enum (the keys whose values the engine receives as codes)
+CODED = {
+    "agent.solver": Solver,
+    "agent.predictor": Predictor,
+    "agent.predictor_start": PredictorStart,
+    "agent.critic.optimizer": CriticOptimizer,
+    "agent.critic.data": CriticData,
+    "agent.critic.pair": CriticPair,
+    "plant.integrator": Integrator,
+    "plant.clock": Clock,
+    "plant.cost": Cost,
+}
+
+
+def names(enum: type[IntEnum]) -> tuple[str, ...]:
+    """The config values of a choice, in code order (the first is the default's)."""
+    return tuple(m.name for m in enum)
+
+
+def code(enum: type[IntEnum], value: str) -> int:
+    """The engine's code of a config value (KeyError for a value the schema would refuse)."""
+    return int(enum[value])
