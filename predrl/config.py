@@ -18,7 +18,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from predrl.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
+from predrl.baseline import BASELINE, HP_KEYS, SOLVERS
 
 
 def data_dir(name: str) -> Path:
@@ -107,7 +107,9 @@ class ModelConfig:
 
 @dataclass
 class AgentConfig:
-    name: str = "mpc"  # mpc | rql | sql
+    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | your own (agent.module's NAME)
+    module: str | None = None  # your own agent: a module path or a .py file (docs/agents.md,
+    #                            "Your own agent"); null: the built-in agent of that name
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
     warm_start: bool = True  # start from the previous plan shifted by one step
     initial_action: list[float] = field(default_factory=lambda: [-30.0, -10.0])  # the action
@@ -265,8 +267,6 @@ def _check_bounds(bounds) -> None:
 def validate(cfg: DictConfig) -> None:
     """Raise ConfigError (one line: key, value, what is allowed) on the first bad value."""
     a = cfg.agent
-    if a.name not in AGENTS:
-        _fail("agent.name", a.name, f"allowed: {', '.join(AGENTS)}")
     if a.solver not in SOLVERS:
         _fail("agent.solver", a.solver, f"allowed: {', '.join(SOLVERS)}")
     if a.predictor not in PREDICTORS:
@@ -346,6 +346,9 @@ def validate(cfg: DictConfig) -> None:
     from predrl.systems import module_of
 
     check_system(cfg, _fail)
+    from predrl.agents.spec import check as check_agent
+
+    check_agent(cfg, _fail)
     uncertainty.check(cfg, module_of(cfg.system), _fail)
     if not (math.isfinite(e.max_state_norm) and e.max_state_norm > 0):
         _fail("experiment.max_state_norm", e.max_state_norm, "must be a finite number > 0")

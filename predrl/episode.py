@@ -9,9 +9,14 @@ import pandas as pd
 from omegaconf import DictConfig
 
 from predrl.agents import Agent
-from predrl.engine.model import STATUS_OK
+from predrl.engine.model import STATUS_NOT_FINITE, STATUS_OK
 from predrl.runformat import TRAJECTORY_COLUMNS as COLUMNS  # noqa: F401  (ENDI's)
 from predrl.runformat import trajectory_columns
+
+
+class ObjectiveNotFinite(RuntimeError):
+    """The actor objective was NaN or infinite at a sample (the run is stored as failed with
+    this message)."""
 
 
 def start_angle(seed: int, run: int) -> float:
@@ -36,6 +41,11 @@ def simulate(cfg: DictConfig, x0, run: int = 0) -> tuple[pd.DataFrame, dict]:
     df = pd.DataFrame(np.array(res.log[:res.n_rows]),
                       columns=list(trajectory_columns(sysm.state_names, sysm.action_names)))
 
+    if res.status == STATUS_NOT_FINITE:
+        raise ObjectiveNotFinite(
+            f"agent {agent.name}: the actor objective is not finite at sample {int(res.steps)} "
+            f"(t = {res.steps * agent.plant.dt:g} s), even at the previous plan; nothing was "
+            "applied from then on")
     st = res.stats
     solves = int(st.solves)
     ok = res.status == STATUS_OK

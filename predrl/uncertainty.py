@@ -148,7 +148,7 @@ def draws(cfg, run: int, n_samples: int, nx: int, nu: int) -> tuple[np.ndarray, 
 
 def without_effect(d: dict) -> dict:
     """The plain config d without the sections that change nothing (no model error, no noise,
-    no disturbance): the config hash of a run without them is the one from before they
+    no disturbance, no agent module): the config hash of a run without them is the one from before they
     existed."""
     d = dict(d)
     agent = dict(d.get("agent", {}))
@@ -158,6 +158,8 @@ def without_effect(d: dict) -> dict:
         vals = list(err.values()) if isinstance(err, dict) else _values(err)
         if vals is not None and all(float(v) == 0.0 for v in vals):
             agent.pop("model")
+    if agent.get("module", 0) is None:
+        agent.pop("module")  # a built-in agent: the hash it had before agents were modules
     d["agent"] = agent
     for section, keys in (("noise", ("std",)), ("disturbance", ("std", "bias"))):
         s = d.get(section)

@@ -20,7 +20,8 @@ def test_fingerprint_changes_with_the_bytes_of_any_engine_file_only(tmp_path):
     hashed = [p.relative_to(pkg).as_posix() for p in F.engine_files(pkg)]
     for name in ("engine/model.py", "engine/objective.py", "engine/linalg.py",
                  "engine/critic.py", "engine/actor.py", "engine/loop.py",
-                 "engine/__init__.py", "engine/fingerprint.py", "agents.py", "episode.py"):
+                 "engine/__init__.py", "engine/fingerprint.py", "agents/agent.py",
+                 "agents/parts.py", "agents/spec.py", "episode.py"):
         assert name in hashed
     for name in hashed:
         f = pkg / name

@@ -223,16 +223,17 @@ def test_closed_loop_critic_spectrum_with_and_without_projection(psd):
         assert ev.min() < 0  # the box [0, 1e3] alone leaves the critic indefinite
 
 
-def critic_replay_reference(Xs, Us, R, initial_weight, gamma, M, period, ridge):
+def critic_replay_reference(Xs, Us, R, initial_weight, gamma, M, period, ridge, mask=None):
     """The critic's updates over a sequence of applied pairs, each least squares rebuilt from
     scratch with numpy: at step k ≥ 2 (every `period` steps) the transitions
-    j = max(1, k - M) .. k - 1, ridge towards the previous weights, unbounded, unprojected."""
+    j = max(1, k - M) .. k - 1, ridge towards the previous weights, unbounded, unprojected;
+    with a feature mask, over the monomials z_a z_b it keeps (written out here)."""
     n = len(Xs)
-    Phi = np.empty((n, 28))
-    for k in range(n):
-        critic.features(Xs[k], Us[k], Phi[k])
-    rho = np.einsum("ij,j,ij->i", np.c_[Xs, Us], R, np.c_[Xs, Us])
-    theta = np.full(28, initial_weight)
+    mask = np.ones(28) if mask is None else mask
+    Z = np.c_[Xs, Us]
+    Phi = np.array([[z[a] * z[b] for a in range(7) for b in range(a, 7)] for z in Z]) * mask
+    rho = np.einsum("ij,j,ij->i", Z, R, Z)
+    theta = np.full(28, initial_weight) * mask
     for k in range(2, n):
         if k % period:
             continue
@@ -251,9 +252,34 @@ def test_critic_replay_matches_least_squares_rebuilt_every_step(period):
     Xs = rng.normal(size=(n, 5))
     Us = rng.normal(size=(n, 2)) * [30, 10]
     R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
-    ours = critic.critic_replay(Xs, Us, R, 1.0, 0.9, M, period, 1e-3, -1e9, 1e9, False, 1e3)
+    ours = critic.critic_replay(Xs, Us, R, np.ones(28), 1.0, 0.9, M, period, 1e-3, -1e9, 1e9,
+                                False, 1e3)
     ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, period, 1e-3)
     np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+# the masks of the built-in critics, written out: diagonal (z_a² only), state value (monomials
+# of x only), state value without mixed terms (x_a² only)
+PAIRS = [(a, b) for a in range(7) for b in range(a, 7)]
+MASKS = {"diagonal": np.array([float(a == b) for a, b in PAIRS]),
+         "value": np.array([float(b < 5) for a, b in PAIRS]),
+         "value_diagonal": np.array([float(a == b and b < 5) for a, b in PAIRS])}
+
+
+@pytest.mark.parametrize("mask", MASKS)
+def test_a_masked_critic_is_the_least_squares_over_its_own_features(mask):
+    """The critic of a feature mask (predrl.agents.parts) against numpy's least squares over
+    the features it keeps; the masked weights stay exactly 0."""
+    rng = np.random.default_rng(7)
+    n, M = 40, 12
+    Xs = rng.normal(size=(n, 5))
+    Us = rng.normal(size=(n, 2)) * [30, 10]
+    R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
+    m = MASKS[mask]
+    ours = critic.critic_replay(Xs, Us, R, m, 1.0, 0.9, M, 2, 1e-3, -1e9, 1e9, False, 1e3)
+    ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, 2, 1e-3, m)
+    np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    assert np.all(ours[m == 0] == 0.0) and np.all(ours[m == 1] != 0.0)
 
 
 @pytest.mark.parametrize("agent", ["rql", "sql"])

@@ -15,6 +15,7 @@ from scipy.optimize._numdiff import approx_derivative
 import predrl
 from predrl.config import CHOICES, ConfigError, config_hash
 from predrl.engine import critic_variants as V
+from predrl.agents.parts import mpc_stages
 from predrl.engine.critic import NFEAT, features
 from predrl.engine.rk45 import rk45_step
 from tests.conftest import make_cfg
@@ -160,7 +161,7 @@ def test_stale_prediction_start_enters_only_the_predictor():
     U = rng.uniform([-300, -100], [300, 100], (4, 2))
     R = np.array([1.0, 10.0, 1.0, 0.1, 0.2, 1e-3, 1e-3])
     P = np.empty((4, 7, 7))
-    O.stage_weights(O.MPC, R, np.zeros((7, 7)), 1.0, P)
+    O.stage_weights(mpc_stages(4, 1.0), R, np.zeros((7, 7)), P)
     h = 0.02
 
     def phi(z, u):
@@ -386,7 +387,8 @@ def test_compiled_differences_are_scipys(start):
     N = 4
     x = np.array([1.0, -2.0, 0.3, 0.5, -0.2])
     P = np.empty((N, 7, 7))
-    O.stage_weights(O.MPC, np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)), 1.0, P)
+    O.stage_weights(mpc_stages(N, 1.0), np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)),
+                     P)
     c, r = np.zeros(2), np.array([300.0, 100.0])
     lo, hi = np.tile(c - r, N), np.tile(c + r, N)
     u = {"ones": np.tile([-30.0, -10.0], N), "random": rng.uniform(lo, hi),

@@ -2,13 +2,13 @@
 
 - `model`: ENDI dynamics, the exact sample-and-hold plant, the predictor Φ (Euler, RK4) with
   its Jacobian, goal test, status codes, `PlantSettings`;
-- `objective`: the stage cost ρ, the stage matrices P_i, the actor objective with its adjoint
-  gradient, and J_MPC, J_RQL, J_SQL as `mpc_objective`, `rql_objective`, `sql_objective`;
+- `objective`: the stage cost ρ, the stage matrices P_i of an agent's stage table
+  (`predrl.agents.parts`), the actor objective with its adjoint gradient;
 - `linalg`: Cholesky, the box-constrained QP;
 - `critic`: features φ, critic matrix, `td_error`, `critic_cost`, the TD least squares,
   spectrum projection, per-step update, `CriticSettings`;
-- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the agent /
-  solver / predictor codes, `ActorSettings`;
+- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the solver /
+  predictor codes, `ActorSettings`;
 - `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
 - `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
 

@@ -11,9 +11,6 @@ from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
 from .objective import (  # noqa: F401
-    MPC,
-    RQL,
-    SQL,
     _adjoint_step,
     objective_scaled,
     objective_scaled_into,
@@ -22,14 +19,15 @@ from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP = 0, 1  # the actor's solvers
 
-# The actor's settings as they enter the compiled loop: kind (MPC, RQL, SQL), solver (FAST,
-# SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
+# The actor's settings as they enter the compiled loop: stages (the agent's stage table, N × 2
+# floats: per predicted stage the weight of the stage cost and of the critic,
+# `predrl.agents.parts`), solver (FAST, SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
 # initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
 # gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
 # slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools).
 ActorSettings = namedtuple("ActorSettings", [
-    "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
+    "stages", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
     "slsqp_numerical", "slsqp_physical"])
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1

@@ -20,11 +20,12 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 # switches (`critic_variants`): learning (bool: false keeps the initial weights), optimizer
 # (OPT_LSQ, OPT_SLSQP), data (DATA_LATEST, DATA_OLDEST), buffer_rows B (int), pair
 # (PAIR_APPLIED, PAIR_PREVIOUS_ACTION), and SLSQP's slsqp_restart_initial (bool), slsqp_tol
-# (float), slsqp_max_iter (int), slsqp_numerical (bool).
+# (float), slsqp_max_iter (int), slsqp_numerical (bool); features: the agent's feature mask
+# (NFEAT floats, 1.0 for a feature the critic has, `predrl.agents.parts.feature_mask`).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
     "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
-    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical"])
+    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "features"])
 
 
 @njit(cache=True, inline="always")
@@ -51,6 +52,27 @@ def critic_matrix(theta, out):
                 out[a, b] = 0.5 * theta[n]
                 out[b, a] = 0.5 * theta[n]
             n += 1
+
+
+@njit(cache=True, inline="always")
+def features_masked(x, u, mask, out):
+    """φ(x, u) of the agent's critic: the features of `features` whose mask entry is 0 (the
+    monomials the critic does not have; `predrl.agents.parts.feature_mask`) set to 0. A
+    state-value critic's mask drops every monomial with an action, so its φ is φ(x, 0)."""
+    features(x, u, out)
+    for n in range(out.shape[0]):
+        if mask[n] == 0.0:
+            out[n] = 0.0
+
+
+@njit(cache=True)
+def initial_weights(initial_weight, mask):
+    """The critic's weights at the start of a run: initial_weight for every feature the
+    critic has, 0 for the others (they stay 0: their feature is 0 on every TD row)."""
+    out = np.empty(mask.shape[0])
+    for n in range(mask.shape[0]):
+        out[n] = initial_weight if mask[n] != 0.0 else 0.0
+    return out
 
 
 @njit(cache=True, inline="always")
@@ -254,25 +276,90 @@ def psd_project(theta, emax):
 
 
 @njit(cache=True)
-def critic_state(buf_size, initial_weight):
+def psd_project_masked(theta, emax, mask):
+    """`psd_project` for the agent's critic, in place: the full map as `psd_project`; a map
+    without mixed terms (diagonal) clips each weight to [0, emax] (its eigenvalues); otherwise
+    the spectrum of the block of the z's whose square is a feature (a state-value critic: the
+    state's) is clipped, and every weight outside that block or masked is 0."""
+    full = True
+    mixed = False
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            full = full and mask[n] != 0.0
+            mixed = mixed or (a != b and mask[n] != 0.0)
+            n += 1
+    if full:
+        psd_project(theta, emax)
+        return
+    live = np.empty(NZ, dtype=np.int64)
+    pos = np.full(NZ, -1, dtype=np.int64)
+    nl = 0
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if a == b and mask[n] != 0.0:
+                pos[a] = nl
+                live[nl] = a
+                nl += 1
+            n += 1
+    if not mixed:
+        n = 0
+        for a in range(NZ):
+            for b in range(a, NZ):
+                theta[n] = min(max(theta[n], 0.0), emax) if a == b and mask[n] != 0.0 else 0.0
+                n += 1
+        return
+    P = np.zeros((nl, nl))
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if pos[a] >= 0 and pos[b] >= 0 and mask[n] != 0.0:
+                v = theta[n] if a == b else 0.5 * theta[n]
+                P[pos[a], pos[b]] = v
+                P[pos[b], pos[a]] = v
+            n += 1
+    if not _inside_spectrum_box(P, emax):
+        ev, V = np.linalg.eigh(P)
+        for i in range(nl):
+            ev[i] = min(max(ev[i], 0.0), emax)
+        for i in range(nl):
+            for j in range(i, nl):
+                acc = 0.0
+                for k in range(nl):
+                    acc += V[i, k] * ev[k] * V[j, k]
+                P[i, j] = acc
+                P[j, i] = acc
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            inside = pos[a] >= 0 and pos[b] >= 0 and mask[n] != 0.0
+            theta[n] = (P[pos[a], pos[b]] * (1.0 if a == b else 2.0)) if inside else 0.0
+            n += 1
+
+
+@njit(cache=True)
+def critic_state(buf_size, initial_weight, mask):
     """The critic's state at the start of a run: the ring buffer of the last buf_size + 2
     applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the
-    TD least squares (see `critic_update`), the weights (all initial_weight) and a spare vector."""
+    TD least squares (see `critic_update`), the weights (`initial_weights`) and a spare
+    vector."""
     nb = buf_size + 2
     return (np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)),
-            np.zeros((NFEAT, NFEAT)), np.zeros(NFEAT), np.full(NFEAT, initial_weight),
+            np.zeros((NFEAT, NFEAT)), np.zeros(NFEAT), initial_weights(initial_weight, mask),
             np.empty(NFEAT))
 
 
 @njit(cache=True)
 def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma, ridge,
-                  wmin, wmax, psd, emax):
+                  wmin, wmax, psd, emax, mask):
     """The critic's part of control step k, in place on theta: bring the sufficient
     statistics H, C, d up to the transitions j = max(1, k - buf_size) .. k - 1 (pairs
     j-1 -> j, both applied; updated as transitions enter and leave, recomputed every
     buf_size steps) of the ring buffer bphi, brho (features and stage costs of the applied
     pairs, row j % len), then, every `period` steps, solve the TD least squares and, if psd,
-    clip the critic matrix's spectrum to [0, emax]. Returns (solved, solve succeeded)."""
+    clip the critic matrix's spectrum to [0, emax] (`psd_project_masked` with the critic's
+    feature mask). Returns (solved, solve succeeded)."""
     if k < 2:
         return False, True
     nb = bphi.shape[0]
@@ -297,20 +384,21 @@ def critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, ga
     if ok:
         theta[:] = theta_new
         if psd:
-            psd_project(theta, emax)
+            psd_project_masked(theta, emax, mask)
     return True, ok
 
 
 @njit(cache=True)
-def critic_replay(Xs, Us, R, initial_weight, gamma, buf_size, period, ridge, wmin, wmax, psd, emax):
+def critic_replay(Xs, Us, R, mask, initial_weight, gamma, buf_size, period, ridge, wmin, wmax,
+                  psd, emax):
     """The critic updates of a closed loop replayed on its applied pairs (x_k, u_k), rows of
-    Xs and Us, without the actor: what the critic costs per step (the benchmark times it).
-    Returns the final weights."""
-    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight)
+    Xs and Us, without the actor, for the critic of feature mask `mask`: what the critic costs
+    per step (the benchmark times it). Returns the final weights."""
+    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight, mask)
     nb = bphi.shape[0]
     for k in range(Xs.shape[0]):
         critic_update(k, bphi, brho, H, C, d, buf_size, period, theta, theta_new, gamma,
-                      ridge, wmin, wmax, psd, emax)
-        features(Xs[k], Us[k], bphi[k % nb])
+                      ridge, wmin, wmax, psd, emax, mask)
+        features_masked(Xs[k], Us[k], mask, bphi[k % nb])
         brho[k % nb] = stage_cost(Xs[k], Us[k], R)
     return theta

@@ -10,17 +10,19 @@ import tempfile
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent  # predrl/
-# besides every file of predrl/engine/ and predrl/systems/, the modules whose code makes a
-# run's numbers
-OTHER_FILES = ("agents.py", "episode.py")
+# besides every file of predrl/engine/, predrl/systems/ and predrl/agents/, the modules whose
+# code makes a run's numbers
+OTHER_FILES = ("episode.py",)
 CACHE_ENV = "PREDRL_NUMBA_CACHE"
 
 
 def engine_files(package: Path = PACKAGE) -> list[Path]:
-    """The files hashed: every Python file of package/engine/ and of the built-in systems
-    (package/systems/), and OTHER_FILES, in a fixed order."""
-    return (sorted((package / "engine").glob("*.py")) + sorted((package / "systems").glob("*.py"))
-            + [package / n for n in OTHER_FILES])
+    """The files hashed: every Python file of package/engine/, of the built-in systems
+    (package/systems/) and of the agents (package/agents/), and OTHER_FILES, in a fixed
+    order."""
+    return [*(f for d in ("engine", "systems", "agents")
+              for f in sorted((package / d).glob("*.py"))),
+            *(package / n for n in OTHER_FILES)]
 
 
 def fingerprint(package: Path = PACKAGE) -> str:

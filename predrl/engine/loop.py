@@ -10,13 +10,13 @@ makes the gaps δ or 1.5δ on a δ/2 grid. The control step itself, `_control_st
 actor, stage cost), is the same under both.
 """
 
+import math
 from collections import namedtuple
 
 import numpy as np
 from numba import njit, objmode
 
 from .actor import (
-    MPC,
     NTALLY,
     PREDICT_FROM_STALE,
     TALLY_HESSIANS,
@@ -32,8 +32,8 @@ from .critic import (
     critic_matrix,
     critic_state,
     critic_update,
-    features,
-    psd_project,
+    features_masked,
+    psd_project_masked,
 )
 from .critic_variants import (
     DATA_LATEST,
@@ -52,6 +52,7 @@ from .model import (
     NZ,
     PLANT_EXACT,
     STATUS_DIVERGED,
+    STATUS_NOT_FINITE,
     STATUS_OK,
     dynamics,
     goal,
@@ -132,7 +133,7 @@ def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows
     if ok or critic.optimizer == OPT_SLSQP:
         theta[:] = theta_new
         if critic.psd_projection:
-            psd_project(theta, critic.eigenvalue_max)
+            psd_project_masked(theta, critic.eigenvalue_max, critic.features)
     return True, ok
 
 
@@ -152,7 +153,8 @@ def episode(x0, plant, actor, critic, run, world):
     model_params = world.model_params
     observe = world.noise.shape[0] > 0
     disturb = world.disturbance.shape[0] > 0
-    kind, solver, method = actor.kind, actor.solver, actor.method
+    stages, solver, method = actor.stages, actor.solver, actor.method
+    mask = critic.features
     warm_start, init_action, lo, hi = actor.warm_start, actor.init_action, actor.lo, actor.hi
     R, gamma, max_iter, tol = actor.R, actor.gamma, actor.max_iter, actor.tol
     N, pred_step = actor.horizon, actor.pred_step
@@ -197,12 +199,15 @@ def episode(x0, plant, actor, critic, run, world):
         plan[i, :] = w_init
     P = np.empty((N, NZ, NZ))
     PQ = np.zeros((NZ, NZ))
-    use_critic = kind != MPC and critic.learning
+    has_critic_term = False
+    for i in range(N):
+        has_critic_term = has_critic_term or stages[i, 1] != 0.0
+    use_critic = has_critic_term and critic.learning
     # the default critic slides its sums over the latest applied transitions; every other
     # combination of the switches refits from the history of pushed pairs
     fast_critic = (critic.optimizer == OPT_LSQ and critic.data == DATA_LATEST
                    and critic.pair == PAIR_APPLIED)
-    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight)
+    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight, mask)
     nb = bphi.shape[0]
     nh = max(buf_size, critic.buffer_rows) + 2
     hphi = np.zeros((nh if not fast_critic else 1, NFEAT))
@@ -213,7 +218,7 @@ def episode(x0, plant, actor, critic, run, world):
     theta_init = theta.copy()
     n_pushed = 0
     critic_matrix(theta, PQ)
-    stage_weights(kind, R, PQ, gamma, P)
+    stage_weights(stages, R, PQ, P)
     stats = np.zeros(8, dtype=np.int64)  # indexed by STAT_*
     tally = np.zeros(NTALLY, dtype=np.int64)  # indexed by actor.TALLY_*
     cost_ctl = 0.0  # Σ_k ρ(x_k, u_k) δ
@@ -283,14 +288,14 @@ def episode(x0, plant, actor, critic, run, world):
             xo = x_obs
             xpo = xp_obs
         # --- critic
-        if kind != MPC and critic.learning:
+        if use_critic:
             if fast_critic:
                 updated, ok = critic_update(k, bphi, brho, H, C, d, buf_size, critic_period,
                                             theta, theta_new, gamma, ridge, wmin, wmax, psd,
-                                            emax)
+                                            emax, mask)
             else:
                 if critic.pair == PAIR_PREVIOUS_ACTION:
-                    features(xo, u, hphi[n_pushed % nh])
+                    features_masked(xo, u, mask, hphi[n_pushed % nh])
                     hrho[n_pushed % nh] = stage_cost(xo, u, R)
                     n_pushed += 1
                 updated = False
@@ -305,9 +310,9 @@ def episode(x0, plant, actor, critic, run, world):
                     stats[STAT_CRITIC_FAILED] += 1
             if updated or not fast_critic:
                 critic_matrix(theta, PQ)
-                stage_weights(kind, R, PQ, gamma, P)
+                stage_weights(stages, R, PQ, P)
         # --- actor
-        it, conv, failed, _ = actor_step(xo, xpo, plan, P, pred_step, model_params, method,
+        it, conv, failed, J = actor_step(xo, xpo, plan, P, pred_step, model_params, method,
                                          center, radius, w_init, warm_start, solver, max_iter,
                                          tol, fallback, ftol, numer, phys, tally)
         stats[STAT_SOLVES] += 1
@@ -317,6 +322,11 @@ def episode(x0, plant, actor, critic, run, world):
             stats[STAT_NOT_CONVERGED] += 1
         if failed:
             stats[STAT_FAILED] += 1
+        if not math.isfinite(J):
+            # the actor's objective is not finite even at the shifted previous plan: stop
+            # before applying anything (the run is reported as failed, naming the sample)
+            status = STATUS_NOT_FINITE
+            break
         for a in range(NU):
             u[a] = center[a] + radius[a] * plan[0, a]
         if disturb:
@@ -333,10 +343,10 @@ def episode(x0, plant, actor, critic, run, world):
             t_park = k * dt if exact_clock else t
         if use_critic:
             if fast_critic:
-                features(xo, u, bphi[k % nb])
+                features_masked(xo, u, mask, bphi[k % nb])
                 brho[k % nb] = rho_seen
             elif critic.pair == PAIR_APPLIED:
-                features(xo, u, hphi[n_pushed % nh])
+                features_masked(xo, u, mask, hphi[n_pushed % nh])
                 hrho[n_pushed % nh] = rho_seen
                 n_pushed += 1
         steps = k + 1

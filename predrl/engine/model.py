@@ -15,7 +15,9 @@ from .system import NU, NX, dynamics, goal, jacobian, plant_step, runaway  # noq
 
 NZ = NX + NU
 EULER, RK4 = 0, 1  # the predictor's methods
-STATUS_OK, STATUS_DIVERGED = 0, 1  # a run's status
+# a run's status: ok, diverged (runaway state or a failed integrator step), stopped at a
+# sample whose actor objective is not finite
+STATUS_OK, STATUS_DIVERGED, STATUS_NOT_FINITE = 0, 1, 2
 
 
 @njit(cache=True, inline="always")

@@ -1,10 +1,10 @@
 """The actor objectives: the stage cost ρ, the quadratic-form matrices P_i of MPC, RQL and SQL,
-the objective over the prediction with its adjoint gradient, and the three agents' objectives
-as named functions.
+the objective over the prediction with its adjoint gradient (every agent's objective is a stage
+table, `predrl.agents.parts`, which names MPC's, RQL's, SQL's and RPV's).
 
 Every stage term of every actor objective is a quadratic form zᵀ P_i z with a symmetric 7×7
-matrix P_i: γ^{i-1}·diag(R) for a stage cost, the critic matrix for a Q-term (see
-`stage_weights`). The actor optimizes scaled actions w ∈ [-1, 1]^{N×2}, u = c + r·w.
+matrix P_i = a_i diag(R) + b_i P_Q, from the agent's stage table (see `stage_weights`). The
+actor optimizes scaled actions w ∈ [-1, 1]^{N×2}, u = c + r·w.
 """
 
 import numpy as np
@@ -12,7 +12,6 @@ from numba import njit
 
 from .model import NU, NX, NZ, predict_step
 
-MPC, RQL, SQL = 0, 1, 2  # the agents' kinds (actor objectives)
 
 
 @njit(cache=True, inline="always")
@@ -27,23 +26,22 @@ def stage_cost(x, u, R):
 
 
 @njit(cache=True)
-def stage_weights(kind, R, PQ, gamma, out):
-    """Quadratic-form matrices P_i (N × 7 × 7) of the actor objective of `kind`:
-    MPC: γ^{i-1} diag(R) for i = 1..N; RQL: those for i < N and the critic matrix at i = N;
-    SQL: the critic matrix at every i."""
+def stage_weights(T, R, PQ, out):
+    """Quadratic-form matrices P_i (N × NZ × NZ) of the actor objective whose stage table is T
+    (N × 2, `predrl.agents.parts`): P_i = a_i diag(R) + b_i PQ with (a_i, b_i) = T[i], PQ the
+    critic matrix (MPC: a_i = γ^{i-1}, b_i = 0; RQL: those for i < N and b_N = 1; SQL:
+    b_i = 1; RPV: a_i = γ^{i-1} for i < N, b_N = γ^{N-1} with a state-value critic). A zero
+    weight adds nothing, so a term of one kind is formed exactly as it always was."""
     N = out.shape[0]
-    g = 1.0
     for i in range(N):
-        use_q = kind == SQL or (kind == RQL and i == N - 1)
+        wa = T[i, 0]
+        wb = T[i, 1]
         for a in range(NZ):
             for b in range(NZ):
-                if use_q:
-                    out[i, a, b] = PQ[a, b]
-                elif a == b:
-                    out[i, a, b] = g * R[a]
-                else:
-                    out[i, a, b] = 0.0
-        g *= gamma
+                v = wb * PQ[a, b] if wb != 0.0 else 0.0
+                if a == b and wa != 0.0:
+                    v = wa * R[a] + v if wb != 0.0 else wa * R[a]
+                out[i, a, b] = v
 
 
 @njit(cache=True, inline="always")
@@ -164,42 +162,3 @@ def objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radi
             for a in range(NU):
                 G[i, a] *= radius[a]
     return J
-
-
-@njit(cache=True)
-def _agent_objective(kind, x0, U, R, PQ, gamma, pred_step, params, method):
-    P = np.empty((U.shape[0], NZ, NZ))
-    stage_weights(kind, R, PQ, gamma, P)
-    return objective(x0, x0, U, P, pred_step, params, method, U[:0])
-
-
-@njit(cache=True)
-def mpc_objective(x0, U, R, gamma, pred_step, params, method):
-    """MPC's actor objective over the actions U = (u_1 .. u_N) (N × 2):
-
-        J_MPC = Σ_{i=1..N} γ^{i-1} ρ(x̂_i, u_i),
-
-    x̂_1 = x0, x̂_{i+1} = Φ(pred_step, x̂_i, u_i), ρ the stage cost of weights R."""
-    PQ = np.zeros((NZ, NZ))
-    return _agent_objective(MPC, x0, U, R, PQ, gamma, pred_step, params, method)
-
-
-@njit(cache=True)
-def rql_objective(x0, U, R, PQ, gamma, pred_step, params, method):
-    """Roll-out Q-learning's actor objective:
-
-        J_RQL = Σ_{i=1..N-1} γ^{i-1} ρ(x̂_i, u_i) + Q̂(x̂_N, u_N),
-
-    Q̂(z) = ϑ·φ(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
-    return _agent_objective(RQL, x0, U, R, PQ, gamma, pred_step, params, method)
-
-
-@njit(cache=True)
-def sql_objective(x0, U, PQ, pred_step, params, method):
-    """Stacked Q-learning's actor objective:
-
-        J_SQL = Σ_{i=1..N} Q̂(x̂_i, u_i),
-
-    Q̂(z) = zᵀ PQ z, PQ the critic matrix of ϑ (`critic.critic_matrix`)."""
-    R = np.zeros(NZ)
-    return _agent_objective(SQL, x0, U, R, PQ, 1.0, pred_step, params, method)
