@@ -26,11 +26,31 @@ import pandas as pd
 
 from predrl import bench_casadi
 from predrl.agents import WORK, Agent
-from predrl.baseline import AGENTS, BASELINE
+from predrl.agents.spec import NAMES as AGENTS
+from predrl.baseline import BASELINE
 from predrl.config import load_config
 from predrl.episode import simulate, start_angle
 from predrl.runformat import format_value
 from predrl.systems import from_config
+
+# the agent of docs/example_agent/ (a module from outside the package), timed beside the
+# built-in ones when the checkout has it
+EXAMPLE_AGENT = "mpcq"
+_EXAMPLE_DIR = Path(__file__).resolve().parent.parent / "docs" / "example_agent"
+
+
+def agent_overrides(agent: str) -> list[str]:
+    """The overrides that choose `agent`: its config group, and for the example agent its
+    conf folder on hydra.searchpath and its module."""
+    if agent == EXAMPLE_AGENT:
+        return [f"hydra.searchpath=[file://{_EXAMPLE_DIR / 'conf'}]", f"agent={agent}",
+                f"agent.module={_EXAMPLE_DIR / 'mpcq.py'}"]
+    return [f"agent={agent}"]
+
+
+def default_agents() -> list[str]:
+    """Every built-in agent, and the example agent if the checkout has it."""
+    return [*AGENTS, *([EXAMPLE_AGENT] if (_EXAMPLE_DIR / "mpcq.py").is_file() else [])]
 
 
 def time_episode(cfg, one_step, x0, repeats: int, clock=time.perf_counter) -> tuple:
@@ -137,7 +157,7 @@ def _system_rows(args, base: list[str]) -> list[dict]:
         t_long = option(module_of(load_config([f"system={system}"]).system),
                         "STUDY_SIZE")["t_final"]
         for agent in args.agents:
-            common = base + [f"system={system}", f"agent={agent}", "horizon=5",
+            common = base + [f"system={system}", *agent_overrides(agent), "horizon=5",
                              "agent.solver=fast"]
             us, _, s = _time_loop(common + [f"experiment.t_final={args.window}"], repeats=10)
             us_long, _, sl = _time_loop(common + [f"experiment.t_final={t_long}"], repeats=1)
@@ -176,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long", type=float, default=600.0,
                    help="seconds of the whole run timed for fast (default 600)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10])
-    p.add_argument("--agents", nargs="+", default=list(AGENTS))
+    p.add_argument("--agents", nargs="+", default=default_agents(),
+                   help=f"default: {' '.join(default_agents())}")
     p.add_argument("--systems", nargs="*", default=["kinematic", "pendulum"],
                    help="other systems timed at N = 5 (the systems table); none: skip it")
     p.add_argument("--out", default="results/bench")
@@ -193,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
                bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
                           "[{elapsed} elapsed, {remaining} left]")
     for agent, N in bar:
-        common = base + [f"agent={agent}", f"horizon={N}"]
+        common = base + [*agent_overrides(agent), f"horizon={N}"]
         window = common + [f"experiment.t_final={args.window}"]
         fast_us, setup_ms, fs = _time_loop(window + ["agent.solver=fast"], repeats=10)
         if agent == "mpc":
@@ -211,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             "fast_long_iters": round(s["solver"]["iterations_mean"], 2),
             "status_long": s["status"], "setup_ms": round(setup_ms, 2),
         }
-        if agent != "mpc":
+        if Agent(load_config(window)).uses_critic:
             critic_us = _time_critic(window + ["agent.solver=fast"], repeats=20)
             row["critic_us"] = round(critic_us, 2)
             if fast_us > critic_us:

@@ -22,6 +22,8 @@ config failed a check (nothing compiled), 3 a closed loop failed.
     python -m predrl.check system=pendulum
     python -m predrl.check hydra.searchpath=[file:///abs/conf] system=double_integrator \\
         --agents mpc --solvers fast --steps 5
+    python -m predrl.check hydra.searchpath=[file:///abs/conf] agent.module=/abs/mpcq.py \\
+        --agents mpcq
 """
 
 from __future__ import annotations
@@ -105,8 +107,8 @@ def system_checks(state: dict):
 
 
 # The plugin kinds whose modules are checked, in this order; the closed loops then run them
-# together. An agent module (when agents are plugins) adds ("agent", <its checks>) here, a
-# function of `state` like `system_checks`.
+# together. Each agent is checked against its contract (`predrl.contracts.agent`) when its
+# config is loaded for its closed loops (a failure is the loop's one FAIL line).
 PLUGINS = (("system", system_checks),)
 
 
@@ -246,13 +248,15 @@ def run_loops(mode: str, overrides: list[str], agents, solvers, steps: int,
 # ----------------------------------------------------------------------------- entry point
 
 def parse_args(argv):
-    from predrl.baseline import AGENTS, SOLVERS
+    from predrl.agents.spec import NAMES as AGENTS
+    from predrl.baseline import SOLVERS
 
     p = argparse.ArgumentParser(prog="python -m predrl.check",
                                 description=__doc__.splitlines()[0])
     p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. system=pendulum")
     p.add_argument("--agents", default=",".join(AGENTS),
-                   help=f"comma-separated, of {', '.join(AGENTS)} (default: all)")
+                   help=f"comma-separated, of {', '.join(AGENTS)} (default: all) or your own "
+                        "(its conf/agent/<name>.yaml on hydra.searchpath)")
     p.add_argument("--solvers", default=",".join(SOLVERS),
                    help=f"comma-separated, of {', '.join(SOLVERS)} (default: all)")
     p.add_argument("--steps", type=int, default=10,
@@ -265,11 +269,15 @@ def parse_args(argv):
     args = p.parse_intermixed_args(argv)
     args.agents = [a for a in args.agents.split(",") if a]
     args.solvers = [s for s in args.solvers.split(",") if s]
-    for key, got, allowed in (("--agents", args.agents, AGENTS),
+    own = any(o.startswith("hydra.searchpath=") for o in args.overrides)
+    for key, got, allowed in (("--agents", args.agents, None if own else AGENTS),
                               ("--solvers", args.solvers, SOLVERS)):
-        bad = [v for v in got if v not in allowed]
+        bad = [v for v in got if allowed is not None and v not in allowed]
         if bad or not got:
-            p.error(f"{key} {','.join(bad) or '(none)'}: allowed are {', '.join(allowed)}")
+            names = ", ".join(allowed or AGENTS)
+            p.error(f"{key} {','.join(bad) or '(none)'}: allowed are {names}"
+                    + (", or an agent of your own on hydra.searchpath" if key == "--agents"
+                       else ""))
     if args.steps < 2:
         p.error(f"--steps {args.steps}: must be >= 2")
     picked = [o for o in args.overrides if o.split("=", 1)[0] in ("agent", "agent.solver")]

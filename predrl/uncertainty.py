@@ -148,8 +148,8 @@ def draws(cfg, run: int, n_samples: int, nx: int, nu: int) -> tuple[np.ndarray, 
 
 def without_effect(d: dict) -> dict:
     """The plain config d without the sections that change nothing (no model error, no noise,
-    no disturbance, no agent module): the config hash of a run without them is the one from before they
-    existed."""
+    no disturbance, no agent module): the config hash of a run without them is the one from
+    before they existed."""
     d = dict(d)
     agent = dict(d.get("agent", {}))
     model = agent.get("model")

@@ -34,6 +34,18 @@ def test_bench_writes_its_table(tmp_path):
     assert "The fast solver's work per control step" in md
 
 
+def test_bench_times_the_new_agents_and_the_example_agent(tmp_path):
+    """Every built-in agent and the agent of docs/example_agent/ are in the default list; the
+    RPV and the example agent have a critic, so their critic's share is timed."""
+    assert bench.default_agents() == ["mpc", "rql", "sql", "rpv", "rql_diag", "mpcq"]
+    out = tmp_path / "bench"
+    assert bench.main(["--window", "0.2", "--long", "0.3", "--horizons", "3",
+                       "--agents", "rpv", "mpcq", "--systems", "--out", str(out)]) == 0
+    df = pd.read_csv(out / "bench.csv")
+    assert list(df["agent"]) == ["rpv", "mpcq"] and list(df["status_long"]) == ["ok", "ok"]
+    assert ((0 < df["critic_us"]) & (df["critic_us"] < df["fast_us"])).all()
+
+
 def test_bench_anchor_column(tmp_path, monkeypatch):
     """The CasADi anchor's table: with casadi, IPOPT's times and the ratio to the fast loop;
     without it, the column says "not installed" and the rest is empty."""

@@ -1,5 +1,6 @@
 """Short closed loops of every built-in system (and the example of docs/example_system/) ×
-agent × solver in plain Python (NUMBA_DISABLE_JIT=1, through `python -m predrl.check`): the
+agent (every built-in one, and the example of docs/example_agent/) × solver in plain Python
+(NUMBA_DISABLE_JIT=1, through `python -m predrl.check`): the
 whole engine runs as Python and numpy checks every index, so an index out of range cannot pass
 unseen; seconds per system. The same loops compiled with numba's bounds checking
 (NUMBA_BOUNDSCHECK=1, a fresh numba cache) cost about 2 min of CPU per system and run in CI
@@ -16,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from predrl.baseline import AGENTS, SOLVERS
+from predrl.agents.spec import NAMES as AGENTS
+from predrl.baseline import SOLVERS
 from predrl.systems import BUILTIN
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,3 +54,16 @@ def test_every_agent_and_solver_in_plain_python(system):
     assert p.returncode == 0, p.stdout + p.stderr[-2000:]
     got = loop_lines(p.stdout, "closed loop in plain Python")
     assert got == {f"{a}/{s}": "ok" for a in AGENTS for s in SOLVERS}, p.stdout
+
+
+AGENT_EXAMPLE = ROOT / "docs" / "example_agent"
+
+
+@pytest.mark.parametrize("system", BUILTIN)
+def test_the_example_agent_in_plain_python(system):
+    p = check(f"system={system}", f"hydra.searchpath=[file://{AGENT_EXAMPLE / 'conf'}]",
+              f"agent.module={AGENT_EXAMPLE / 'mpcq.py'}", "--agents", "mpcq", "--no-compiled",
+              "--steps", "5", timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr[-2000:]
+    got = loop_lines(p.stdout, "closed loop in plain Python")
+    assert got == {f"mpcq/{s}": "ok" for s in SOLVERS}, p.stdout

@@ -13,9 +13,9 @@ from scipy.optimize import Bounds, minimize
 from scipy.optimize._numdiff import approx_derivative
 
 import predrl
+from predrl.agents.parts import mpc_stages
 from predrl.config import CHOICES, ConfigError, config_hash
 from predrl.engine import critic_variants as V
-from predrl.agents.parts import mpc_stages
 from predrl.engine.critic import NFEAT, features
 from predrl.engine.rk45 import rk45_step
 from tests.conftest import make_cfg

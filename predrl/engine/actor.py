@@ -21,9 +21,10 @@ FAST, SLSQP = 0, 1  # the actor's solvers
 
 # The actor's settings as they enter the compiled loop: stages (the agent's stage table, N × 2
 # floats: per predicted stage the weight of the stage cost and of the critic,
-# `predrl.agents.parts`), solver (FAST, SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
-# initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
-# gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
+# `predrl.agents.parts`), solver (FAST, SLSQP), method (EULER, RK4) (ints); warm_start
+# (bool); init_action, lo, hi (the action's initial value and bounds, 2 floats each) and R
+# (the 7 stage-cost weights) as float64 arrays; gamma (float), max_iter (int), tol (float),
+# horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
 # slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools).
 ActorSettings = namedtuple("ActorSettings", [

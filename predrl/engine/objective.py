@@ -13,7 +13,6 @@ from numba import njit
 from .model import NU, NX, NZ, predict_step
 
 
-
 @njit(cache=True, inline="always")
 def stage_cost(x, u, R):
     """ρ(x, u) = χᵀ diag(R) χ with χ = [x | u]."""

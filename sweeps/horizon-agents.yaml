@@ -1,0 +1,21 @@
+# The paper's horizon study with the agents beyond the paper's three (docs/agents.md): N in
+# {2, ..., 10} (RPV is defined from N = 2), each value x agent in {mpc, rql, sql, rpv,
+# rql_diag}: one experiment (30 runs x 120 s) per combination, every agent on the same runs.
+#   python -m predrl --config-dir sweeps --config-name horizon-agents [overrides]
+# Results: <results_dir>/horizon-agents/runs/...; rerunning the same command resumes.
+defaults:
+  - config
+  - _self_
+
+study: horizon-agents
+# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
+experiment:
+  runs: 30
+  t_final: 120.0       # [s]: the paper's 600 s would take five times as long
+
+hydra:
+  mode: MULTIRUN       # no -m needed
+  sweeper:
+    params:
+      agent: mpc,rql,sql,rpv,rql_diag
+      horizon: range(2,11)

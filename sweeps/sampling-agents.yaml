@@ -1,0 +1,21 @@
+# The paper's sampling-time study with the agents beyond the paper's three (docs/agents.md):
+# delta in {0.001, 0.005, 0.01, 0.015, 0.02}, each value x agent in {mpc, rql, sql, rpv,
+# rql_diag}: one experiment (30 runs x 120 s) per combination, every agent on the same runs.
+#   python -m predrl --config-dir sweeps --config-name sampling-agents [overrides]
+# Results: <results_dir>/sampling-agents/runs/...; rerunning the same command resumes.
+defaults:
+  - config
+  - _self_
+
+study: sampling-agents
+# the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
+experiment:
+  runs: 30
+  t_final: 120.0       # [s]: the paper's 600 s would take five times as long
+
+hydra:
+  mode: MULTIRUN       # no -m needed
+  sweeper:
+    params:
+      agent: mpc,rql,sql,rpv,rql_diag
+      sampling_time: 0.001,0.005,0.01,0.015,0.02
