@@ -112,15 +112,16 @@ def system_checks(state: dict):
 PLUGINS = (("system", system_checks),)
 
 
-def module_checks(overrides: list[str]) -> dict | None:
-    """Run the checks of every plugin module and of the config, one line each; the state
-    (config, modules) if all passed, else None."""
+def module_checks(overrides: list[str], agent: str | None = None) -> dict | None:
+    """Run the checks of every plugin module and of the config (with `agent`, the first
+    agent of the closed loops, if given), one line each; the state (config, modules) if all
+    passed, else None."""
     from predrl.config import ConfigError, compose_config, validate
 
     try:
         from predrl.__main__ import _one_line
 
-        cfg = compose_config(overrides)
+        cfg = compose_config([*overrides, *([f"agent={agent}"] if agent else [])])
     except Exception as e:  # noqa: BLE001  (Hydra's composition errors)
         line(FAIL, "config composes", _one_line(e))
         return None
@@ -291,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--loop-child"]:
         return loop_child(json.loads(argv[1]))
     args = parse_args(argv)
-    if module_checks(args.overrides) is None:
+    if module_checks(args.overrides, args.agents[0]) is None:
         return EXIT_MODULE
     rc = run_loops("python", args.overrides, args.agents, args.solvers, args.steps, None)
     if rc or args.no_compiled:
