@@ -97,32 +97,29 @@ def _agent(name, method, N, gamma):
     return ag, w, pred_step_of(cfg), rng
 
 
-@pytest.mark.parametrize("name,method,N", CASES)
-def test_new_objective_matches_its_equation(name, method, N):
-    ag, w, h, rng = _agent(name, method, N, 0.9)
-    for _ in range(5):
-        x = random_state(rng)
-        U = random_actions(rng, N)
-        assert ag.objective(x, U) == pytest.approx(j_hand(name, w, x, U, 0.9, h, method),
-                                                   rel=1e-12, abs=1e-12)
+def central_differences(J, U):
+    """∂J/∂U by central differences, steps 1e-4 of ENDI's half-ranges (300 N, 100 N m)."""
+    fd = np.empty_like(U)
+    for i, a in np.ndindex(*U.shape):
+        e = 1e-4 * (300.0, 100.0)[a]
+        Up, Um = U.copy(), U.copy()
+        Up[i, a] += e
+        Um[i, a] -= e
+        fd[i, a] = (J(Up) - J(Um)) / (2 * e)
+    return fd
 
 
 @pytest.mark.parametrize("name,method,N", CASES)
-def test_new_gradient_matches_finite_differences_of_the_reference(name, method, N):
+def test_new_objective_and_gradient_match_the_reference(name, method, N):
+    """J against its equation to 1e-12; ∂J/∂u against central differences of the reference."""
     ag, w, h, rng = _agent(name, method, N, 0.95)
     for _ in range(4):
         x = random_state(rng)
         U = random_actions(rng, N)
+        assert ag.objective(x, U) == pytest.approx(j_hand(name, w, x, U, 0.95, h, method),
+                                                   rel=1e-12, abs=1e-12)
         G = ag.gradient(x, U)
-        fd = np.empty_like(U)
-        for i in range(N):
-            for a in range(2):
-                e = 1e-4 * (300.0 if a == 0 else 100.0)
-                Up, Um = U.copy(), U.copy()
-                Up[i, a] += e
-                Um[i, a] -= e
-                fd[i, a] = (j_hand(name, w, x, Up, 0.95, h, method)
-                            - j_hand(name, w, x, Um, 0.95, h, method)) / (2 * e)
+        fd = central_differences(lambda V, x=x: j_hand(name, w, x, V, 0.95, h, method), U)
         scale = np.abs(fd).max() + 1e-12
         np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-7 * scale)
         if name == "rpv":  # the last action does not enter J: V̂ is of the state alone

@@ -4,10 +4,7 @@ against the built-in MPC as a 2 × 2 sweep through the CLI with hydra.searchpath
 by the analysis. The stored runs are checked against the agent's definition: its critic learns
 the diagonal features z_a² and only those, and its runs are not MPC's."""
 
-import json
-import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -15,16 +12,11 @@ import numpy as np
 import pandas as pd
 
 from predrl.results import read_runs
+from tests.test_own_system import cli, pq_meta
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_agent"
 DIAGONAL = [a * 7 - a * (a - 1) // 2 for a in range(7)]  # positions of z_a² among the 28
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    return env
 
 
 def test_an_agent_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
@@ -36,8 +28,7 @@ def test_an_agent_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
             "agent=mpc,mpcq", "horizon=3,5", "experiment.runs=2", "experiment.t_final=2",
             "log.interval=0", "study=own", f"results_dir={tmp_path}", "runner.progress=false",
             "runner.n_jobs=1"]
-    proc = subprocess.run(args, cwd=user, text=True, capture_output=True, timeout=600,
-                          env=_env())
+    proc = cli(user, args)
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = read_runs(tmp_path / "own")
     assert len(runs) == 8 and set(runs["agent"]) == {"mpc", "mpcq"}
@@ -52,14 +43,8 @@ def test_an_agent_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
     mpc = runs[runs.agent == "mpc"].sort_values(["horizon", "run"]).total_cost.to_numpy()
     own = runs[runs.agent == "mpcq"].sort_values(["horizon", "run"]).total_cost.to_numpy()
     assert np.all(np.isfinite(own)) and not np.array_equal(mpc, own)
-    out = subprocess.run([sys.executable, "-m", "analysis", str(tmp_path / "own"),
-                          "--no-trajectories"], cwd=user, text=True, capture_output=True,
-                         timeout=600, env=_env())
+    out = cli(user, [sys.executable, "-m", "analysis", str(tmp_path / "own"),
+                     "--no-trajectories"])
     assert out.returncode == 0, out.stderr[-3000:]
     summary = pd.read_csv(tmp_path / "own" / "summary.csv")
     assert len(summary) == 4 and set(summary["agent"]) == {"mpc", "mpcq"}
-
-
-def pq_meta(path):
-    import pyarrow.parquet as pq
-    return json.loads(pq.read_metadata(path).metadata[b"predrl"])

@@ -26,6 +26,12 @@ def _env():
     return env
 
 
+def cli(cwd, args):
+    """A command run in the user's folder with predrl's checkout importable."""
+    return subprocess.run(args, cwd=cwd, text=True, capture_output=True, timeout=600,
+                          env=_env())
+
+
 def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
     user = tmp_path / "mine"
     (user / "conf" / "system").mkdir(parents=True)
@@ -35,8 +41,7 @@ def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
             "system=double_integrator", "agent=mpc,rql", "horizon=3,5", "experiment.runs=2",
             "experiment.t_final=10", "log.interval=0", "study=di", f"results_dir={tmp_path}",
             "runner.progress=false", "runner.n_jobs=1"]
-    proc = subprocess.run(args, cwd=user, text=True, capture_output=True, timeout=600,
-                          env=_env())
+    proc = cli(user, args)
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = read_runs(tmp_path / "di")
     assert len(runs) == 8 and set(runs["agent"]) == {"mpc", "rql"}
@@ -59,9 +64,8 @@ def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
     mpc = runs[(runs.agent == "mpc") & (runs.horizon == 5)]
     assert mpc["parked"].all()
     # the analysis reads the study and names the system
-    out = subprocess.run([sys.executable, "-m", "analysis", str(tmp_path / "di"),
-                          "--no-trajectories"], cwd=user, text=True, capture_output=True,
-                         timeout=600, env=_env())
+    out = cli(user, [sys.executable, "-m", "analysis", str(tmp_path / "di"),
+                     "--no-trajectories"])
     assert out.returncode == 0, out.stderr[-3000:]
     summary = pd.read_csv(tmp_path / "di" / "summary.csv")
     assert len(summary) == 4

@@ -11,63 +11,32 @@ from __future__ import annotations
 from enum import IntEnum
 
 
-class Solver(IntEnum):
-    """agent.solver: the compiled box SQP (engine.actor.FAST) | scipy's SLSQP (SLSQP)."""
-    fast = 0
-    slsqp = 1
+def _choice(name: str, doc: str, *values: str) -> type[IntEnum]:
+    """An enum of the config values `values` whose codes are 0, 1, … in that order."""
+    enum = IntEnum(name, {v: i for i, v in enumerate(values)})
+    enum.__doc__ = doc
+    return enum
 
 
-class Predictor(IntEnum):
-    """agent.predictor: Φ by Euler (engine.model.EULER) | classical RK4 (RK4)."""
-    euler = 0
-    rk4 = 1
-
-
-class PredictorStart(IntEnum):
-    """agent.predictor_start: the prediction steps from the current state | from the plant
-    state one integrator step older (rcognita); engine.actor.PREDICT_FROM_*."""
-    current = 0
-    stale = 1
-
-
-class CriticOptimizer(IntEnum):
-    """agent.critic.optimizer: exact box least squares | rcognita's SLSQP
-    (engine.critic_variants.OPT_*)."""
-    lsq = 0
-    slsqp = 1
-
-
-class CriticData(IntEnum):
-    """agent.critic.data: the latest transitions | rcognita's oldest rows
-    (engine.critic_variants.DATA_*)."""
-    latest = 0
-    oldest = 1
-
-
-class CriticPair(IntEnum):
-    """agent.critic.pair: (x_k, u_k) | rcognita's (x_k, u_{k-1})
-    (engine.critic_variants.PAIR_*)."""
-    applied = 0
-    previous_action = 1
-
-
-class Integrator(IntEnum):
-    """plant.integrator: exact sample-and-hold step | RK45 (engine.model.PLANT_*)."""
-    exact = 0
-    rk45 = 1
-
-
-class Clock(IntEnum):
-    """plant.clock: samples at kδ | rcognita's clock (engine.model.CLOCK_*)."""
-    exact = 0
-    rcognita = 1
-
-
-class Cost(IntEnum):
-    """plant.cost: Σ ρ δ per sample | rcognita's sum after every integrator step
-    (engine.model.COST_*)."""
-    control = 0
-    integrator = 1
+Solver = _choice("Solver", "agent.solver: the compiled box SQP (engine.actor.FAST) | scipy's "
+                 "SLSQP (SLSQP)", "fast", "slsqp")
+Predictor = _choice("Predictor", "agent.predictor: Φ by Euler (engine.model.EULER) | "
+                    "classical RK4 (RK4)", "euler", "rk4")
+PredictorStart = _choice("PredictorStart", "agent.predictor_start: from the current state | "
+                         "from the plant state one integrator step older (rcognita); "
+                         "engine.actor.PREDICT_FROM_*", "current", "stale")
+CriticOptimizer = _choice("CriticOptimizer", "agent.critic.optimizer: exact box least squares "
+                          "| rcognita's SLSQP (engine.critic_variants.OPT_*)", "lsq", "slsqp")
+CriticData = _choice("CriticData", "agent.critic.data: the latest transitions | rcognita's "
+                     "oldest rows (engine.critic_variants.DATA_*)", "latest", "oldest")
+CriticPair = _choice("CriticPair", "agent.critic.pair: (x_k, u_k) | rcognita's (x_k, u_{k-1}) "
+                     "(engine.critic_variants.PAIR_*)", "applied", "previous_action")
+Integrator = _choice("Integrator", "plant.integrator: exact sample-and-hold step | RK45 "
+                     "(engine.model.PLANT_*)", "exact", "rk45")
+Clock = _choice("Clock", "plant.clock: samples at kδ | rcognita's clock (engine.model.CLOCK_*)",
+                "exact", "rcognita")
+Cost = _choice("Cost", "plant.cost: Σ ρ δ per sample | rcognita's sum after every integrator "
+               "step (engine.model.COST_*)", "control", "integrator")
 
 
 # config key -> its enum (the keys whose values the engine receives as codes)
