@@ -271,13 +271,16 @@ def test_a_masked_critic_is_the_least_squares_over_its_own_features(mask):
     """The critic of a feature mask (predrl.agents.parts) against numpy's least squares over
     the features it keeps; the masked weights stay exactly 0."""
     rng = np.random.default_rng(7)
-    n, M = 40, 12
+    # one update, at the last step (period n - 1), over M = 25 transitions: more rows than
+    # features (the TD recursion over random pairs, without the projection, diverges)
+    n, M = 30, 25
     Xs = rng.normal(size=(n, 5))
     Us = rng.normal(size=(n, 2)) * [30, 10]
     R = np.array([1.0, 10.0, 1.0, 0.5, 0.2, 1e-3, 1e-2])
     m = MASKS[mask]
-    ours = critic.critic_replay(Xs, Us, R, m, 1.0, 0.9, M, 2, 1e-3, -1e9, 1e9, False, 1e3)
-    ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, 2, 1e-3, m)
+    ours = critic.critic_replay(Xs, Us, R, m, 1.0, 0.9, M, n - 1, 1e-3, -1e9, 1e9, False,
+                                1e3)
+    ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, n - 1, 1e-3, m)
     np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
     assert np.all(ours[m == 0] == 0.0) and np.all(ours[m == 1] != 0.0)
 
