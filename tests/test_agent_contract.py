@@ -86,9 +86,9 @@ def test_the_command_line_exits_2_and_writes_nothing(tmp_path):
 
 
 def test_an_objective_not_finite_at_run_time_fails_the_run_saying_so(tmp_path):
-    """SQL with a frozen critic of weights 1e300: Q̂ overflows at the first sample."""
+    """SQL with a frozen critic of weights 1e307: Q̂ of the start state (|x| = 5 m) overflows."""
     p = _cli(tmp_path, "agent=sql", "agent.critic.learning=false",
-             "agent.critic.weight_max=1e308", "agent.critic.initial_weight=1e300",
+             "agent.critic.weight_max=1e308", "agent.critic.initial_weight=1e307",
              "experiment.runs=1", "experiment.t_final=0.05", "log.interval=0")
     assert p.returncode == 11, p.stderr[-2000:]
     runs = read_runs(tmp_path / "s")

@@ -38,7 +38,9 @@ def test_an_agent_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
     assert meta["config"]["agent"]["module"] == "mpcq.py"
     w = np.array(meta["critic"]["final_weights"])
     off = np.setdiff1d(np.arange(28), DIAGONAL)
-    assert np.all(w[off] == 0.0) and np.all(w[DIAGONAL] != 0.0)
+    # the critic learned (its weights left their initial 1.0), on the squares z_a² only
+    assert meta["critic"]["updates"] > 0 and np.any(w[DIAGONAL] != 1.0)
+    assert np.all(w[off] == 0.0) and np.any(w[DIAGONAL] > 0.0)
     # the agent's runs differ from MPC's: its objective has the critic's term
     mpc = runs[runs.agent == "mpc"].sort_values(["horizon", "run"]).total_cost.to_numpy()
     own = runs[runs.agent == "mpcq"].sort_values(["horizon", "run"]).total_cost.to_numpy()
