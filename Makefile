@@ -4,14 +4,21 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-# Sweeps: `make sweep-sampling` (full size), `make sweep-sampling QUICK=1` (3 runs x 5 s per
-# experiment, written to results/<study>-quick), extra Hydra overrides in ARGS, e.g.
-# `make sweep-horizon ARGS="runner.n_jobs=-1"`. Rerunning a target resumes the study.
+# Sweeps: `make sweep-sampling` (full size), `make sweep-sampling QUICK=1` (the quick size,
+# 3 runs x 5 s per experiment, written to results/<study>-quick), extra Hydra overrides in ARGS,
+# e.g. `make sweep-horizon ARGS="runner.n_jobs=-1"`. Rerunning a target resumes the study.
+# The study lists and the quick size are read from predrl/studies/__init__.py (standard library
+# only, so the system's python3 reads it before .venv exists).
 QUICK   ?=
 ARGS    ?=
 RESULTS ?= results
-STUDIES := sampling step horizon
-QUICK_OVERRIDES := experiment.runs=3 experiment.t_final=5
+STUDIES := $(shell $(PYTHON) -m predrl.studies paper)
+PAPER_STUDIES := $(shell $(PYTHON) -m predrl.studies all)
+QUICK_OVERRIDES := $(shell $(PYTHON) -m predrl.studies quick)
+comma := ,
+empty :=
+space := $(empty) $(empty)
+ONLY  := $(subst $(space),$(comma),$(STUDIES))
 quick      = $(filter 1 yes true,$(QUICK))
 study_name = $(if $(quick),$(1)-quick,$(1))
 
@@ -34,24 +41,24 @@ chromium:
 	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
 # check-bounds: short closed loops of every agent x solver on each built-in system, compiled
-# with numba's bounds checking in a fresh numba cache (python -m predrl.check; about 2 min of
+# with numba's bounds checking in a fresh numba cache (python -m predrl.tools.check; about 2 min of
 # CPU per system, so not part of `make test`, which runs the same loops in plain Python);
 # .ci/run runs it as `make -j2 -O check-bounds`
 BOUNDS_SYSTEMS := endi kinematic pendulum
 check-bounds: $(addprefix check-bounds-,$(BOUNDS_SYSTEMS))
 
 check-bounds-%: $(STAMP)
-	$(PY) -m predrl.check system=$* --steps 3
+	$(PY) -m predrl.tools.check system=$* --steps 3
 
 # bench: the per-step table with the CasADi anchor (needs `.[bench]` or `.[dev]`; the column
 # says "not installed" otherwise), then the whole-paper projection from run 0 of every cell;
 # bench-quick: the projection alone from the first 3 s of every cell (~15 s)
 bench: $(STAMP)
-	$(PY) -m predrl.bench
-	$(PY) -m predrl.projection --window full
+	$(PY) -m predrl.tools.bench
+	$(PY) -m predrl.tools.projection --window full
 
 bench-quick: $(STAMP)
-	$(PY) -m predrl.projection --window 3
+	$(PY) -m predrl.tools.projection --window 3
 
 # docs: the configuration reference regenerated from the schema, then the mkdocs site into
 # site/ (--strict: a broken link or a missing page fails); `.[docs]` is in `.[dev]` too
@@ -81,41 +88,40 @@ sweeps: $(addprefix sweep-,$(STUDIES))
 OTHER_SYSTEMS := kinematic pendulum
 
 paper: paper-systems
-	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.paper --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-systems: $(STAMP)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m predrl.paper --root results/paper --system $$s $(if $(quick),--quick) $(ARGS) \
+	    $(PY) -m predrl.studies.paper --root results/paper --system $$s $(if $(quick),--quick) $(ARGS) \
 	    || exit $$?; done
 
 # the ablation: each reproduction switch from profile=paper to rcognita's value and back from
 # profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
 paper-ablation: $(STAMP)
-	$(PY) -m predrl.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
-	$(PY) -m predrl.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
+	$(PY) -m predrl.studies.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)
 
 paper-sensitivity: $(STAMP)
-	$(PY) -m predrl.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
+	$(PY) -m predrl.studies.paper --root results/paper $(if $(quick),--quick) $(ARGS) --studies sensitivity
 
 # the analysis of every study under $(RESULTS): from its raw runs/ or, when absent, from its
 # committed runs.parquet (no run is computed), then results/paper/REPORT.md; figure flags in
 # ARGS, e.g. `make paper-figures ARGS="--stat median --format svg"`
-PAPER_STUDIES := sampling step horizon sensitivity
 
 figures: $(STAMP)
 	$(PY) -m analysis --all $(RESULTS) $(ARGS)
 	@if [ -d "$(RESULTS)/paper" ]; then \
-	    echo "$(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon"; \
-	    $(PY) -m analysis --combine $(RESULTS)/paper --only sampling,step,horizon $(ARGS); \
+	    echo "$(PY) -m analysis --combine $(RESULTS)/paper --only $(ONLY)"; \
+	    $(PY) -m analysis --combine $(RESULTS)/paper --only $(ONLY) $(ARGS); \
 	fi
 
 paper-figures: $(STAMP)
 	$(PY) -m analysis --html $(addprefix results/paper/,$(PAPER_STUDIES)) \
 	    $(foreach s,$(OTHER_SYSTEMS),$(addprefix results/paper/$(s)/,$(STUDIES))) $(ARGS)
 	for s in $(OTHER_SYSTEMS); do \
-	    $(PY) -m analysis --combine results/paper/$$s --only sampling,step,horizon --html $(ARGS) \
+	    $(PY) -m analysis --combine results/paper/$$s --only $(ONLY) --html $(ARGS) \
 	    || exit $$?; done
-	$(PY) -m analysis --combine results/paper --only sampling,step,horizon --html $(ARGS)
+	$(PY) -m analysis --combine results/paper --only $(ONLY) --html $(ARGS)
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache outputs multirun results/bench

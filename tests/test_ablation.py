@@ -1,4 +1,4 @@
-"""The ablation's variants (predrl.ablation) and its verdict table (analysis.ablation)."""
+"""The ablation's variants (predrl.studies.ablation) and its verdict table (analysis.ablation)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import json
 import pandas as pd
 import pytest
 
-from analysis import ablation as AB
-from analysis.claims import ClaimResult
-from predrl import ablation
-from predrl.config import load_config, to_plain
+from analysis.paper import ClaimResult
+from analysis.paper import ablation as AB
+from predrl.experiment.config import load_config, to_plain
+from predrl.studies import ablation
 
 
 def _flat(d, prefix=""):

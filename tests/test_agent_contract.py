@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from predrl import ConfigError, load_config
-from predrl.results import read_runs
+from predrl.store.results import read_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 GOOD = "import numpy as np\nNAME = 'mine'\n\ndef stages(N, gamma):\n    return np.ones((N, 2))\n"

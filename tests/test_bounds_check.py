@@ -1,6 +1,6 @@
 """Short closed loops of every built-in system (and the example of docs/example_system/) ×
 agent (every built-in one, and the example of docs/example_agent/) × solver in plain Python
-(NUMBA_DISABLE_JIT=1, through `python -m predrl.check`): the
+(NUMBA_DISABLE_JIT=1, through `python -m predrl.tools.check`): the
 whole engine runs as Python and numpy checks every index, so an index out of range cannot pass
 unseen; seconds per system. The same loops compiled with numba's bounds checking
 (NUMBA_BOUNDSCHECK=1, a fresh numba cache) cost about 2 min of CPU per system and run in CI
@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from predrl.agents.spec import NAMES as AGENTS
-from predrl.baseline import SOLVERS
+from predrl.studies.baseline import SOLVERS
 from predrl.systems import BUILTIN
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def check(*args, timeout=900):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    return subprocess.run([sys.executable, "-m", "predrl.check", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "predrl.tools.check", *args], cwd=ROOT, env=env,
                           text=True, capture_output=True, timeout=timeout)
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from predrl.results import read_runs
+from predrl.store.results import read_runs
 from tests.test_own_system import cli, pq_meta
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -28,7 +28,7 @@ from predrl.engine import critic as C
 from predrl.engine import model as M
 from predrl.engine.loop import RunSettings, Uncertainty
 from predrl.systems import from_config
-from predrl.uncertainty import draws, model_params
+from predrl.experiment.uncertainty import draws, model_params
 
 # the actor's work per solve in `Agent.last_solve`, in the order of actor.TALLY_*
 WORK = ("objectives", "hessians", "qps", "qp_iterations", "qp_failed")
@@ -245,7 +245,7 @@ class Agent:
     def settings(self, cfg: DictConfig, run_index: int = 0) -> tuple:
         """The records `engine.loop.episode` takes after the start state, for run `run_index`
         of cfg: (PlantSettings, ActorSettings, CriticSettings, RunSettings, Uncertainty); the
-        run's noise and disturbance are drawn here (`predrl.uncertainty.draws`)."""
+        run's noise and disturbance are drawn here (`predrl.experiment.uncertainty.draws`)."""
         e = cfg.experiment
         dt = self.plant.dt
         n_steps = int(round(e.t_final / dt))
