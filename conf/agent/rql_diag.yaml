@@ -1,5 +1,3 @@
 # roll-out Q-learning with the critic "quadratic without mixed terms" (the paper's
 # commented-out alternative): J as rql, Q(z) = sum_a w_a z_a^2
 name: rql_diag
-solver: fast          # fast (compiled, analytic gradient) | slsqp (scipy reference)
-warm_start: true      # start from the previous plan shifted by one step

@@ -27,8 +27,8 @@ from predrl.engine import actor as A
 from predrl.engine import critic as C
 from predrl.engine import model as M
 from predrl.engine.loop import RunSettings, Uncertainty
-from predrl.systems import from_config
 from predrl.experiment.uncertainty import draws, model_params
+from predrl.systems import from_config
 
 # the actor's work per solve in `Agent.last_solve`, in the order of actor.TALLY_*
 WORK = ("objectives", "hessians", "qps", "qp_iterations", "qp_failed")

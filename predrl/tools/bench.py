@@ -25,14 +25,13 @@ import numpy as np
 import pandas as pd
 
 from predrl.agents import WORK, Agent
+from predrl.agents.spec import NAMES as AGENTS
 from predrl.episode import simulate, start_angle
 from predrl.experiment.config import load_config
 from predrl.store.runformat import format_value
-from predrl.agents.spec import NAMES as AGENTS
 from predrl.studies.baseline import BASELINE
 from predrl.systems import from_config
 from predrl.tools import bench_casadi
-
 
 # the agent of docs/example_agent/ (a module from outside the package), timed beside the
 # built-in ones when the checkout has it

@@ -2,5 +2,3 @@
 name: mpcq
 module: mpcq.py       # an importable module path, or a .py file (relative: to the directory
 #                       the command runs in)
-solver: fast          # fast (compiled, analytic gradient) | slsqp (scipy reference)
-warm_start: true
