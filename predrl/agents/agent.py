@@ -127,12 +127,15 @@ class Agent:
         self.model_params = model_params(cfg, sysm.params, sysm.module.PARAMS)
         self.center = 0.5 * (sysm.hi + sysm.lo)
         self.radius = 0.5 * (sysm.hi - sysm.lo)
-        self.actor = record(A.ActorSettings, ACTOR_KEYS, cfg, **self._derived(cfg))
-        self.critic = record(C.CriticSettings, CRITIC_KEYS, cfg,
+        self.actor_settings = record(A.ActorSettings, ACTOR_KEYS, cfg, **self._derived(cfg))
+        self.critic_settings = record(C.CriticSettings, CRITIC_KEYS, cfg,
                              features=self.spec.mask(self.nx, self.nu))
-        self.plant = record(M.PlantSettings, PLANT_KEYS, cfg, params=sysm.params,
+        self.plant_settings = record(M.PlantSettings, PLANT_KEYS, cfg, params=sysm.params,
                             max_step=float(cfg.plant.max_step) * float(cfg.sampling_time))
-        self.uses_critic = self.spec.uses_critic(self.actor.horizon, self.actor.gamma)
+        self.uses_critic = self.spec.uses_critic(self.horizon, self.actor_settings.gamma)
+        # the actor's workspace (`engine.actor.ActorWork`) for `plan`: its stage matrices are
+        # this agent's current ones (`_P`)
+        self.work = self._A.actor_work(self.actor_settings, self.model_params)
         self.last_solve: dict = {}
         self.reset()
 
@@ -147,7 +150,7 @@ class Agent:
     # ------------------------------------------------------------------ state
     @property
     def horizon(self) -> int:
-        return self.actor.horizon
+        return self.actor_settings.horizon
 
     @property
     def params(self) -> np.ndarray:
@@ -155,16 +158,17 @@ class Agent:
 
     @property
     def method(self) -> int:
-        return self.actor.method
+        return self.actor_settings.method
 
     @property
     def pred_step(self) -> float:
-        return self.actor.pred_step
+        return self.actor_settings.pred_step
 
     def reset(self) -> None:
         """Forget the previous plan and restore the initial critic weights."""
-        self._plan = np.tile(self._scale(self.actor.init_action), (self.horizon, 1))
-        self._theta = self._C.initial_weights(self.critic.initial_weight, self.critic.features)
+        self._plan = np.tile(self._scale(self.actor_settings.init_action), (self.horizon, 1))
+        c = self.critic_settings
+        self._theta = self._C.initial_weights(c.initial_weight, c.features)
         self._refresh_weights()
 
     @property
@@ -178,7 +182,7 @@ class Agent:
         if not self.uses_critic:
             raise AttributeError(f"{self.name} has no critic weights")
         v = np.asarray(value, float)
-        mask = self.critic.features
+        mask = self.critic_settings.features
         if v.shape != mask.shape:
             raise ValueError(f"critic weights must have shape {mask.shape}, got {v.shape}")
         if np.any(v[mask == 0] != 0):
@@ -191,8 +195,8 @@ class Agent:
         nz = self.nx + self.nu
         PQ = np.zeros((nz, nz))
         self._C.critic_matrix(self._theta, PQ)
-        self._P = np.empty((self.horizon, nz, nz))
-        self._O.stage_weights(self.actor.stages, self.actor.R, PQ, self._P)
+        self._P = self.work.P
+        self._O.stage_weights(self.actor_settings.stages, self.actor_settings.R, PQ, self._P)
 
     # ------------------------------------------------------------------ math
     def _scale(self, actions):
@@ -209,7 +213,7 @@ class Agent:
         """The actor objective J(x_k | u_1..u_N) of this agent (its stage table, with the
         current critic weights)."""
         x = _state(state, self.system.state_names)
-        a = self.actor
+        a = self.actor_settings
         return float(self._O.objective(x, x, self._actions(actions), self._P, a.pred_step,
                                        self.model_params, a.method, _NOGRAD))
 
@@ -217,7 +221,7 @@ class Agent:
         """∂J/∂u (N × NU) by the adjoint of the prediction."""
         x = _state(state, self.system.state_names)
         G = np.empty((self.horizon, self.nu))
-        a = self.actor
+        a = self.actor_settings
         self._O.objective(x, x, self._actions(actions), self._P, a.pred_step,
                           self.model_params, a.method, G)
         return G
@@ -230,12 +234,8 @@ class Agent:
         that is not NX finite numbers raises ValueError."""
         x = _state(state, self.system.state_names)
         tally = np.zeros(self._A.NTALLY, dtype=np.int64)
-        a = self.actor
-        it, conv, failed, J = self._A.actor_step(
-            x, x, self._plan, self._P, a.pred_step, self.model_params, a.method,
-            self.center, self.radius, self._scale(a.init_action), a.warm_start, a.solver,
-            a.max_iter, a.tol, a.fallback, a.slsqp_ftol, a.slsqp_numerical, a.slsqp_physical,
-            tally)
+        it, conv, failed, J = self._A.actor_step(x, x, self._plan, self.actor_settings,
+                                                 self.work, tally)
         self.last_solve = {"iterations": int(it), "converged": bool(conv),
                            "failed": bool(failed), "objective": float(J),
                            **{k: int(v) for k, v in zip(WORK, tally, strict=True)}}
@@ -247,29 +247,27 @@ class Agent:
         of cfg: (PlantSettings, ActorSettings, CriticSettings, RunSettings, Uncertainty); the
         run's noise and disturbance are drawn here (`predrl.experiment.uncertainty.draws`)."""
         e = cfg.experiment
-        dt = self.plant.dt
+        dt = self.plant_settings.dt
         n_steps = int(round(e.t_final / dt))
         interval = float(cfg.log.interval)
         log_every = max(1, int(round(interval / dt))) if interval > 0 else 1
         run = RunSettings(n_steps=n_steps, t_final=float(e.t_final), log_every=log_every,
                           goal=self.system.goal, max_state_norm=float(e.max_state_norm))
-        exact = self.plant.clock == M.CLOCK_EXACT
+        exact = self.plant_settings.clock == M.CLOCK_EXACT
         samples = n_steps if exact else int(run.t_final / dt) + 2
         noise, disturbance = draws(cfg, run_index, samples, self.nx, self.nu)
         world = Uncertainty(model_params=self.model_params, noise=noise,
                             disturbance=disturbance)
-        return self.plant, self.actor, self.critic, run, world
+        return self.plant_settings, self.actor_settings, self.critic_settings, run, world
 
     def critic_replay(self, states, actions) -> np.ndarray:
         """The critic updates of a closed loop replayed on its applied pairs (rows of states,
         K × NX, and actions, K × NU) without the actor; returns the final weights."""
         if not self.uses_critic:
             raise AttributeError(f"{self.name} has no critic")
-        c = self.critic
         return self._C.critic_replay(
             np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
-            self.actor.R, c.features, c.initial_weight, self.actor.gamma, c.buffer_size,
-            c.period, c.ridge, c.weight_min, c.weight_max, c.psd_projection, c.eigenvalue_max)
+            self.actor_settings.R, self.actor_settings.gamma, self.critic_settings)
 
 
 def make_agent(cfg: DictConfig) -> Agent:

@@ -14,7 +14,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, objmode
+from numba import njit
 
 from .actor import (
     NTALLY,
@@ -25,24 +25,14 @@ from .actor import (
     TALLY_QP_ITERATIONS,
     TALLY_QPS,
     actor_step,
+    actor_work,
 )
-from .critic import (
-    NFEAT,
-    critic_fit,
-    critic_matrix,
-    critic_state,
-    critic_update,
-    features_masked,
-    psd_project_masked,
-)
+from .critic import critic_matrix, critic_update, critic_work, features_masked
 from .critic_variants import (
-    DATA_LATEST,
-    OPT_LSQ,
-    OPT_SLSQP,
     PAIR_APPLIED,
     PAIR_PREVIOUS_ACTION,
-    critic_slsqp,
-    history_rows,
+    critic_refit,
+    sliding_sums,
 )
 from .model import (
     CLOCK_EXACT,
@@ -101,41 +91,6 @@ EpisodeResult = namedtuple("EpisodeResult", [
 LOG_WIDTH = NZ + 3
 
 
-@njit(cache=True)
-def _critic_generic(n, hphi, hrho, theta, theta_new, theta_init, rows_prev, rows_next,
-                    rows_rho, gamma, critic):
-    """One critic update from the history of n pushed pairs under the reproduction switches
-    (`critic_variants`): the TD rows of `agent.critic.data`, then the exact least squares or
-    rcognita's SLSQP, then (psd_projection) the spectrum clip. Returns (fitted, succeeded):
-    fitted is False when no row has data (the weights stay, or restart from the initial ones
-    under SLSQP's restart rule, which is what SLSQP returns on a constant cost)."""
-    m = history_rows(hphi, hrho, n, critic.data, critic.buffer_size, critic.buffer_rows,
-                     rows_prev, rows_next, rows_rho)
-    if m == 0:
-        if critic.optimizer == OPT_SLSQP and critic.slsqp_restart_initial:
-            theta[:] = theta_init
-        return False, True
-    ok = True
-    if critic.optimizer == OPT_LSQ:
-        ok = critic_fit(rows_prev[:m], rows_next[:m], rows_rho[:m], theta, gamma, critic.ridge,
-                        critic.weight_min, critic.weight_max, theta_new)
-    else:
-        start = theta_init if critic.slsqp_restart_initial else theta
-        P0 = rows_prev[:m]
-        P1 = rows_next[:m]
-        r0 = rows_rho[:m]
-        wmin, wmax = critic.weight_min, critic.weight_max
-        tol, maxit, numer = critic.slsqp_tol, critic.slsqp_max_iter, critic.slsqp_numerical
-        with objmode(status="int64"):
-            status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
-                                  numer, theta_new)
-        ok = status == 0  # rcognita uses the result whatever the status
-    if ok or critic.optimizer == OPT_SLSQP:
-        theta[:] = theta_new
-        if critic.psd_projection:
-            psd_project_masked(theta, critic.eigenvalue_max, critic.features)
-    return True, ok
-
 
 @njit(cache=True)
 def episode(x0, plant, actor, critic, run, world):
@@ -148,35 +103,30 @@ def episode(x0, plant, actor, critic, run, world):
     step, or from init_action); apply u_k = u_{1|k} until the next sample through the plant.
     With measurement noise (`Uncertainty`) the critic and the actor see x_k + noise_k; with a
     disturbance the plant runs under u_k + disturbance_k; the actor predicts with the model
-    parameters of `world`. Returns an `EpisodeResult`."""
+    parameters of `world`. Returns an `EpisodeResult`.
+
+    One function (over 80 lines) for speed: split into named steps (one sample, one advance
+    per clock, one logged row: inlined functions taking the loop's state and settings as
+    records) it ran 8.3 µs per control step against 5.9 whole for MPC, 42.9 against 39.2 for
+    RQL, 32.0 against 29.2 for SQL (ENDI, N = 5, 20 s; CPU time, best of 7): binding a record
+    of arrays to an inlined function's parameter counts a reference to each of its arrays, at
+    every call in the loop."""
     dt, params = plant.dt, plant.params
     model_params = world.model_params
     observe = world.noise.shape[0] > 0
     disturb = world.disturbance.shape[0] > 0
-    stages, solver, method = actor.stages, actor.solver, actor.method
+    stages, init_action, R, gamma = actor.stages, actor.init_action, actor.R, actor.gamma
     mask = critic.features
-    warm_start, init_action, lo, hi = actor.warm_start, actor.init_action, actor.lo, actor.hi
-    R, gamma, max_iter, tol = actor.R, actor.gamma, actor.max_iter, actor.tol
-    N, pred_step = actor.horizon, actor.pred_step
-    fallback, ftol = actor.fallback, actor.slsqp_ftol
-    numer, phys = actor.slsqp_numerical, actor.slsqp_physical
+    N = actor.horizon
     stale = actor.predictor_start == PREDICT_FROM_STALE
-    buf_size, critic_period, ridge = critic.buffer_size, critic.period, critic.ridge
-    wmin, wmax, initial_weight = critic.weight_min, critic.weight_max, critic.initial_weight
-    psd, emax = critic.psd_projection, critic.eigenvalue_max
+    critic_period = critic.period
     n_steps, log_every, max_norm = run.n_steps, run.log_every, run.max_state_norm
     goal_params = run.goal
     exact_clock = plant.clock == CLOCK_EXACT
     exact_plant = plant.integrator == PLANT_EXACT
     cost_per_substep = plant.cost == COST_INTEGRATOR
-    center = np.empty(NU)
-    radius = np.empty(NU)
-    for a in range(NU):
-        center[a] = 0.5 * (hi[a] + lo[a])
-        radius[a] = 0.5 * (hi[a] - lo[a])
-    w_init = np.empty(NU)
-    for a in range(NU):
-        w_init[a] = (init_action[a] - center[a]) / radius[a]
+    aw = actor_work(actor, model_params)
+    center, radius, w_init, P = aw.center, aw.radius, aw.w_init, aw.P
     max_samples = n_steps if exact_clock else int(run.t_final / dt) + 2
     max_rows = max_samples // log_every + 3
     log = np.empty((max_rows, LOG_WIDTH))
@@ -197,7 +147,6 @@ def episode(x0, plant, actor, critic, run, world):
     plan = np.empty((N, NU))  # previous plan (scaled)
     for i in range(N):
         plan[i, :] = w_init
-    P = np.empty((N, NZ, NZ))
     PQ = np.zeros((NZ, NZ))
     has_critic_term = False
     for i in range(N):
@@ -205,17 +154,11 @@ def episode(x0, plant, actor, critic, run, world):
     use_critic = has_critic_term and critic.learning
     # the default critic slides its sums over the latest applied transitions; every other
     # combination of the switches refits from the history of pushed pairs
-    fast_critic = (critic.optimizer == OPT_LSQ and critic.data == DATA_LATEST
-                   and critic.pair == PAIR_APPLIED)
-    bphi, brho, H, C, d, theta, theta_new = critic_state(buf_size, initial_weight, mask)
+    fast_critic = sliding_sums(critic)
+    cw = critic_work(critic)
+    bphi, brho, hphi, hrho, theta = cw.bphi, cw.brho, cw.hphi, cw.hrho, cw.theta
     nb = bphi.shape[0]
-    nh = max(buf_size, critic.buffer_rows) + 2
-    hphi = np.zeros((nh if not fast_critic else 1, NFEAT))
-    hrho = np.zeros(nh if not fast_critic else 1)
-    rows_prev = np.empty((buf_size, NFEAT))
-    rows_next = np.empty((buf_size, NFEAT))
-    rows_rho = np.empty(buf_size)
-    theta_init = theta.copy()
+    nh = hphi.shape[0]
     n_pushed = 0
     critic_matrix(theta, PQ)
     stage_weights(stages, R, PQ, P)
@@ -290,9 +233,7 @@ def episode(x0, plant, actor, critic, run, world):
         # --- critic
         if use_critic:
             if fast_critic:
-                updated, ok = critic_update(k, bphi, brho, H, C, d, buf_size, critic_period,
-                                            theta, theta_new, gamma, ridge, wmin, wmax, psd,
-                                            emax, mask)
+                updated, ok = critic_update(k, critic, cw, gamma)
             else:
                 if critic.pair == PAIR_PREVIOUS_ACTION:
                     features_masked(xo, u, mask, hphi[n_pushed % nh])
@@ -301,9 +242,7 @@ def episode(x0, plant, actor, critic, run, world):
                 updated = False
                 ok = True
                 if k % critic_period == 0:
-                    updated, ok = _critic_generic(n_pushed, hphi, hrho, theta, theta_new,
-                                                  theta_init, rows_prev, rows_next, rows_rho,
-                                                  gamma, critic)
+                    updated, ok = critic_refit(n_pushed, critic, cw, gamma)
             if updated:
                 stats[STAT_CRITIC_UPDATES] += 1
                 if not ok:
@@ -312,9 +251,7 @@ def episode(x0, plant, actor, critic, run, world):
                 critic_matrix(theta, PQ)
                 stage_weights(stages, R, PQ, P)
         # --- actor
-        it, conv, failed, J = actor_step(xo, xpo, plan, P, pred_step, model_params, method,
-                                         center, radius, w_init, warm_start, solver, max_iter,
-                                         tol, fallback, ftol, numer, phys, tally)
+        it, conv, failed, J = actor_step(xo, xpo, plan, actor, aw, tally)
         stats[STAT_SOLVES] += 1
         stats[STAT_ITERATIONS_SUM] += it
         stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
