@@ -44,8 +44,8 @@ def simulate(cfg: DictConfig, x0, run: int = 0) -> tuple[pd.DataFrame, dict]:
     if res.status == STATUS_NOT_FINITE:
         raise ObjectiveNotFinite(
             f"agent {agent.name}: the actor objective is not finite at sample {int(res.steps)} "
-            f"(t = {res.steps * agent.plant_settings.dt:g} s), even at the previous plan; nothing was "
-            "applied from then on")
+            f"(t = {res.steps * agent.plant_settings.dt:g} s), even at the previous plan; "
+            "nothing was applied from then on")
     st = res.stats
     solves = int(st.solves)
     ok = res.status == STATUS_OK
