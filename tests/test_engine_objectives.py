@@ -187,10 +187,17 @@ def test_weights_reach_the_objective_and_are_validated():
 @pytest.mark.parametrize("N", [1, 2, 5])
 @pytest.mark.parametrize("seed", range(3))
 def test_named_agent_objectives_match_a_numpy_euler_rollout(N, seed):
-    """J_MPC, J_RQL, J_SQL as the engine's named functions, against the paper's sums over an
-    Euler prediction written out here."""
+    """J_MPC, J_RQL, J_SQL as the engine's objective of their stage tables
+    (predrl.agents.parts), against the paper's sums over an Euler prediction written out
+    here."""
+    from predrl.agents import parts
     from predrl.engine import critic
     from predrl.engine.model import EULER
+
+    def named(stages, PQ):
+        P = np.empty((N, 7, 7))
+        objective.stage_weights(stages(N, gamma), R, PQ, P)
+        return objective.objective(x, x, U, P, h, np.array([10.0, 1.0]), EULER, U[:0])
 
     rng = np.random.default_rng(100 + seed)
     x = random_state(rng)
@@ -204,9 +211,9 @@ def test_named_agent_objectives_match_a_numpy_euler_rollout(N, seed):
     want_rql = (sum(gamma**i * rho_hand(X[i], U[i]) for i in range(N - 1))
                 + q_hand(theta, X[N - 1], U[N - 1]))
     want_sql = sum(q_hand(theta, X[i], U[i]) for i in range(N))
-    got_mpc = objective.mpc_objective(x, U, R, gamma, h, np.array([10.0, 1.0]), EULER)
-    got_rql = objective.rql_objective(x, U, R, PQ, gamma, h, np.array([10.0, 1.0]), EULER)
-    got_sql = objective.sql_objective(x, U, PQ, h, np.array([10.0, 1.0]), EULER)
+    got_mpc = named(parts.mpc_stages, np.zeros((7, 7)))
+    got_rql = named(parts.rql_stages, PQ)
+    got_sql = named(parts.sql_stages, PQ)
     np.testing.assert_allclose(got_mpc, want_mpc, rtol=1e-12)
     np.testing.assert_allclose(got_rql, want_rql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
     np.testing.assert_allclose(got_sql, want_sql, rtol=1e-10, atol=1e-9 * abs(want_mpc))
