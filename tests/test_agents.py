@@ -38,6 +38,15 @@ def test_every_choice_is_the_engines_code():
     for enum, engine in pairs:
         assert {m.name: int(m) for m in enum} == engine, enum.__name__
     assert set(choices.CODED.values()) == {e for e, _ in pairs}
+    # the schema allows exactly the enums' names
+    from predrl.experiment.config import CHOICES, PREDICTORS
+    from predrl.studies.baseline import SOLVERS
+
+    assert SOLVERS == choices.names(choices.Solver)
+    assert PREDICTORS == choices.names(choices.Predictor)
+    for key, enum in choices.CODED.items():
+        if key in CHOICES:
+            assert CHOICES[key] == choices.names(enum), key
 
 
 def test_stage_tables_by_hand():

@@ -18,6 +18,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from predrl.agents.choices import CODED as _CODED
+from predrl.agents.choices import names as _names
 from predrl.studies.baseline import BASELINE, HP_KEYS, SOLVERS
 
 
@@ -34,21 +36,22 @@ def data_dir(name: str) -> Path:
 CONF_DIR = data_dir("conf")  # the Hydra app's configs
 SWEEPS_DIR = data_dir("sweeps")  # the paper's studies (`--config-name sampling` finds them)
 
-PREDICTORS = ("euler", "rk4")
+PREDICTORS = _names(_CODED["agent.predictor"])
 PROFILES = ("paper", "rcognita")
 # the reproduction switches (README, "Reproduction choices"): allowed values, ours first
+# (the values the engine takes as codes are the names of their enums, predrl.agents.choices)
 CHOICES = {
-    "agent.predictor_start": ("current", "stale"),
+    "agent.predictor_start": _names(_CODED["agent.predictor_start"]),
     "agent.slsqp.gradient": ("analytic", "numerical"),
     "agent.slsqp.variables": ("scaled", "physical"),
-    "agent.critic.optimizer": ("lsq", "slsqp"),
+    "agent.critic.optimizer": _names(_CODED["agent.critic.optimizer"]),
     "agent.critic.slsqp.restart": ("previous", "initial"),
     "agent.critic.slsqp.gradient": ("analytic", "numerical"),
-    "agent.critic.data": ("latest", "oldest"),
-    "agent.critic.pair": ("applied", "previous_action"),
-    "plant.integrator": ("exact", "rk45"),
-    "plant.clock": ("exact", "rcognita"),
-    "plant.cost": ("control", "integrator"),
+    "agent.critic.data": _names(_CODED["agent.critic.data"]),
+    "agent.critic.pair": _names(_CODED["agent.critic.pair"]),
+    "plant.integrator": _names(_CODED["plant.integrator"]),
+    "plant.clock": _names(_CODED["plant.clock"]),
+    "plant.cost": _names(_CODED["plant.cost"]),
     "runner.objective": ("failed", "median_cost"),
 }
 
