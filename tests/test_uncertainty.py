@@ -32,7 +32,8 @@ def _old_hash(cfg) -> str:
     for k in ("runner", "study", "results_dir", "noise", "disturbance", "sampling_time",
               "step_multiplier", "horizon"):
         d.pop(k, None)
-    d["agent"] = {k: v for k, v in d["agent"].items() if k not in ("name", "model")}
+    # agent.module (null for a built-in agent) did not exist then either
+    d["agent"] = {k: v for k, v in d["agent"].items() if k not in ("name", "model", "module")}
     d["experiment"] = {k: v for k, v in d["experiment"].items() if k != "runs"}
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]
