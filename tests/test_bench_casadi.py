@@ -1,5 +1,6 @@
 """The benchmark's CasADi + IPOPT anchor is predrl's MPC: its symbolic objective equals the
-engine's `mpc_objective`, and in a closed loop its plans are those of predrl's fast solver."""
+engine's objective of MPC's stage table, and in a closed loop its plans are those of predrl's
+fast solver."""
 
 import numpy as np
 import pytest
@@ -11,8 +12,9 @@ except ImportError as exc:  # the optional extra `.[bench]` (also in `.[dev]`)
                 allow_module_level=True)
 
 from predrl.agents import Agent
+from predrl.agents.parts import mpc_stages
 from predrl.engine.model import EULER
-from predrl.engine.objective import mpc_objective
+from predrl.engine.objective import objective, stage_weights
 from predrl.episode import start_angle, start_state
 from predrl.experiment.config import load_config
 from predrl.tools.bench_casadi import CasadiMPC
@@ -36,8 +38,10 @@ def test_objective_equals_the_engine(N, extra):
         W = rng.uniform(-1, 1, (N, 2))
         U = np.ascontiguousarray(c.center + c.radius * W)
         params = np.array([float(cfg.system.params.mass), float(cfg.system.params.inertia)])
-        ref = mpc_objective(x, U, np.array(cfg.cost.R, float), float(cfg.agent.gamma),
-                            float(cfg.step_multiplier) * 0.01, params, EULER)
+        P = np.empty((N, 7, 7))
+        stage_weights(mpc_stages(N, float(cfg.agent.gamma)), np.array(cfg.cost.R, float),
+                      np.zeros((7, 7)), P)
+        ref = objective(x, x, U, P, float(cfg.step_multiplier) * 0.01, params, EULER, U[:0])
         got = float(c.objective(x, W.ravel()))
         assert abs(got - ref) <= 1e-10 * abs(ref)
 
