@@ -4,7 +4,6 @@ against the built-in MPC as a 2 × 2 sweep through the CLI with hydra.searchpath
 by the analysis. The stored runs are checked against the agent's definition: its critic learns
 the diagonal features z_a² and only those, and its runs are not MPC's."""
 
-import shutil
 import sys
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from predrl.store.results import read_runs
-from tests.test_own_system import cli, pq_meta
+from tests.test_own_system import cli, pq_meta, user_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_agent"
@@ -20,15 +19,8 @@ DIAGONAL = [a * 7 - a * (a - 1) // 2 for a in range(7)]  # positions of z_a² am
 
 
 def test_an_agent_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
-    user = tmp_path / "mine"
-    (user / "conf" / "agent").mkdir(parents=True)
-    shutil.copy(EXAMPLE / "mpcq.py", user / "mpcq.py")
-    shutil.copy(EXAMPLE / "conf" / "agent" / "mpcq.yaml", user / "conf" / "agent")
-    args = [sys.executable, "-m", "predrl", "-m", f"hydra.searchpath=[file://{user / 'conf'}]",
-            "agent=mpc,mpcq", "horizon=3,5", "experiment.runs=2", "experiment.t_final=2",
-            "log.interval=0", "study=own", f"results_dir={tmp_path}", "runner.progress=false",
-            "runner.n_jobs=1"]
-    proc = cli(user, args)
+    user, proc = user_sweep(tmp_path, EXAMPLE, "mpcq.py", "agent", "own", "agent=mpc,mpcq",
+                            "horizon=3,5", "experiment.t_final=2")
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = read_runs(tmp_path / "own")
     assert len(runs) == 8 and set(runs["agent"]) == {"mpc", "mpcq"}

@@ -32,16 +32,25 @@ def cli(cwd, args):
                           env=_env())
 
 
-def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
+def user_sweep(tmp_path, example, module, group, study, *overrides):
+    """The example's module and its conf/<group>/ YAML copied into a folder of the user's, and
+    a sweep of `overrides` (2 runs each) run there through the CLI with hydra.searchpath;
+    returns (that folder, the finished process)."""
     user = tmp_path / "mine"
-    (user / "conf" / "system").mkdir(parents=True)
-    shutil.copy(EXAMPLE / "double_integrator.py", user / "double_integrator.py")
-    shutil.copy(EXAMPLE / "conf" / "system" / "double_integrator.yaml", user / "conf" / "system")
+    (user / "conf" / group).mkdir(parents=True)
+    shutil.copy(example / module, user / module)
+    for f in (example / "conf" / group).glob("*.yaml"):
+        shutil.copy(f, user / "conf" / group)
     args = [sys.executable, "-m", "predrl", "-m", f"hydra.searchpath=[file://{user / 'conf'}]",
-            "system=double_integrator", "agent=mpc,rql", "horizon=3,5", "experiment.runs=2",
-            "experiment.t_final=10", "log.interval=0", "study=di", f"results_dir={tmp_path}",
-            "runner.progress=false", "runner.n_jobs=1"]
-    proc = cli(user, args)
+            *overrides, "experiment.runs=2", "log.interval=0", f"study={study}",
+            f"results_dir={tmp_path}", "runner.progress=false", "runner.n_jobs=1"]
+    return user, cli(user, args)
+
+
+def test_a_system_from_outside_runs_a_sweep_and_is_analysed(tmp_path):
+    user, proc = user_sweep(tmp_path, EXAMPLE, "double_integrator.py", "system", "di",
+                            "system=double_integrator", "agent=mpc,rql", "horizon=3,5",
+                            "experiment.t_final=10")
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = read_runs(tmp_path / "di")
     assert len(runs) == 8 and set(runs["agent"]) == {"mpc", "rql"}
