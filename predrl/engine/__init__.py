@@ -2,14 +2,16 @@
 
 - `model`: ENDI dynamics, the exact sample-and-hold plant, the predictor Φ (Euler, RK4) with
   its Jacobian, goal test, status codes, `PlantSettings`;
-- `objective`: the stage cost ρ, the stage matrices P_i, the actor objective with its adjoint
-  gradient, and J_MPC, J_RQL, J_SQL as `mpc_objective`, `rql_objective`, `sql_objective`;
+- `objective`: the stage cost ρ, the stage matrices P_i of an agent's stage table
+  (`predrl.agents.parts`), the actor objective with its adjoint gradient;
 - `linalg`: Cholesky, the box-constrained QP;
 - `critic`: features φ, critic matrix, `td_error`, `critic_cost`, the TD least squares,
-  spectrum projection, per-step update, `CriticSettings` and its run state `CriticWork`;
+  spectrum projection, per-step update, `CriticSettings` (with the agent's feature mask) and
+  its run state `CriticWork`;
 - `critic_variants`: rcognita's critic (the reproduction switches), `critic_refit`;
-- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the agent /
-  solver / predictor codes, `ActorSettings` and its workspace `ActorWork`;
+- `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the solver /
+  predictor codes, `ActorSettings` (with the agent's stage table) and its workspace
+  `ActorWork`;
 - `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
 - `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
 

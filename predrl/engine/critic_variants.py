@@ -17,7 +17,7 @@ History: the pairs pushed so far, q_0 … q_{n-1} (features φ and stage costs �
 import numpy as np
 from numba import njit, objmode
 
-from .critic import NFEAT, critic_fit, psd_project
+from .critic import NFEAT, critic_fit, psd_project_masked
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
@@ -201,7 +201,7 @@ def critic_refit(n, critic, cw, gamma):
     if ok or critic.optimizer != OPT_LSQ:
         theta[:] = theta_new
         if critic.psd_projection:
-            psd_project(theta, critic.eigenvalue_max)
+            psd_project_masked(theta, critic.eigenvalue_max, critic.features)
     return True, ok
 
 
