@@ -11,7 +11,7 @@ study: horizon-agents
 # the hyper-parameters not swept stay at the baseline (predrl/baseline.py)
 experiment:
   runs: 30
-  t_final: 120.0       # [s]: the paper's 600 s would take five times as long
+  t_final: 120.0       # [s]: a fifth of the paper's 600 s (keeps the extra `make paper` time within 20 min)
 
 hydra:
   mode: MULTIRUN       # no -m needed

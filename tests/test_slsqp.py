@@ -14,6 +14,7 @@ import pytest
 from scipy.optimize import Bounds, minimize
 
 import predrl
+from predrl.agents.spec import BUILTIN
 from predrl.experiment.config import config_hash, to_plain
 from predrl.engine import actor as A
 from predrl.engine import critic_variants as V
@@ -134,20 +135,21 @@ def _actor_problem(seed, kind, N):
     PQ = np.empty((7, 7))
     critic_matrix(theta, PQ)
     P = np.empty((N, 7, 7))
-    O.stage_weights(kind, np.array([10.0, 10, 1, 0, 0, 0, 0]), PQ, 1.0, P)
+    O.stage_weights(BUILTIN[kind].table(N, 1.0), np.array([10.0, 10, 1, 0, 0, 0, 0]), PQ, P)
     x = rng.normal(size=5) * np.array([3, 3, 1, 1, 1])
     return x, x + rng.normal(size=5) * 1e-3, P
 
 
 @pytest.mark.parametrize("kind,numerical,physical", itertools.product(
-    [O.MPC, O.RQL, O.SQL], [False, True], [False, True]))
+    ["mpc", "rql", "sql"], [False, True], [False, True]))
 def test_actor_solver_is_scipys(kind, numerical, physical):
     params, c, r = np.array([10.0, 1.0]), np.zeros(2), np.array([300.0, 100.0])
     for seed, N, method in ((1, 3, EULER), (2, 5, EULER), (3, 4, RK4)):
         x, xp, P = _actor_problem(seed, kind, N)
         W_ref = np.tile([-0.1, -0.1], (N, 1))
         W = W_ref.copy()
-        actor = A.ActorSettings(kind, A.SLSQP, method, True, np.zeros(2), c - r, c + r,
+        actor = A.ActorSettings(BUILTIN[kind].table(N, 1.0), A.SLSQP, method, True,
+                                np.zeros(2), c - r, c + r,
                                 np.zeros(7), 1.0, 300, 1e-6, N, 0.02, 0, True, 1e-7,
                                 numerical, physical)
         ref = A.solve_slsqp(x, xp, W_ref, actor, A.ActorWork(P, params, c, r, np.zeros(2)))

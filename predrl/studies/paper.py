@@ -28,7 +28,7 @@ from pathlib import Path
 
 from predrl.experiment import progress
 from predrl.experiment.config import SWEEPS_DIR
-from predrl.studies import PAPER_STUDIES, STUDIES, quick_overrides, quick_text
+from predrl.studies import AGENT_STUDIES, PAPER_STUDIES, STUDIES, quick_overrides, quick_text
 
 SWEEPS = SWEEPS_DIR
 
@@ -38,14 +38,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     otherwise take them for study names."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--root", default="results/paper")
-    p.add_argument("--studies", nargs="+", default=list(PAPER_STUDIES), metavar="STUDY",
-                   help=f"any of {', '.join(STUDIES)} (default: the first three)")
+    p.add_argument("--studies", nargs="+", default=None, metavar="STUDY",
+                   help=f"any of {', '.join(STUDIES)} (default: the paper's three, and on "
+                   f"ENDI also {', '.join(AGENT_STUDIES)})")
     p.add_argument("--quick", action="store_true", help=f"{quick_text()} per experiment")
     p.add_argument("--system", default="endi",
                    help="the system (conf/system/<name>.yaml); other than endi: into "
                         "<root>/<system>/ at the size of the system's STUDY_SIZE")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every study")
     args = p.parse_args(argv)
+    if args.studies is None:
+        args.studies = [*PAPER_STUDIES, *(AGENT_STUDIES if args.system == "endi" else ())]
     args.overrides = [*args.overrides, *(a for a in args.studies if "=" in a)]
     args.studies = [a for a in args.studies if "=" not in a]
     unknown = [a for a in args.studies if a not in STUDIES]
