@@ -13,6 +13,7 @@ from scipy.optimize import Bounds, minimize
 from scipy.optimize._numdiff import approx_derivative
 
 import predrl
+from predrl.agents.parts import mpc_stages
 from predrl.engine import critic_variants as V
 from predrl.engine.critic import NFEAT, features
 from predrl.engine.rk45 import rk45_step
@@ -160,7 +161,7 @@ def test_stale_prediction_start_enters_only_the_predictor():
     U = rng.uniform([-300, -100], [300, 100], (4, 2))
     R = np.array([1.0, 10.0, 1.0, 0.1, 0.2, 1e-3, 1e-3])
     P = np.empty((4, 7, 7))
-    O.stage_weights(O.MPC, R, np.zeros((7, 7)), 1.0, P)
+    O.stage_weights(mpc_stages(4, 1.0), R, np.zeros((7, 7)), P)
     h = 0.02
 
     def phi(z, u):
@@ -342,12 +343,14 @@ def test_rcognita_profile_matches_rcognita_on_average(agent, rcognita_cells):
 TRACE = Path(__file__).resolve().parent / "data" / "rcognita_trace.json"
 
 
+@pytest.mark.parametrize("impl", ["scipy", "compiled"])
 @pytest.mark.parametrize("cell", ["mpc_N5_run0", "rql_N5_run0", "sql_N5_run0"])
-def test_rcognita_profile_follows_rcognitas_own_trace(cell):
+def test_rcognita_profile_follows_rcognitas_own_trace(cell, impl):
     """The first samples of rcognita's own run (recorded from its code, tests/data): the same
     sample times, observations and actions, until the two SLSQP actors first stop at
     different points inside their tolerance (after a few samples; from then on the runs
-    differ as any two implementations of a chaotic closed loop do)."""
+    differ as any two implementations of a chaotic closed loop do); with scipy's SLSQP and
+    with the compiled one (agent.slsqp_impl)."""
     import json
     ref = json.loads(TRACE.read_text())["cells"][cell]
     agent, n, run = cell.split("_")
@@ -355,7 +358,7 @@ def test_rcognita_profile_follows_rcognitas_own_trace(cell):
     obs = np.array([[float.fromhex(v) for v in r] for r in ref["observation"]])
     act = np.array([[float.fromhex(v) for v in r] for r in ref["action"]])
     cfg = make_cfg(f"agent={agent}", f"horizon={n[1:]}", "profile=rcognita", "log.interval=0",
-                   f"experiment.t_final={t[-1] + 0.004}")
+                   f"agent.slsqp_impl={impl}", f"experiment.t_final={t[-1] + 0.004}")
     df = predrl.run_episode(cfg, int(run[3:]))[0]
     k = len(t)
     np.testing.assert_allclose(df.t.to_numpy()[:k], t, rtol=0, atol=1e-12)
@@ -386,7 +389,8 @@ def test_compiled_differences_are_scipys(start):
     N = 4
     x = np.array([1.0, -2.0, 0.3, 0.5, -0.2])
     P = np.empty((N, 7, 7))
-    O.stage_weights(O.MPC, np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)), 1.0, P)
+    O.stage_weights(mpc_stages(N, 1.0), np.array([1.0, 10, 1, 0.1, 0, 0, 0]), np.zeros((7, 7)),
+                     P)
     c, r = np.zeros(2), np.array([300.0, 100.0])
     lo, hi = np.tile(c - r, N), np.tile(c + r, N)
     u = {"ones": np.tile([-30.0, -10.0], N), "random": rng.uniform(lo, hi),

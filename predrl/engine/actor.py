@@ -7,31 +7,31 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
+from . import slsqp as _slsqp
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
 from .objective import (  # noqa: F401
-    MPC,
-    RQL,
-    SQL,
     _adjoint_step,
     objective_scaled,
     objective_scaled_into,
 )
 from .system import HAS_CURVATURE, euler_curvature
 
-FAST, SLSQP = 0, 1  # the actor's solvers
+FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `slsqp`'s)
 
-# The actor's settings as they enter the compiled loop: kind (MPC, RQL, SQL), solver (FAST,
-# SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
-# initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
-# gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
+# The actor's settings as they enter the compiled loop: stages (the agent's stage table, N × 2
+# floats: per predicted stage the weight of the stage cost and of the critic,
+# `predrl.agents.parts`), solver (FAST, SLSQP), method (EULER, RK4) (ints); warm_start
+# (bool); init_action, lo, hi (the action's initial value and bounds, 2 floats each) and R
+# (the 7 stage-cost weights) as float64 arrays; gamma (float), max_iter (int), tol (float),
+# horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
 # slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools). The compiled functions take
-# the record whole: a new agent's setting is a new field here (kind selects the objective's
-# stage matrices, `objective.stage_weights`, from R, gamma and the critic).
+# the record whole: a new agent's setting is a new field here (stages gives the objective's
+# stage matrices, `objective.stage_weights`, from R and the critic).
 ActorSettings = namedtuple("ActorSettings", [
-    "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
+    "stages", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
     "slsqp_numerical", "slsqp_physical"])
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
@@ -558,8 +558,13 @@ def actor_step(x, xp, plan, actor, aw, tally):
         J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center, radius,
                                    G[:0])
         tally[TALLY_OBJECTIVES] += 1
-        with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, actor, aw)
+        if actor.solver == SLSQP_COMPILED:
+            it, conv, J = _slsqp.slsqp_actor(x, xp, W, P, pred_step, params, method, center,
+                                             radius, actor.max_iter, actor.slsqp_ftol,
+                                             actor.slsqp_numerical, actor.slsqp_physical)
+        else:
+            with objmode(it="int64", conv="boolean", J="float64"):
+                it, conv, J = solve_slsqp(x, xp, W, actor, aw)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
     if worse and (actor.fallback or not math.isfinite(J)):

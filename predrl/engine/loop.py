@@ -10,13 +10,13 @@ makes the gaps δ or 1.5δ on a δ/2 grid. The control step itself, `_control_st
 actor, stage cost), is the same under both.
 """
 
+import math
 from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .actor import (
-    MPC,
     NTALLY,
     PREDICT_FROM_STALE,
     TALLY_HESSIANS,
@@ -27,7 +27,7 @@ from .actor import (
     actor_step,
     actor_work,
 )
-from .critic import critic_matrix, critic_update, critic_work, features
+from .critic import critic_matrix, critic_update, critic_work, features_masked
 from .critic_variants import (
     PAIR_APPLIED,
     PAIR_PREVIOUS_ACTION,
@@ -42,6 +42,7 @@ from .model import (
     NZ,
     PLANT_EXACT,
     STATUS_DIVERGED,
+    STATUS_NOT_FINITE,
     STATUS_OK,
     dynamics,
     goal,
@@ -114,7 +115,8 @@ def episode(x0, plant, actor, critic, run, world):
     model_params = world.model_params
     observe = world.noise.shape[0] > 0
     disturb = world.disturbance.shape[0] > 0
-    kind, init_action, R, gamma = actor.kind, actor.init_action, actor.R, actor.gamma
+    stages, init_action, R, gamma = actor.stages, actor.init_action, actor.R, actor.gamma
+    mask = critic.features
     N = actor.horizon
     stale = actor.predictor_start == PREDICT_FROM_STALE
     critic_period = critic.period
@@ -146,7 +148,10 @@ def episode(x0, plant, actor, critic, run, world):
     for i in range(N):
         plan[i, :] = w_init
     PQ = np.zeros((NZ, NZ))
-    use_critic = kind != MPC and critic.learning
+    has_critic_term = False
+    for i in range(N):
+        has_critic_term = has_critic_term or stages[i, 1] != 0.0
+    use_critic = has_critic_term and critic.learning
     # the default critic slides its sums over the latest applied transitions; every other
     # combination of the switches refits from the history of pushed pairs
     fast_critic = sliding_sums(critic)
@@ -156,7 +161,7 @@ def episode(x0, plant, actor, critic, run, world):
     nh = hphi.shape[0]
     n_pushed = 0
     critic_matrix(theta, PQ)
-    stage_weights(kind, R, PQ, gamma, P)
+    stage_weights(stages, R, PQ, P)
     stats = np.zeros(8, dtype=np.int64)  # indexed by STAT_*
     tally = np.zeros(NTALLY, dtype=np.int64)  # indexed by actor.TALLY_*
     cost_ctl = 0.0  # Σ_k ρ(x_k, u_k) δ
@@ -226,12 +231,12 @@ def episode(x0, plant, actor, critic, run, world):
             xo = x_obs
             xpo = xp_obs
         # --- critic
-        if kind != MPC and critic.learning:
+        if use_critic:
             if fast_critic:
                 updated, ok = critic_update(k, critic, cw, gamma)
             else:
                 if critic.pair == PAIR_PREVIOUS_ACTION:
-                    features(xo, u, hphi[n_pushed % nh])
+                    features_masked(xo, u, mask, hphi[n_pushed % nh])
                     hrho[n_pushed % nh] = stage_cost(xo, u, R)
                     n_pushed += 1
                 updated = False
@@ -244,9 +249,9 @@ def episode(x0, plant, actor, critic, run, world):
                     stats[STAT_CRITIC_FAILED] += 1
             if updated or not fast_critic:
                 critic_matrix(theta, PQ)
-                stage_weights(kind, R, PQ, gamma, P)
+                stage_weights(stages, R, PQ, P)
         # --- actor
-        it, conv, failed, _ = actor_step(xo, xpo, plan, actor, aw, tally)
+        it, conv, failed, J = actor_step(xo, xpo, plan, actor, aw, tally)
         stats[STAT_SOLVES] += 1
         stats[STAT_ITERATIONS_SUM] += it
         stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
@@ -254,6 +259,11 @@ def episode(x0, plant, actor, critic, run, world):
             stats[STAT_NOT_CONVERGED] += 1
         if failed:
             stats[STAT_FAILED] += 1
+        if not math.isfinite(J):
+            # the actor's objective is not finite even at the shifted previous plan: stop
+            # before applying anything (the run is reported as failed, naming the sample)
+            status = STATUS_NOT_FINITE
+            break
         for a in range(NU):
             u[a] = center[a] + radius[a] * plan[0, a]
         if disturb:
@@ -270,10 +280,10 @@ def episode(x0, plant, actor, critic, run, world):
             t_park = k * dt if exact_clock else t
         if use_critic:
             if fast_critic:
-                features(xo, u, bphi[k % nb])
+                features_masked(xo, u, mask, bphi[k % nb])
                 brho[k % nb] = rho_seen
             elif critic.pair == PAIR_APPLIED:
-                features(xo, u, hphi[n_pushed % nh])
+                features_masked(xo, u, mask, hphi[n_pushed % nh])
                 hrho[n_pushed % nh] = rho_seen
                 n_pushed += 1
         steps = k + 1

@@ -18,7 +18,9 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from predrl.studies.baseline import AGENTS, BASELINE, HP_KEYS, SOLVERS
+from predrl.agents.choices import CODED as _CODED
+from predrl.agents.choices import names as _names
+from predrl.studies.baseline import BASELINE, HP_KEYS, SOLVERS
 
 
 def data_dir(name: str) -> Path:
@@ -34,21 +36,23 @@ def data_dir(name: str) -> Path:
 CONF_DIR = data_dir("conf")  # the Hydra app's configs
 SWEEPS_DIR = data_dir("sweeps")  # the paper's studies (`--config-name sampling` finds them)
 
-PREDICTORS = ("euler", "rk4")
+PREDICTORS = _names(_CODED["agent.predictor"])
 PROFILES = ("paper", "rcognita")
 # the reproduction switches (README, "Reproduction choices"): allowed values, ours first
+# (the values the engine takes as codes are the names of their enums, predrl.agents.choices)
 CHOICES = {
-    "agent.predictor_start": ("current", "stale"),
+    "agent.predictor_start": _names(_CODED["agent.predictor_start"]),
     "agent.slsqp.gradient": ("analytic", "numerical"),
     "agent.slsqp.variables": ("scaled", "physical"),
-    "agent.critic.optimizer": ("lsq", "slsqp"),
+    "agent.slsqp_impl": ("scipy", "compiled"),
+    "agent.critic.optimizer": _names(_CODED["agent.critic.optimizer"]),
     "agent.critic.slsqp.restart": ("previous", "initial"),
     "agent.critic.slsqp.gradient": ("analytic", "numerical"),
-    "agent.critic.data": ("latest", "oldest"),
-    "agent.critic.pair": ("applied", "previous_action"),
-    "plant.integrator": ("exact", "rk45"),
-    "plant.clock": ("exact", "rcognita"),
-    "plant.cost": ("control", "integrator"),
+    "agent.critic.data": _names(_CODED["agent.critic.data"]),
+    "agent.critic.pair": _names(_CODED["agent.critic.pair"]),
+    "plant.integrator": _names(_CODED["plant.integrator"]),
+    "plant.clock": _names(_CODED["plant.clock"]),
+    "plant.cost": _names(_CODED["plant.cost"]),
     "runner.objective": ("failed", "median_cost"),
 }
 
@@ -107,7 +111,9 @@ class ModelConfig:
 
 @dataclass
 class AgentConfig:
-    name: str = "mpc"  # mpc | rql | sql
+    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | your own (agent.module's NAME)
+    module: str | None = None  # your own agent: a module path or a .py file (docs/agents.md,
+    #                            "Your own agent"); null: the built-in agent of that name
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
     warm_start: bool = True  # start from the previous plan shifted by one step
     initial_action: list[float] = field(default_factory=list)  # the action of the first /
@@ -122,6 +128,8 @@ class AgentConfig:
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
+    slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
+    #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
     critic: CriticConfig = field(default_factory=CriticConfig)
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
@@ -275,8 +283,6 @@ def validate(cfg: DictConfig) -> None:
 def _check_choices(cfg: DictConfig) -> None:
     """The keys of a fixed set of values."""
     a = cfg.agent
-    if a.name not in AGENTS:
-        _fail("agent.name", a.name, f"allowed: {', '.join(AGENTS)}")
     if a.solver not in SOLVERS:
         _fail("agent.solver", a.solver, f"allowed: {', '.join(SOLVERS)}")
     if a.predictor not in PREDICTORS:
@@ -374,6 +380,9 @@ def _check_system(cfg: DictConfig) -> None:
     from predrl.systems import module_of
 
     check_system(cfg, _fail)
+    from predrl.agents.spec import check as check_agent
+
+    check_agent(cfg, _fail)
     uncertainty.check(cfg, module_of(cfg.system), _fail)
 
 
@@ -520,6 +529,8 @@ def config_hash(cfg: DictConfig) -> str:
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
+    if d.get("agent", {}).get("slsqp_impl") == "scipy":  # hashes from before the key existed
+        _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
