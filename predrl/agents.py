@@ -36,6 +36,8 @@ _CODES = {
     "integrator": {"exact": M.PLANT_EXACT, "rk45": M.PLANT_RK45},
     "clock": {"exact": M.CLOCK_EXACT, "rcognita": M.CLOCK_RCOGNITA},
     "cost": {"control": M.COST_CONTROL, "integrator": M.COST_INTEGRATOR},
+    "hessian": {"fallback": A.HESSIAN_FALLBACK, "modified": A.HESSIAN_MODIFIED},
+    "eigen": {"lapack": C.EIGEN_LAPACK, "jacobi": C.EIGEN_JACOBI},
 }
 _NOGRAD = np.empty((0, 0))
 
@@ -92,7 +94,7 @@ class Agent:
             buffer_rows=int(c.buffer_rows), pair=_CODES["pair"][c.pair],
             slsqp_restart_initial=c.slsqp.restart == "initial", slsqp_tol=float(c.slsqp.tol),
             slsqp_max_iter=int(c.slsqp.max_iter),
-            slsqp_numerical=c.slsqp.gradient == "numerical")
+            slsqp_numerical=c.slsqp.gradient == "numerical", eigen=_CODES["eigen"][c.eigen])
         self.predictor_start = _CODES["predictor_start"][a.predictor_start]
         self.fallback = bool(a.fallback)
         self.slsqp_ftol = float(a.tol) ** 2 if a.slsqp.ftol is None else float(a.slsqp.ftol)
@@ -106,7 +108,8 @@ class Agent:
             gamma=self.gamma, max_iter=self.max_iter, tol=self.tol, horizon=self.horizon,
             pred_step=self.pred_step, predictor_start=self.predictor_start,
             fallback=self.fallback, slsqp_ftol=self.slsqp_ftol,
-            slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical)
+            slsqp_numerical=self.slsqp_numerical, slsqp_physical=self.slsqp_physical,
+            hessian=_CODES["hessian"][a.hessian])
         # the actor's workspace (`engine.actor.ActorWork`) for `plan`: its stage matrices are
         # this agent's current ones (`_P`)
         self.work = self._A.actor_work(self.actor_settings, self.model_params)

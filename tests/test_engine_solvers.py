@@ -257,7 +257,7 @@ def test_critic_replay_matches_least_squares_rebuilt_every_step(period):
         initial_weight=1.0, psd_projection=False, eigenvalue_max=1e3, learning=True,
         optimizer=V.OPT_LSQ, data=V.DATA_LATEST, buffer_rows=M, pair=V.PAIR_APPLIED,
         slsqp_restart_initial=False,
-        slsqp_tol=1e-6, slsqp_max_iter=100, slsqp_numerical=False)
+        slsqp_tol=1e-6, slsqp_max_iter=100, slsqp_numerical=False, eigen=critic.EIGEN_LAPACK)
     ours = critic.critic_replay(Xs, Us, R, 0.9, settings)
     ref = critic_replay_reference(Xs, Us, R, 1.0, 0.9, M, period, 1e-3)
     np.testing.assert_allclose(ours, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())

@@ -18,6 +18,7 @@ from .objective import (  # noqa: F401
     objective_scaled,
     objective_scaled_into,
 )
+from .spectral import modify_spectrum
 from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP = 0, 1  # the actor's solvers
@@ -27,14 +28,21 @@ FAST, SLSQP = 0, 1  # the actor's solvers
 # initial value and bounds, 2 floats each) and R (the 7 stage-cost weights) as float64 arrays;
 # gamma (float), max_iter (int), tol (float), horizon N (int), pred_step s·δ (float).
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
-# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools). The compiled functions take
+# slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools); hessian (HESSIAN_FALLBACK,
+# HESSIAN_MODIFIED: the fast solver's answer to an exact Hessian that is indefinite on the
+# free set, `solve_fast`). The compiled functions take
 # the record whole: a new agent's setting is a new field here (kind selects the objective's
 # stage matrices, `objective.stage_weights`, from R, gamma and the critic).
 ActorSettings = namedtuple("ActorSettings", [
     "kind", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
-    "slsqp_numerical", "slsqp_physical"])
+    "slsqp_numerical", "slsqp_physical", "hessian"])
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
+HESSIAN_FALLBACK, HESSIAN_MODIFIED = 0, 1
+# `agent.hessian=modified` also stops when the model predicts a decrease of J below
+# MODIFIED_STOP · tol² · (1 + |J|): with the exact curvature in the model the remaining gap to
+# the minimum is about that decrease, far below the tol² · (1 + |J|) of the optimality checks
+MODIFIED_STOP = 1e-2
 
 # The fast solver's work, counted into an int64 array of NTALLY entries (`solve_fast`,
 # `actor_step`): objective evaluations (each with its gradient), Hessian builds, box QPs
@@ -312,6 +320,17 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
                     Bs[i] = 0.0
                 qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
                 _tally_qp(tally, qit, ok)
+                if not ok and actor.hessian == HESSIAN_MODIFIED:
+                    # indefinite on the free set: its eigenvalues made positive instead
+                    modify_spectrum(Cv, B)
+                    for i in range(n):
+                        Bs[i] = 0.0
+                    qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
+                    _tally_qp(tally, qit, ok)
+                    if not ok:  # the Gauss–Newton part again, Cv's scratch was B's
+                        hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B,
+                                             Cv, Sall, sb, work)
+                        tally[TALLY_HESSIANS] += 1
                 if ok:
                     B = mats[1]
             if not ok:
@@ -355,6 +374,16 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
                 dmax = max(dmax, abs(d[i]))
             if dmax <= tol:
                 return it, True, J, J0
+            if actor.hessian == HESSIAN_MODIFIED:
+                # the model's predicted decrease -(gᵀd + ½ dᵀBd)
+                dBd = 0.0
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += B[i, j] * d[j]
+                    dBd += d[i] * acc
+                if -(slope + 0.5 * dBd) <= MODIFIED_STOP * tol * tol * scale:
+                    return it, True, J, J0
         t = 1.0
         accepted = False
         Jn = J

@@ -11,6 +11,7 @@ from numba import njit
 from .linalg import _cholesky_lower, box_qp
 from .model import NX, NZ
 from .objective import stage_cost
+from .spectral import jacobi_eigh
 
 NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 
@@ -20,11 +21,13 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 # switches (`critic_variants`): learning (bool: false keeps the initial weights), optimizer
 # (OPT_LSQ, OPT_SLSQP), data (DATA_LATEST, DATA_OLDEST), buffer_rows B (int), pair
 # (PAIR_APPLIED, PAIR_PREVIOUS_ACTION), and SLSQP's slsqp_restart_initial (bool), slsqp_tol
-# (float), slsqp_max_iter (int), slsqp_numerical (bool).
+# (float), slsqp_max_iter (int), slsqp_numerical (bool); eigen (EIGEN_LAPACK, EIGEN_JACOBI:
+# the projection's eigen-solver, `psd_project`, `psd_project_jacobi`).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
     "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
-    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical"])
+    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "eigen"])
+EIGEN_LAPACK, EIGEN_JACOBI = 0, 1
 
 
 @njit(cache=True, inline="always")
@@ -241,6 +244,12 @@ def psd_project(theta, emax):
     if _inside_spectrum_box(P, emax):
         return
     ev, V = np.linalg.eigh(P)
+    _clipped_weights(theta, ev, V, emax)
+
+
+@njit(cache=True, inline="always")
+def _clipped_weights(theta, ev, V, emax):
+    """ϑ of the critic matrix V diag(clip(ev, 0, emax)) Vᵀ (`psd_project`)."""
     for i in range(NZ):
         ev[i] = min(max(ev[i], 0.0), emax)
     n = 0
@@ -251,6 +260,21 @@ def psd_project(theta, emax):
                 acc += V[a, k] * ev[k] * V[b, k]
             theta[n] = acc if a == b else 2.0 * acc
             n += 1
+
+
+@njit(cache=True)
+def psd_project_jacobi(theta, emax):
+    """`psd_project` with the eigen-decomposition by cyclic Jacobi rotations
+    (`spectral.jacobi_eigh`, `agent.critic.eigen=jacobi`) instead of LAPACK's: the same clip,
+    other rounding."""
+    P = np.empty((NZ, NZ))
+    critic_matrix(theta, P)
+    if _inside_spectrum_box(P, emax):
+        return
+    ev = np.empty(NZ)
+    V = np.empty((NZ, NZ))
+    jacobi_eigh(P, ev, V)
+    _clipped_weights(theta, ev, V, emax)
 
 
 # The critic's state over a run (`critic_work`): the ring buffer of the last buffer_size + 2
@@ -314,7 +338,10 @@ def critic_update(k, critic, cw, gamma):
     if ok:
         cw.theta[:] = cw.theta_new
         if critic.psd_projection:
-            psd_project(cw.theta, critic.eigenvalue_max)
+            if critic.eigen == EIGEN_JACOBI:
+                psd_project_jacobi(cw.theta, critic.eigenvalue_max)
+            else:
+                psd_project(cw.theta, critic.eigenvalue_max)
     return True, ok
 
 

@@ -50,7 +50,12 @@ CHOICES = {
     "plant.clock": ("exact", "rcognita"),
     "plant.cost": ("control", "integrator"),
     "runner.objective": ("failed", "median_cost"),
+    # the speed choices (docs/speed.md): today's computation first, the default
+    "agent.hessian": ("fallback", "modified"),
+    "agent.critic.eigen": ("lapack", "jacobi"),
 }
+# the speed choices at their default leave the config hash as it was before they existed
+SPEED_DEFAULTS = {"agent.hessian": "fallback", "agent.critic.eigen": "lapack"}
 
 
 class ConfigError(ValueError):
@@ -92,6 +97,8 @@ class CriticConfig:
     #                       0..buffer_size-1 of a zero-initialised buffer of buffer_rows (rcognita)
     buffer_rows: int = 200  # B of data=oldest (paper: buffer 200)
     pair: str = "applied"  # applied: (x_k, u_k) (ours) | previous_action: (x_k, u_{k-1}) (rcognita)
+    eigen: str = "lapack"  # the projection's eigen-decomposition: lapack (numpy's eigh) | jacobi
+    #                        (cyclic Jacobi of our own: cheaper, other rounding; docs/speed.md)
 
 
 @dataclass
@@ -121,6 +128,8 @@ class AgentConfig:
     fallback: bool = True  # a failed solve applies the shifted previous plan (rcognita: no)
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
+    hessian: str = "fallback"  # fast solver, exact Hessian indefinite on the free set: fallback
+    #                            (Gauss–Newton) | modified (eigenvalues made positive; docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     critic: CriticConfig = field(default_factory=CriticConfig)
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
@@ -522,5 +531,8 @@ def config_hash(cfg: DictConfig) -> str:
     d = without_effect(to_plain(cfg))
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
+    for k, default in SPEED_DEFAULTS.items():
+        if OmegaConf.select(cfg, k) == default:
+            _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]
