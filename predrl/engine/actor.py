@@ -214,6 +214,12 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
     gᵀd + ½ dᵀBd over the box with the active-set method `box_qp`, then searches along d
     (Armijo backtracking).
 
+    With `actor.hessian` HESSIAN_MODIFIED (`agent.hessian=modified`), an exact Hessian that
+    the box QP cannot use is made positive-definite by its spectrum (each eigenvalue λ becomes
+    max(|λ|, a floor), `spectral.modify_spectrum`) instead of the Gauss–Newton fallback, the exact Hessian is
+    rebuilt at every accepted point (Newton, no BFGS), and the solve also stops when the
+    model predicts a decrease of J below MODIFIED_STOP · tol² · (1 + |J|).
+
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
     half-range, whatever the size of J). A flat
@@ -409,6 +415,8 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
             g[i] = gn[i]
         J = Jn
         cur = 1 - cur
+        if actor.hessian == HESSIAN_MODIFIED:
+            have_model = False  # Newton: the exact Hessian again at the new point
         if have_model:
             sBs = 0.0
             for i in range(n):
