@@ -40,6 +40,7 @@ nav:
   - Analysis and statistics: analysis.md
   - Reproduction choices and the ablation: reproduction.md
   - Benchmark: benchmark.md
+  - Speed choices: speed.md
   - Results: results.md
   - More:
       - Beyond the paper: beyond-the-paper.md
