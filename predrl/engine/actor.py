@@ -7,6 +7,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, objmode
 
+from . import slsqp as _slsqp
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
@@ -21,7 +22,7 @@ from .objective import (  # noqa: F401
 from .spectral import modify_spectrum
 from .system import HAS_CURVATURE, euler_curvature
 
-FAST, SLSQP = 0, 1  # the actor's solvers
+FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `slsqp`'s)
 
 # The actor's settings as they enter the compiled loop: kind (MPC, RQL, SQL), solver (FAST,
 # SLSQP), method (EULER, RK4) (ints); warm_start (bool); init_action, lo, hi (the action's
@@ -215,10 +216,10 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
     (Armijo backtracking).
 
     With `actor.hessian` HESSIAN_MODIFIED (`agent.hessian=modified`), an exact Hessian that
-    the box QP cannot use is made positive-definite by its spectrum (each eigenvalue λ becomes
-    max(|λ|, a floor), `spectral.modify_spectrum`) instead of the Gauss–Newton fallback, the exact Hessian is
-    rebuilt at every accepted point (Newton, no BFGS), and the solve also stops when the
-    model predicts a decrease of J below MODIFIED_STOP · tol² · (1 + |J|).
+    the box QP cannot use is made positive-definite by its spectrum (each eigenvalue λ
+    becomes max(|λ|, a floor), `spectral.modify_spectrum`) instead of the Gauss–Newton
+    fallback, the exact Hessian is rebuilt at every accepted point (Newton, no BFGS), and the
+    solve also stops when the model predicts a decrease of J below MODIFIED_STOP · tol² · (1 + |J|).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
     step moves no scaled action by more than tol (the actions are then known to tol of their
@@ -334,8 +335,8 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
                     qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
                     _tally_qp(tally, qit, ok)
                     if not ok:  # the Gauss–Newton part again, Cv's scratch was B's
-                        hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B,
-                                             Cv, Sall, sb, work)
+                        hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv,
+                                     Sall, sb, work)
                         tally[TALLY_HESSIANS] += 1
                 if ok:
                     B = mats[1]
@@ -595,8 +596,13 @@ def actor_step(x, xp, plan, actor, aw, tally):
         J_start = objective_scaled(x, xp, W, P, pred_step, params, method, center, radius,
                                    G[:0])
         tally[TALLY_OBJECTIVES] += 1
-        with objmode(it="int64", conv="boolean", J="float64"):
-            it, conv, J = solve_slsqp(x, xp, W, actor, aw)
+        if actor.solver == SLSQP_COMPILED:
+            it, conv, J = _slsqp.slsqp_actor(x, xp, W, P, pred_step, params, method, center,
+                                             radius, actor.max_iter, actor.slsqp_ftol,
+                                             actor.slsqp_numerical, actor.slsqp_physical)
+        else:
+            with objmode(it="int64", conv="boolean", J="float64"):
+                it, conv, J = solve_slsqp(x, xp, W, actor, aw)
     worse = not (math.isfinite(J) and J <= J_start + 1e-12 * (1.0 + abs(J_start)))
     failed = worse
     if worse and (actor.fallback or not math.isfinite(J)):

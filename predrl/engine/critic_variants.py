@@ -21,7 +21,7 @@ from .critic import NFEAT, critic_fit, psd_project
 
 DATA_LATEST, DATA_OLDEST = 0, 1
 PAIR_APPLIED, PAIR_PREVIOUS_ACTION = 0, 1
-OPT_LSQ, OPT_SLSQP = 0, 1
+OPT_LSQ, OPT_SLSQP, OPT_SLSQP_COMPILED = 0, 1, 2  # SLSQP: scipy's | `slsqp`'s
 SLSQP_EPS = float(np.sqrt(np.finfo(np.float64).eps))  # scipy SLSQP's default finite-difference step
 
 
@@ -176,7 +176,7 @@ def critic_refit(n, critic, cw, gamma):
     m = history_rows(cw.hphi, cw.hrho, n, critic.data, critic.buffer_size, critic.buffer_rows,
                      cw.rows_prev, cw.rows_next, cw.rows_rho)
     if m == 0:
-        if critic.optimizer == OPT_SLSQP and critic.slsqp_restart_initial:
+        if critic.optimizer != OPT_LSQ and critic.slsqp_restart_initial:
             theta[:] = cw.theta_init
         return False, True
     ok = True
@@ -190,12 +190,22 @@ def critic_refit(n, critic, cw, gamma):
         r0 = cw.rows_rho[:m]
         wmin, wmax = critic.weight_min, critic.weight_max
         tol, maxit, numer = critic.slsqp_tol, critic.slsqp_max_iter, critic.slsqp_numerical
-        with objmode(status="int64"):
-            status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
-                                  numer, theta_new)
+        if critic.optimizer == OPT_SLSQP_COMPILED:
+            status = _slsqp.slsqp_critic(P0, P1, r0, theta, start, gamma, wmin, wmax, tol,
+                                         maxit, numer, theta_new)
+        else:
+            with objmode(status="int64"):
+                status = critic_slsqp(P0, P1, r0, theta, start, gamma, wmin, wmax, tol, maxit,
+                                      numer, theta_new)
         ok = status == 0  # rcognita uses the result whatever the status
-    if ok or critic.optimizer == OPT_SLSQP:
+    if ok or critic.optimizer != OPT_LSQ:
         theta[:] = theta_new
         if critic.psd_projection:
             psd_project(theta, critic.eigenvalue_max)
     return True, ok
+
+
+# the compiled SLSQP (`slsqp`) imports this module's SLSQP_EPS, fd_step and td_cost, so it is
+# imported here, after them, as a module (numba resolves `_slsqp.slsqp_critic` when
+# critic_refit compiles)
+from . import slsqp as _slsqp  # noqa: E402

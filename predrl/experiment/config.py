@@ -41,6 +41,7 @@ CHOICES = {
     "agent.predictor_start": ("current", "stale"),
     "agent.slsqp.gradient": ("analytic", "numerical"),
     "agent.slsqp.variables": ("scaled", "physical"),
+    "agent.slsqp_impl": ("scipy", "compiled"),
     "agent.critic.optimizer": ("lsq", "slsqp"),
     "agent.critic.slsqp.restart": ("previous", "initial"),
     "agent.critic.slsqp.gradient": ("analytic", "numerical"),
@@ -131,6 +132,8 @@ class AgentConfig:
     hessian: str = "fallback"  # fast solver, exact Hessian indefinite on the free set: fallback
     #                            (Gauss–Newton) | modified (eigenvalues made positive; docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
+    slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
+    #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
     critic: CriticConfig = field(default_factory=CriticConfig)
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
@@ -529,6 +532,8 @@ def config_hash(cfg: DictConfig) -> str:
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
+    if d.get("agent", {}).get("slsqp_impl") == "scipy":  # hashes from before the key existed
+        _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
     for k, default in SPEED_DEFAULTS.items():
