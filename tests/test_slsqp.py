@@ -149,7 +149,7 @@ def test_actor_solver_is_scipys(kind, numerical, physical):
         W = W_ref.copy()
         actor = A.ActorSettings(kind, A.SLSQP, method, True, np.zeros(2), c - r, c + r,
                                 np.zeros(7), 1.0, 300, 1e-6, N, 0.02, 0, True, 1e-7,
-                                numerical, physical)
+                                numerical, physical, A.HESSIAN_FALLBACK)
         ref = A.solve_slsqp(x, xp, W_ref, actor, A.ActorWork(P, params, c, r, np.zeros(2)))
         got = S.slsqp_actor(x, xp, W, P, 0.02, params, method, c, r, 300, 1e-7, numerical,
                             physical)

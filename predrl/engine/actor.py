@@ -218,7 +218,8 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
     With `actor.hessian` HESSIAN_MODIFIED (`agent.hessian=modified`), an exact Hessian that
     the box QP cannot use is made positive-definite by its spectrum (each eigenvalue λ
     becomes max(|λ|, a floor), `spectral.modify_spectrum`) instead of the Gauss–Newton
-    fallback, the exact Hessian is rebuilt at every accepted point (Newton, no BFGS), and the
+    fallback and rebuilt so at the next accepted point (Newton, no BFGS update of a modified
+    model; an exact Hessian that is positive-definite is refined by BFGS as today), and the
     solve also stops when the model predicts a decrease of J below MODIFIED_STOP · tol² · (1 + |J|).
 
     Converged when the projected gradient max|w - clip(w - ∇J)| is zero, or when the model's
@@ -279,6 +280,7 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
     Bs = buf[8 * n:9 * n]
     flat = np.zeros(n, dtype=np.bool_)
     have_model = False
+    newton = False  # the model is a modified exact Hessian (`agent.hessian=modified`)
     for it in range(max_iter):
         scale = 1.0 + abs(J)
         pgn = 0.0
@@ -302,6 +304,7 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
         if not ok:
             # the exact Hessian (Euler) when the box QP can use it (positive-definite on the
             # free set), else the Gauss–Newton one with Levenberg–Marquardt damping
+            newton = False
             B = mats[0]
             Cv = mats[1]
             exact = hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv, Sall, sb,
@@ -334,6 +337,7 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
                         Bs[i] = 0.0
                     qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
                     _tally_qp(tally, qit, ok)
+                    newton = ok
                     if not ok:  # the Gauss–Newton part again, Cv's scratch was B's
                         hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv,
                                      Sall, sb, work)
@@ -416,8 +420,8 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
             g[i] = gn[i]
         J = Jn
         cur = 1 - cur
-        if actor.hessian == HESSIAN_MODIFIED:
-            have_model = False  # Newton: the exact Hessian again at the new point
+        if newton:
+            have_model = False  # after a modified Hessian: the exact one again (Newton)
         if have_model:
             sBs = 0.0
             for i in range(n):

@@ -129,8 +129,9 @@ class AgentConfig:
     fallback: bool = True  # a failed solve applies the shifted previous plan (rcognita: no)
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
-    hessian: str = "fallback"  # fast solver, exact Hessian indefinite on the free set: fallback
-    #                            (Gauss–Newton) | modified (eigenvalues made positive; docs/speed.md)
+    hessian: str = "fallback"  # fast solver, exact Hessian indefinite on the free set:
+    #                 fallback (Gauss–Newton) | modified (Newton, eigenvalues made positive;
+    #                 docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
     #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
