@@ -529,7 +529,8 @@ def config_hash(cfg: DictConfig) -> str:
     """Short hash of every setting that changes a run's numbers: all keys but the PATH_KEYS
     (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
     only when they change something, so a run without them keeps the hash it had before they
-    existed (`uncertainty.without_effect`)."""
+    existed (`uncertainty.without_effect`); so do the speed choices at their defaults
+    (SPEED_DEFAULTS)."""
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
