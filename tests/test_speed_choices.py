@@ -49,22 +49,17 @@ def test_psd_project_jacobi_is_the_lapack_projection_to_rounding():
 
 
 def test_modify_spectrum_is_v_abs_lambda_vt_with_a_floor():
-    """On the whole matrix and on a block of it (the rest left as it is)."""
     rng = np.random.default_rng(2)
     spectrum = np.array([-3.0, -1e-9, 0.0, 2.0, 5e7, 1e-11, 4.0, -7e2, 1.0, 1e3])
     A = _random_symmetric(rng, 10, spectrum)
-    for idx in (np.arange(10), np.array([7, 1, 3, 4, 8, 0])):
-        m = len(idx)
-        block = A[np.ix_(idx, idx)]
-        ev, V = np.linalg.eigh(block)
-        floor = spectral.MODIFIED_FLOOR * np.abs(ev).max()
-        ref = A.copy()
-        ref[np.ix_(idx, idx)] = (V * np.maximum(np.abs(ev), floor)) @ V.T
-        out = A.copy()
-        lowest = spectral.modify_spectrum(out, np.ascontiguousarray(idx, dtype=np.int64), m)
-        assert lowest == ev[0]
-        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14 * 5e7)
-        np.linalg.cholesky(out[np.ix_(idx, idx)])  # positive-definite as computed
+    ev, V = np.linalg.eigh(A)
+    floor = spectral.MODIFIED_FLOOR * np.abs(ev).max()
+    ref = (V * np.maximum(np.abs(ev), floor)) @ V.T
+    out = A.copy()
+    lowest = spectral.modify_spectrum(out, np.empty((10, 10)))
+    assert lowest == ev[0]
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14 * 5e7)
+    np.linalg.cholesky(out)  # positive-definite as computed
 
 
 @pytest.fixture(scope="module")

@@ -217,9 +217,8 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
 
     With `actor.hessian` HESSIAN_MODIFIED (`agent.hessian=modified`), an exact Hessian that
     the box QP cannot use is made positive-definite by its spectrum (each eigenvalue λ
-    becomes max(|λ|, a floor), `spectral.modify_spectrum`: on the block of the variables the
-    gradient does not hold at a bound and on the held ones apart, else on the whole matrix)
-    instead of the Gauss–Newton fallback, and rebuilt so at the next accepted point (Newton, no BFGS update of a modified
+    becomes max(|λ|, a floor), `spectral.modify_spectrum`) instead of the Gauss–Newton
+    fallback and rebuilt so at the next accepted point (Newton, no BFGS update of a modified
     model; an exact Hessian that is positive-definite is refined by BFGS as today), and the
     solve also stops when the model predicts a decrease of J below MODIFIED_STOP · tol² · (1 + |J|).
 
@@ -332,35 +331,17 @@ def solve_fast(x0, xp0, W, G, actor, aw, tally):
                 qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
                 _tally_qp(tally, qit, ok)
                 if not ok and actor.hessian == HESSIAN_MODIFIED:
-                    # indefinite on the free set: the eigenvalues made positive, first of
-                    # the variables the gradient does not hold at a bound and of the held
-                    # ones apart (the coupling kept), then of the whole matrix
-                    blk = np.empty(2 * n, dtype=np.int64)
-                    nfree = 0
-                    nheld = 0
+                    # indefinite on the free set: its eigenvalues made positive instead
+                    modify_spectrum(Cv, B)
                     for i in range(n):
-                        if flat[i] or (w[i] <= -1.0 and g[i] > 0.0) or (
-                                w[i] >= 1.0 and g[i] < 0.0):
-                            blk[2 * n - 1 - nheld] = i
-                            nheld += 1
-                        else:
-                            blk[nfree] = i
-                            nfree += 1
-                    for attempt in range(2):
-                        if attempt == 0:
-                            modify_spectrum(Cv, blk, nfree)
-                            modify_spectrum(Cv, blk[2 * n - nheld:], nheld)
-                        else:
-                            for i in range(n):
-                                blk[i] = i
-                            modify_spectrum(Cv, blk, n)
-                        for i in range(n):
-                            Bs[i] = 0.0
-                        qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
-                        _tally_qp(tally, qit, ok)
-                        if ok:
-                            break
+                        Bs[i] = 0.0
+                    qit, ok = box_qp_into(Cv, mg, qlo, qhi, Bs, iqp, fqp)
+                    _tally_qp(tally, qit, ok)
                     newton = ok
+                    if not ok:  # the Gauss–Newton part again, Cv's scratch was B's
+                        hessian_into(xp0, Us[cur], Xs[cur], Dss[cur], actor, aw, B, Cv,
+                                     Sall, sb, work)
+                        tally[TALLY_HESSIANS] += 1
                 if ok:
                     B = mats[1]
             if not ok:

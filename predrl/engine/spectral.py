@@ -14,36 +14,31 @@ MODIFIED_FLOOR = 1e-12
 
 
 @njit(cache=True)
-def modify_spectrum(A, idx, m):
-    """Make the symmetric block A[idx[:m]][:, idx[:m]] of the symmetric A positive-definite in
-    place, by its eigen-decomposition V Λ Vᵀ (LAPACK): each eigenvalue λ becomes
-    max(|λ|, MODIFIED_FLOOR · max|λ|), so directions of positive curvature keep it (the
-    Newton step there), directions of negative curvature are followed downhill with the
-    curvature's size, flat ones get the floor. The rest of A is left as it is. Returns the
-    smallest eigenvalue of the block before the change."""
-    if m == 0:
-        return 0.0
-    S = np.empty((m, m))
-    for a in range(m):
-        for b in range(m):
-            S[a, b] = A[idx[a], idx[b]]
-    ev, V = np.linalg.eigh(S)
+def modify_spectrum(A, Vt):
+    """Make the symmetric A (n × n) positive-definite in place, by its eigen-decomposition
+    A = V Λ Vᵀ (LAPACK): each eigenvalue λ becomes max(|λ|, MODIFIED_FLOOR · max|λ|), so
+    directions of positive curvature keep it (the Newton step there), directions of negative
+    curvature are followed downhill with the curvature's size, flat ones get the floor. Vt
+    (n × n) is scratch. Returns the smallest eigenvalue of A before the change."""
+    n = A.shape[0]
+    ev, V = np.linalg.eigh(A)
     top = 0.0
-    for k in range(m):
+    for k in range(n):
         top = max(top, abs(ev[k]))
     floor = MODIFIED_FLOOR * max(top, 1e-300)
-    for k in range(m):
+    lowest = ev[0]
+    for k in range(n):
         lam = max(abs(ev[k]), floor)
-        for a in range(m):
-            S[k, a] = lam * V[a, k]  # S = |Λ| Vᵀ
-    for a in range(m):
-        for b in range(a, m):
+        for i in range(n):
+            Vt[k, i] = lam * V[i, k]
+    for i in range(n):
+        for j in range(i, n):
             acc = 0.0
-            for k in range(m):
-                acc += V[a, k] * S[k, b]
-            A[idx[a], idx[b]] = acc
-            A[idx[b], idx[a]] = acc
-    return ev[0]
+            for k in range(n):
+                acc += V[i, k] * Vt[k, j]
+            A[i, j] = acc
+            A[j, i] = acc
+    return lowest
 
 
 @njit(cache=True)
