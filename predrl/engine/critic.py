@@ -21,12 +21,15 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 # switches (`critic_variants`): learning (bool: false keeps the initial weights), optimizer
 # (OPT_LSQ, OPT_SLSQP), data (DATA_LATEST, DATA_OLDEST), buffer_rows B (int), pair
 # (PAIR_APPLIED, PAIR_PREVIOUS_ACTION), and SLSQP's slsqp_restart_initial (bool), slsqp_tol
-# (float), slsqp_max_iter (int), slsqp_numerical (bool); eigen (EIGEN_LAPACK, EIGEN_JACOBI:
-# the projection's eigen-solver, `psd_project`, `psd_project_jacobi`).
+# (float), slsqp_max_iter (int), slsqp_numerical (bool); features: the agent's feature mask
+# (NFEAT floats, 1.0 for a feature the critic has, `predrl.agents.parts.feature_mask`); eigen
+# (EIGEN_LAPACK, EIGEN_JACOBI: the projection's eigen-solver, `psd_project`,
+# `psd_project_jacobi`).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
     "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
-    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "eigen"])
+    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "features",
+    "eigen"])
 EIGEN_LAPACK, EIGEN_JACOBI = 0, 1
 
 
@@ -54,6 +57,27 @@ def critic_matrix(theta, out):
                 out[a, b] = 0.5 * theta[n]
                 out[b, a] = 0.5 * theta[n]
             n += 1
+
+
+@njit(cache=True, inline="always")
+def features_masked(x, u, mask, out):
+    """φ(x, u) of the agent's critic: the features of `features` whose mask entry is 0 (the
+    monomials the critic does not have; `predrl.agents.parts.feature_mask`) set to 0. A
+    state-value critic's mask drops every monomial with an action, so its φ is φ(x, 0)."""
+    features(x, u, out)
+    for n in range(out.shape[0]):
+        if mask[n] == 0.0:
+            out[n] = 0.0
+
+
+@njit(cache=True)
+def initial_weights(initial_weight, mask):
+    """The critic's weights at the start of a run: initial_weight for every feature the
+    critic has, 0 for the others (they stay 0: their feature is 0 on every TD row)."""
+    out = np.empty(mask.shape[0])
+    for n in range(mask.shape[0]):
+        out[n] = initial_weight if mask[n] != 0.0 else 0.0
+    return out
 
 
 @njit(cache=True, inline="always")
@@ -277,6 +301,73 @@ def psd_project_jacobi(theta, emax):
     _clipped_weights(theta, ev, V, emax)
 
 
+@njit(cache=True)
+def psd_project_masked(theta, emax, mask, eigen):
+    """`psd_project` for the agent's critic, in place: the full map as `psd_project` (with
+    eigen EIGEN_JACOBI as `psd_project_jacobi`; the masked ones by LAPACK); a map
+    without mixed terms (diagonal) clips each weight to [0, emax] (its eigenvalues); otherwise
+    the spectrum of the block of the z's whose square is a feature (a state-value critic: the
+    state's) is clipped, and every weight outside that block or masked is 0."""
+    full = True
+    mixed = False
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            full = full and mask[n] != 0.0
+            mixed = mixed or (a != b and mask[n] != 0.0)
+            n += 1
+    if full:
+        if eigen == EIGEN_JACOBI:
+            psd_project_jacobi(theta, emax)
+        else:
+            psd_project(theta, emax)
+        return
+    live = np.empty(NZ, dtype=np.int64)
+    pos = np.full(NZ, -1, dtype=np.int64)
+    nl = 0
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if a == b and mask[n] != 0.0:
+                pos[a] = nl
+                live[nl] = a
+                nl += 1
+            n += 1
+    if not mixed:
+        n = 0
+        for a in range(NZ):
+            for b in range(a, NZ):
+                theta[n] = min(max(theta[n], 0.0), emax) if a == b and mask[n] != 0.0 else 0.0
+                n += 1
+        return
+    P = np.zeros((nl, nl))
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            if pos[a] >= 0 and pos[b] >= 0 and mask[n] != 0.0:
+                v = theta[n] if a == b else 0.5 * theta[n]
+                P[pos[a], pos[b]] = v
+                P[pos[b], pos[a]] = v
+            n += 1
+    if not _inside_spectrum_box(P, emax):
+        ev, V = np.linalg.eigh(P)
+        for i in range(nl):
+            ev[i] = min(max(ev[i], 0.0), emax)
+        for i in range(nl):
+            for j in range(i, nl):
+                acc = 0.0
+                for k in range(nl):
+                    acc += V[i, k] * ev[k] * V[j, k]
+                P[i, j] = acc
+                P[j, i] = acc
+    n = 0
+    for a in range(NZ):
+        for b in range(a, NZ):
+            inside = pos[a] >= 0 and pos[b] >= 0 and mask[n] != 0.0
+            theta[n] = (P[pos[a], pos[b]] * (1.0 if a == b else 2.0)) if inside else 0.0
+            n += 1
+
+
 # The critic's state over a run (`critic_work`): the ring buffer of the last buffer_size + 2
 # applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the TD
 # least squares (see `critic_update`), the weights theta (all initial_weight at the start),
@@ -294,7 +385,7 @@ def critic_work(critic):
     """The `CriticWork` of a run of the critic `critic` (`CriticSettings`) at its start."""
     nb = critic.buffer_size + 2
     nh = max(critic.buffer_size, critic.buffer_rows) + 2
-    theta = np.full(NFEAT, critic.initial_weight)
+    theta = initial_weights(critic.initial_weight, critic.features)
     return CriticWork(
         np.empty((nb, NFEAT)), np.empty(nb), np.zeros((NFEAT, NFEAT)), np.zeros((NFEAT, NFEAT)),
         np.zeros(NFEAT), theta, np.empty(NFEAT), theta.copy(), np.zeros((nh, NFEAT)),
@@ -338,19 +429,17 @@ def critic_update(k, critic, cw, gamma):
     if ok:
         cw.theta[:] = cw.theta_new
         if critic.psd_projection:
-            if critic.eigen == EIGEN_JACOBI:
-                psd_project_jacobi(cw.theta, critic.eigenvalue_max)
-            else:
-                psd_project(cw.theta, critic.eigenvalue_max)
+            psd_project_masked(cw.theta, critic.eigenvalue_max, critic.features,
+                               critic.eigen)
     return True, ok
 
 
 @njit(cache=True, inline="always")
-def critic_push(k, x, u, rho, cw):
-    """Store the applied pair of step k (its features φ(x, u), its stage cost rho) in the ring
-    buffer of cw (row k % len)."""
+def critic_push(k, x, u, rho, cw, mask):
+    """Store the applied pair of step k (its features φ(x, u) of the critic's mask, its stage
+    cost rho) in the ring buffer of cw (row k % len)."""
     nb = cw.bphi.shape[0]
-    features(x, u, cw.bphi[k % nb])
+    features_masked(x, u, mask, cw.bphi[k % nb])
     cw.brho[k % nb] = rho
 
 
@@ -363,5 +452,5 @@ def critic_replay(Xs, Us, R, gamma, critic):
     cw = critic_work(critic)
     for k in range(Xs.shape[0]):
         critic_update(k, critic, cw, gamma)
-        critic_push(k, Xs[k], Us[k], stage_cost(Xs[k], Us[k], R), cw)
+        critic_push(k, Xs[k], Us[k], stage_cost(Xs[k], Us[k], R), cw, critic.features)
     return cw.theta
