@@ -41,6 +41,7 @@ nav:
   - Reproduction choices and the ablation: reproduction.md
   - "rcognita's SLSQP, compiled": rcognita-speed.md
   - Benchmark: benchmark.md
+  - Speed choices: speed.md
   - Results: results.md
   - More:
       - Beyond the paper: beyond-the-paper.md

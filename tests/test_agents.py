@@ -12,7 +12,7 @@ import pytest
 
 from predrl.agents import Agent, choices, parts
 from predrl.agents.spec import BUILTIN
-from predrl.engine import actor, critic_variants, model
+from predrl.engine import actor, critic, critic_variants, model
 from predrl.episode import run_episode
 from tests.conftest import make_cfg, random_actions, random_state
 from tests.test_engine_objectives import pred_step_of, rollout
@@ -34,7 +34,11 @@ def test_every_choice_is_the_engines_code():
              (choices.Integrator, {"exact": model.PLANT_EXACT, "rk45": model.PLANT_RK45}),
              (choices.Clock, {"exact": model.CLOCK_EXACT, "rcognita": model.CLOCK_RCOGNITA}),
              (choices.Cost, {"control": model.COST_CONTROL,
-                             "integrator": model.COST_INTEGRATOR})]
+                             "integrator": model.COST_INTEGRATOR}),
+             (choices.Hessian, {"fallback": actor.HESSIAN_FALLBACK,
+                                "modified": actor.HESSIAN_MODIFIED}),
+             (choices.CriticEigen, {"lapack": critic.EIGEN_LAPACK,
+                                    "jacobi": critic.EIGEN_JACOBI})]
     for enum, engine in pairs:
         assert {m.name: int(m) for m in enum} == engine, enum.__name__
     assert set(choices.CODED.values()) == {e for e, _ in pairs}

@@ -254,7 +254,7 @@ def replay_settings(M, period, mask):
         initial_weight=1.0, psd_projection=False, eigenvalue_max=1e3, learning=True,
         optimizer=V.OPT_LSQ, data=V.DATA_LATEST, buffer_rows=M, pair=V.PAIR_APPLIED,
         slsqp_restart_initial=False, slsqp_tol=1e-6, slsqp_max_iter=100,
-        slsqp_numerical=False, features=mask)
+        slsqp_numerical=False, features=mask, eigen=critic.EIGEN_LAPACK)
 
 
 @pytest.mark.parametrize("period", [1, 3])

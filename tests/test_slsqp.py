@@ -151,7 +151,7 @@ def test_actor_solver_is_scipys(kind, numerical, physical):
         actor = A.ActorSettings(BUILTIN[kind].table(N, 1.0), A.SLSQP, method, True,
                                 np.zeros(2), c - r, c + r,
                                 np.zeros(7), 1.0, 300, 1e-6, N, 0.02, 0, True, 1e-7,
-                                numerical, physical)
+                                numerical, physical, A.HESSIAN_FALLBACK)
         ref = A.solve_slsqp(x, xp, W_ref, actor, A.ActorWork(P, params, c, r, np.zeros(2)))
         got = S.slsqp_actor(x, xp, W, P, 0.02, params, method, c, r, 300, 1e-7, numerical,
                             physical)
@@ -193,14 +193,14 @@ def test_critic_solver_is_scipys(numerical):
 def test_slsqp_impl_enters_the_hash_only_when_compiled():
     import hashlib
 
-    from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, _drop
+    from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, SPEED_DEFAULTS, _drop
     from predrl.experiment.uncertainty import without_effect
 
     cfg = make_cfg("agent=rql", "profile=rcognita")
     compiled = make_cfg("agent=rql", "profile=rcognita", "agent.slsqp_impl=compiled")
     # the hash of the config without the key, computed as config_hash computes it
     d = without_effect(to_plain(cfg))
-    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS, "agent.slsqp_impl"):
+    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS, "agent.slsqp_impl", *SPEED_DEFAULTS):
         _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     assert config_hash(cfg) == hashlib.sha256(blob.encode()).hexdigest()[:10]

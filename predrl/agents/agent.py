@@ -15,8 +15,10 @@ from predrl.agents.choices import (
     Clock,
     Cost,
     CriticData,
+    CriticEigen,
     CriticOptimizer,
     CriticPair,
+    Hessian,
     Integrator,
     Predictor,
     PredictorStart,
@@ -64,6 +66,7 @@ ACTOR_KEYS = {
     "fallback": ("agent.fallback", bool),
     "slsqp_numerical": ("agent.slsqp.gradient", _equals("numerical")),
     "slsqp_physical": ("agent.slsqp.variables", _equals("physical")),
+    "hessian": ("agent.hessian", _coded(Hessian)),
 }
 CRITIC_KEYS = {
     "buffer_size": ("agent.critic.buffer_size", int),
@@ -83,6 +86,7 @@ CRITIC_KEYS = {
     "slsqp_tol": ("agent.critic.slsqp.tol", float),
     "slsqp_max_iter": ("agent.critic.slsqp.max_iter", int),
     "slsqp_numerical": ("agent.critic.slsqp.gradient", _equals("numerical")),
+    "eigen": ("agent.critic.eigen", _coded(CriticEigen)),
 }
 PLANT_KEYS = {
     "dt": ("sampling_time", float),

@@ -37,7 +37,13 @@ Clock = _choice("Clock", "plant.clock: samples at kδ | rcognita's clock (engine
                 "exact", "rcognita")
 Cost = _choice("Cost", "plant.cost: Σ ρ δ per sample | rcognita's sum after every integrator "
                "step (engine.model.COST_*)", "control", "integrator")
-
+# the speed choices (docs/speed.md), today's computation first
+Hessian = _choice("Hessian", "agent.hessian: the fast solver's answer to an exact Hessian "
+                  "indefinite on the free set: the Gauss–Newton fallback | Newton on the "
+                  "exact Hessian made positive-definite (engine.actor.HESSIAN_*)",
+                  "fallback", "modified")
+CriticEigen = _choice("CriticEigen", "agent.critic.eigen: the projection's eigen-solver, "
+                      "LAPACK's | cyclic Jacobi (engine.critic.EIGEN_*)", "lapack", "jacobi")
 
 # config key -> its enum (the keys whose values the engine receives as codes)
 CODED = {
@@ -50,6 +56,8 @@ CODED = {
     "plant.integrator": Integrator,
     "plant.clock": Clock,
     "plant.cost": Cost,
+    "agent.hessian": Hessian,
+    "agent.critic.eigen": CriticEigen,
 }
 
 

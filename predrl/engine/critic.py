@@ -11,6 +11,7 @@ from numba import njit
 from .linalg import _cholesky_lower, box_qp
 from .model import NX, NZ
 from .objective import stage_cost
+from .spectral import jacobi_eigh
 
 NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 
@@ -21,11 +22,15 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 # (OPT_LSQ, OPT_SLSQP), data (DATA_LATEST, DATA_OLDEST), buffer_rows B (int), pair
 # (PAIR_APPLIED, PAIR_PREVIOUS_ACTION), and SLSQP's slsqp_restart_initial (bool), slsqp_tol
 # (float), slsqp_max_iter (int), slsqp_numerical (bool); features: the agent's feature mask
-# (NFEAT floats, 1.0 for a feature the critic has, `predrl.agents.parts.feature_mask`).
+# (NFEAT floats, 1.0 for a feature the critic has, `predrl.agents.parts.feature_mask`); eigen
+# (EIGEN_LAPACK, EIGEN_JACOBI: the projection's eigen-solver, `psd_project`,
+# `psd_project_jacobi`).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
     "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
-    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "features"])
+    "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "features",
+    "eigen"])
+EIGEN_LAPACK, EIGEN_JACOBI = 0, 1
 
 
 @njit(cache=True, inline="always")
@@ -263,6 +268,12 @@ def psd_project(theta, emax):
     if _inside_spectrum_box(P, emax):
         return
     ev, V = np.linalg.eigh(P)
+    _clipped_weights(theta, ev, V, emax)
+
+
+@njit(cache=True, inline="always")
+def _clipped_weights(theta, ev, V, emax):
+    """ϑ of the critic matrix V diag(clip(ev, 0, emax)) Vᵀ (`psd_project`)."""
     for i in range(NZ):
         ev[i] = min(max(ev[i], 0.0), emax)
     n = 0
@@ -276,8 +287,24 @@ def psd_project(theta, emax):
 
 
 @njit(cache=True)
-def psd_project_masked(theta, emax, mask):
-    """`psd_project` for the agent's critic, in place: the full map as `psd_project`; a map
+def psd_project_jacobi(theta, emax):
+    """`psd_project` with the eigen-decomposition by cyclic Jacobi rotations
+    (`spectral.jacobi_eigh`, `agent.critic.eigen=jacobi`) instead of LAPACK's: the same clip,
+    other rounding."""
+    P = np.empty((NZ, NZ))
+    critic_matrix(theta, P)
+    if _inside_spectrum_box(P, emax):
+        return
+    ev = np.empty(NZ)
+    V = np.empty((NZ, NZ))
+    jacobi_eigh(P, ev, V)
+    _clipped_weights(theta, ev, V, emax)
+
+
+@njit(cache=True)
+def psd_project_masked(theta, emax, mask, eigen):
+    """`psd_project` for the agent's critic, in place: the full map as `psd_project` (with
+    eigen EIGEN_JACOBI as `psd_project_jacobi`; the masked ones by LAPACK); a map
     without mixed terms (diagonal) clips each weight to [0, emax] (its eigenvalues); otherwise
     the spectrum of the block of the z's whose square is a feature (a state-value critic: the
     state's) is clipped, and every weight outside that block or masked is 0."""
@@ -290,7 +317,10 @@ def psd_project_masked(theta, emax, mask):
             mixed = mixed or (a != b and mask[n] != 0.0)
             n += 1
     if full:
-        psd_project(theta, emax)
+        if eigen == EIGEN_JACOBI:
+            psd_project_jacobi(theta, emax)
+        else:
+            psd_project(theta, emax)
         return
     live = np.empty(NZ, dtype=np.int64)
     pos = np.full(NZ, -1, dtype=np.int64)
@@ -399,7 +429,8 @@ def critic_update(k, critic, cw, gamma):
     if ok:
         cw.theta[:] = cw.theta_new
         if critic.psd_projection:
-            psd_project_masked(cw.theta, critic.eigenvalue_max, critic.features)
+            psd_project_masked(cw.theta, critic.eigenvalue_max, critic.features,
+                               critic.eigen)
     return True, ok
 
 

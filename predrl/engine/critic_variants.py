@@ -201,7 +201,7 @@ def critic_refit(n, critic, cw, gamma):
     if ok or critic.optimizer != OPT_LSQ:
         theta[:] = theta_new
         if critic.psd_projection:
-            psd_project_masked(theta, critic.eigenvalue_max, critic.features)
+            psd_project_masked(theta, critic.eigenvalue_max, critic.features, critic.eigen)
     return True, ok
 
 

@@ -54,7 +54,12 @@ CHOICES = {
     "plant.clock": _names(_CODED["plant.clock"]),
     "plant.cost": _names(_CODED["plant.cost"]),
     "runner.objective": ("failed", "median_cost"),
+    # the speed choices (docs/speed.md): today's computation first, the default
+    "agent.hessian": _names(_CODED["agent.hessian"]),
+    "agent.critic.eigen": _names(_CODED["agent.critic.eigen"]),
 }
+# the speed choices at their default leave the config hash as it was before they existed
+SPEED_DEFAULTS = {"agent.hessian": "fallback", "agent.critic.eigen": "lapack"}
 
 
 class ConfigError(ValueError):
@@ -96,6 +101,8 @@ class CriticConfig:
     #                       0..buffer_size-1 of a zero-initialised buffer of buffer_rows (rcognita)
     buffer_rows: int = 200  # B of data=oldest (paper: buffer 200)
     pair: str = "applied"  # applied: (x_k, u_k) (ours) | previous_action: (x_k, u_{k-1}) (rcognita)
+    eigen: str = "lapack"  # the projection's eigen-decomposition: lapack (numpy's eigh) | jacobi
+    #                        (cyclic Jacobi of our own: cheaper, other rounding; docs/speed.md)
 
 
 @dataclass
@@ -127,6 +134,9 @@ class AgentConfig:
     fallback: bool = True  # a failed solve applies the shifted previous plan (rcognita: no)
     predictor_start: str = "current"  # the prediction steps from the current state | stale:
     #                                   the plant state one integrator step older (rcognita)
+    hessian: str = "fallback"  # fast solver, exact Hessian indefinite on the free set:
+    #                 fallback (Gauss–Newton) | modified (Newton, eigenvalues made positive;
+    #                 docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
     #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
@@ -525,7 +535,8 @@ def config_hash(cfg: DictConfig) -> str:
     """Short hash of every setting that changes a run's numbers: all keys but the PATH_KEYS
     (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
     only when they change something, so a run without them keeps the hash it had before they
-    existed (`uncertainty.without_effect`)."""
+    existed (`uncertainty.without_effect`); so do the speed choices at their defaults
+    (SPEED_DEFAULTS)."""
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
@@ -533,5 +544,8 @@ def config_hash(cfg: DictConfig) -> str:
         _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
+    for k, default in SPEED_DEFAULTS.items():
+        if OmegaConf.select(cfg, k) == default:
+            _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]
