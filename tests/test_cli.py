@@ -115,7 +115,10 @@ def test_help_and_cfg_are_left_to_hydra(tmp_path):
     p = predrl("--cfg", "job", "horizon=7", f"results_dir={tmp_path / 'res'}", cwd=tmp_path)
     assert p.returncode == 0 and "horizon: 7" in p.stdout
     p = predrl("--help", cwd=tmp_path)
-    assert p.returncode == 0 and "agent: mpc, rql, sql" in p.stdout
+    # Hydra lists a group's options in name order: every conf/agent/*.yaml
+    options = ", ".join(sorted(f.stem for f in (ROOT / "conf" / "agent").glob("*.yaml")))
+    assert {"mpc", "rql", "sql", "rpv", "rql_diag"} <= set(options.split(", "))
+    assert p.returncode == 0 and f"agent: {options}" in p.stdout
     assert all_files(tmp_path) == []
 
 
