@@ -304,14 +304,16 @@ def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_loggin
 
 
 def test_paper_command_line_takes_overrides_after_the_studies(capsys):
-    from predrl.studies import paper
+    from predrl.studies import AGENT_STUDIES, PAPER_STUDIES, STUDIES, paper
     a = paper.parse_args(["--studies", "sensitivity", "runner.progress=false"])
     assert a.studies == ["sensitivity"] and a.overrides == ["runner.progress=false"]
     a = paper.parse_args(["runner.n_jobs=1", "--studies", "step", "horizon"])
     assert a.studies == ["step", "horizon"] and a.overrides == ["runner.n_jobs=1"]
-    assert paper.parse_args([]).studies == ["sampling", "step", "horizon"]
+    # by default the paper's three studies, and on ENDI the agent studies after them
+    assert paper.parse_args([]).studies == [*PAPER_STUDIES, *AGENT_STUDIES]
+    assert paper.parse_args(["--system", "kinematic"]).studies == list(PAPER_STUDIES)
     with pytest.raises(SystemExit) as e:
         paper.parse_args(["--studies", "step", "horizn"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "unknown study horizn" in err and "sampling, step, horizon, sensitivity" in err
+    assert "unknown study horizn" in err and ", ".join(STUDIES) in err

@@ -22,7 +22,7 @@ def test_the_makefile_and_the_paper_command_share_the_quick_size_and_the_studies
     assert "--only sampling,step,horizon" in figures
     assert "results/paper/sensitivity" in figures and "results/paper/pendulum/step" in figures
     args = paper.parse_args(["--quick"])
-    assert args.studies == ["sampling", "step", "horizon"]
+    assert args.studies == ["sampling", "step", "horizon", "horizon-agents", "sampling-agents"]
     assert paper.parse_args(["--studies", "sensitivity"]).studies == ["sensitivity"]
 
 

@@ -259,9 +259,10 @@ def episode(x0, plant, actor, critic, run, world):
             stats[STAT_NOT_CONVERGED] += 1
         if failed:
             stats[STAT_FAILED] += 1
-        if not math.isfinite(J):
-            # the actor's objective is not finite even at the shifted previous plan: stop
-            # before applying anything (the run is reported as failed, naming the sample)
+        if not math.isfinite(J) and not runaway(xo, max_norm):
+            # the actor's objective is not finite even at the shifted previous plan, at a
+            # state that is: stop before applying anything (the run is reported as failed,
+            # naming the sample); a state gone non-finite diverges below, as it always did
             status = STATUS_NOT_FINITE
             break
         for a in range(NU):
