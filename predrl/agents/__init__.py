@@ -1,6 +1,6 @@
 """Agents as plugins: the built-in parts every agent is composed of (`parts`), an agent as a
-spec of those parts and the built-in agents (`spec`: mpc, rql, sql, rpv, rql_diag), the
-config's choices as enums of the engine's codes (`choices`), and the `Agent` built from a
+spec of those parts and the built-in agents (`spec`: mpc, rql, sql, rpv, rql_diag, rql_td),
+the config's choices as enums of the engine's codes (`choices`), and the `Agent` built from a
 config (`agent`). An agent from outside the package is a module of its own
 (`predrl.contracts.agent`, docs/agents.md).
 

@@ -87,6 +87,7 @@ CRITIC_KEYS = {
     "slsqp_max_iter": ("agent.critic.slsqp.max_iter", int),
     "slsqp_numerical": ("agent.critic.slsqp.gradient", _equals("numerical")),
     "eigen": ("agent.critic.eigen", _coded(CriticEigen)),
+    "td_n": ("agent.critic.td_n", int),
 }
 PLANT_KEYS = {
     "dt": ("sampling_time", float),

@@ -11,6 +11,7 @@ Built in (docs/agents.md has their equations and sources):
 | sql | Σ_{i=1..N} Q̂(x̂_i, u_i) | Q̂, full quadratic |
 | rpv | Σ_{i=1..N-1} γ^{i-1} ρ(x̂_i, u_i) + γ^{N-1} V̂(x̂_N) | V̂(x), diagonal |
 | rql_diag | as rql | Q̂, diagonal (quadratic without mixed terms) |
+| rql_td | as rql | Q̂, full quadratic, 3-step TD target (its YAML: agent.critic.td_n = 3) |
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ BUILTIN = {
     "sql": AgentSpec("sql", Objective.sql.stages),
     "rpv": AgentSpec("rpv", Objective.rpv.stages, Features.diagonal, value=True, min_horizon=2),
     "rql_diag": AgentSpec("rql_diag", Objective.rql.stages, Features.diagonal),
+    # RQL whose critic learns from the n-step TD target; n is agent.critic.td_n, set to 3 by
+    # conf/agent/rql_td.yaml (the actor and the features are rql's)
+    "rql_td": AgentSpec("rql_td", Objective.rql.stages),
 }
 NAMES = tuple(BUILTIN)  # the built-in agents, in the order they are listed
 

@@ -1,6 +1,7 @@
 """The critic Q̂ = ϑ·φ: quadratic features, the critic matrix, the TD error and the critic cost
 as named functions, the TD least squares (sufficient statistics, box-constrained solve), the
-spectrum projection, and the critic's per-step update over a ring buffer."""
+spectrum projection, and the critic's per-step update over a ring buffer, with the one-step
+or n-step TD target (`agent.critic.td_n`, `critic_update`)."""
 
 import math
 from collections import namedtuple
@@ -24,12 +25,13 @@ NFEAT = NZ * (NZ + 1) // 2  # 28 quadratic critic features
 # (float), slsqp_max_iter (int), slsqp_numerical (bool); features: the agent's feature mask
 # (NFEAT floats, 1.0 for a feature the critic has, `predrl.agents.parts.feature_mask`); eigen
 # (EIGEN_LAPACK, EIGEN_JACOBI: the projection's eigen-solver, `psd_project`,
-# `psd_project_jacobi`).
+# `psd_project_jacobi`); td_n (int >= 1, default 1): the steps n of the TD target
+# (`critic_update`, `nstep_target`; the default critic only).
 CriticSettings = namedtuple("CriticSettings", [
     "buffer_size", "period", "ridge", "weight_min", "weight_max", "initial_weight",
     "psd_projection", "eigenvalue_max", "learning", "optimizer", "data", "buffer_rows", "pair",
     "slsqp_restart_initial", "slsqp_tol", "slsqp_max_iter", "slsqp_numerical", "features",
-    "eigen"])
+    "eigen", "td_n"], defaults=(1,))
 EIGEN_LAPACK, EIGEN_JACOBI = 0, 1
 
 
@@ -84,7 +86,7 @@ def initial_weights(initial_weight, mask):
 def critic_accumulate(H, C, d, phi_prev, phi_next, rho_prev, sign):
     """Add (sign = 1) or remove (sign = -1) one TD transition to the sufficient statistics of
     the critic least squares: H = Σ φ_{j-1} φ_{j-1}ᵀ (upper triangle), C = Σ φ_{j-1} φ_jᵀ,
-    d = Σ φ_{j-1} ρ_{j-1}."""
+    d = Σ φ_{j-1} ρ_{j-1} (n-step: φ_{j-n}, φ_j and the target G_j, `_accumulate_term`)."""
     nf = phi_prev.shape[0]
     for i in range(nf):
         pi = sign * phi_prev[i]
@@ -108,7 +110,9 @@ def td_error(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma):
 
     ϑ = theta, ϑ⁻ = theta_prev (the weights before the update), φ_{j−1} = φ(x_{j−1}, u_{j−1})
     (rows of phi_prev), φ_j = φ(x_j, u_j) (rows of phi_next), ρ_{j−1} = ρ(x_{j−1}, u_{j−1})
-    (rho_prev). Returns e (one entry per row)."""
+    (rho_prev). Returns e (one entry per row). The n-step error of `critic_update`,
+    e_j = ϑ·φ_{j−n} − γ^n ϑ⁻·φ_j − G_j, is this one on the rows φ_{j−n}, φ_j, G_j
+    (`nstep_target`) with gamma = γ^n."""
     M = phi_prev.shape[0]
     nf = phi_prev.shape[1]
     e = np.empty(M)
@@ -128,7 +132,8 @@ def critic_cost(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma, ridge):
 
         ½ Σ_j e_j² + ½ ridge Σ_i (AᵀA)_ii (ϑ_i − ϑ⁻_i)²,
 
-    e_j the TD errors (`td_error`), A the matrix of the rows φ_{j−1} (phi_prev)."""
+    e_j the TD errors (`td_error`), A the matrix of the rows φ_{j−1} (phi_prev); the n-step
+    cost on the rows of the n-step error (`td_error`) with gamma = γ^n."""
     e = td_error(theta, theta_prev, phi_prev, phi_next, rho_prev, gamma)
     J = 0.0
     for j in range(e.shape[0]):
@@ -368,8 +373,9 @@ def psd_project_masked(theta, emax, mask, eigen):
             n += 1
 
 
-# The critic's state over a run (`critic_work`): the ring buffer of the last buffer_size + 2
-# applied pairs (features bphi, stage costs brho), the sufficient statistics H, C, d of the TD
+# The critic's state over a run (`critic_work`): the ring buffer of the last
+# buffer_size + td_n + 1 applied pairs (features bphi, stage costs brho: every row that a TD
+# term entering or leaving the window reads), the sufficient statistics H, C, d of the TD
 # least squares (see `critic_update`), the weights theta (all initial_weight at the start),
 # a spare vector theta_new and the initial weights theta_init; for the other reproduction
 # switches (`critic_variants.critic_refit`): the history of pushed pairs (hphi, hrho; a ring of
@@ -383,7 +389,7 @@ CriticWork = namedtuple("CriticWork", [
 @njit(cache=True)
 def critic_work(critic):
     """The `CriticWork` of a run of the critic `critic` (`CriticSettings`) at its start."""
-    nb = critic.buffer_size + 2
+    nb = critic.buffer_size + critic.td_n + 1
     nh = max(critic.buffer_size, critic.buffer_rows) + 2
     theta = initial_weights(critic.initial_weight, critic.features)
     return CriticWork(
@@ -393,38 +399,71 @@ def critic_work(critic):
         np.empty((critic.buffer_size, NFEAT)), np.empty(critic.buffer_size))
 
 
+@njit(cache=True, inline="always")
+def nstep_target(brho, j, n, gamma):
+    """The target of TD term j from the ring of stage costs brho (row i % len):
+    G_j = Σ_{m=0..n-1} γ^m ρ_{j-n+m}, the discounted stage costs of the n applied pairs from
+    j − n on (n = 1: ρ_{j-1}, read as it always was)."""
+    nb = brho.shape[0]
+    if n == 1:
+        return brho[(j - 1) % nb]
+    acc = 0.0
+    g = 1.0
+    for m in range(n):
+        acc += g * brho[(j - n + m) % nb]
+        g *= gamma
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _accumulate_term(H, C, d, bphi, brho, j, n, gamma, sign):
+    """Add (sign = 1) or remove (sign = -1) TD term j (pairs j − n -> j, target
+    `nstep_target`) of the ring buffer bphi, brho to the sums H, C, d (`critic_accumulate`)."""
+    nb = bphi.shape[0]
+    critic_accumulate(H, C, d, bphi[(j - n) % nb], bphi[j % nb],
+                      nstep_target(brho, j, n, gamma), sign)
+
+
+@njit(cache=True)
+def discount_power(gamma, n):
+    """γ^n as a running product (n = 1: γ itself)."""
+    g = 1.0
+    for _ in range(n):
+        g *= gamma
+    return g
+
+
 @njit(cache=True)
 def critic_update(k, critic, cw, gamma):
     """The critic's part of control step k, in place on cw.theta (`CriticWork`; settings
-    `CriticSettings`, discount gamma): bring the sufficient statistics H, C, d up to the
-    transitions j = max(1, k - M) .. k - 1 (M = buffer_size; pairs j-1 -> j, both applied;
-    updated as transitions enter and leave, recomputed every M steps) of the ring buffer bphi,
-    brho (features and stage costs of the applied pairs, row j % len), then, every `period`
-    steps, solve the TD least squares and, if psd_projection, clip the critic matrix's spectrum
-    to [0, eigenvalue_max]. Returns (solved, solve succeeded)."""
-    if k < 2:
+    `CriticSettings`, discount gamma): bring the sufficient statistics H, C, d up to the TD
+    terms j = max(n, k - M) .. k - 1 (M = buffer_size, n = td_n; term j pairs the applied
+    pairs j − n -> j with the target G_j = Σ_{m<n} γ^m ρ_{j-n+m}, `nstep_target`; updated as
+    terms enter and leave, recomputed every M steps) of the ring buffer bphi, brho (features
+    and stage costs of the applied pairs, row j % len, M + n + 1 rows), then, every `period`
+    steps, solve the TD least squares with the discount γ^n of the bootstrapped term and, if
+    psd_projection, clip the critic matrix's spectrum to [0, eigenvalue_max]. The first update
+    is at k = n + 1. Returns (solved, solve succeeded)."""
+    n = critic.td_n
+    if k < n + 1:
         return False, True
     bphi, brho, H, C, d = cw.bphi, cw.brho, cw.H, cw.C, cw.d
     buf_size = critic.buffer_size
-    nb = bphi.shape[0]
     if (k - 1) % buf_size == 0:
         H[:, :] = 0.0
         C[:, :] = 0.0
         d[:] = 0.0
-        for jn in range(max(1, k - buf_size), k):
-            critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
-                              brho[(jn - 1) % nb], 1.0)
+        for jn in range(max(n, k - buf_size), k):
+            _accumulate_term(H, C, d, bphi, brho, jn, n, gamma, 1.0)
     else:
-        jn = k - 1
-        critic_accumulate(H, C, d, bphi[(jn - 1) % nb], bphi[jn % nb],
-                          brho[(jn - 1) % nb], 1.0)
+        _accumulate_term(H, C, d, bphi, brho, k - 1, n, gamma, 1.0)
         jo = k - 1 - buf_size
-        if jo >= 1:
-            critic_accumulate(H, C, d, bphi[(jo - 1) % nb], bphi[jo % nb],
-                              brho[(jo - 1) % nb], -1.0)
+        if jo >= n:
+            _accumulate_term(H, C, d, bphi, brho, jo, n, gamma, -1.0)
     if k % critic.period != 0:
         return False, True
-    ok = critic_solve(H, C, d, cw.theta, gamma, critic.ridge, critic.weight_min,
+    gn = gamma if n == 1 else discount_power(gamma, n)
+    ok = critic_solve(H, C, d, cw.theta, gn, critic.ridge, critic.weight_min,
                       critic.weight_max, cw.theta_new)
     if ok:
         cw.theta[:] = cw.theta_new

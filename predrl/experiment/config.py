@@ -60,6 +60,8 @@ CHOICES = {
 }
 # the speed choices at their default leave the config hash as it was before they existed
 SPEED_DEFAULTS = {"agent.hessian": "fallback", "agent.critic.eigen": "lapack"}
+# so does the TD target at one step (the critic that ran before the key existed)
+TD_DEFAULTS = {"agent.critic.td_n": 1}
 
 
 class ConfigError(ValueError):
@@ -103,6 +105,9 @@ class CriticConfig:
     pair: str = "applied"  # applied: (x_k, u_k) (ours) | previous_action: (x_k, u_{k-1}) (rcognita)
     eigen: str = "lapack"  # the projection's eigen-decomposition: lapack (numpy's eigh) | jacobi
     #                        (cyclic Jacobi of our own: cheaper, other rounding; docs/speed.md)
+    td_n: int = 1  # steps n of the TD target, 1 <= n < buffer_size: the error of term j is
+    #                ϑ·φ_{j-n} − γ^n ϑ⁻·φ_j − Σ_{m<n} γ^m ρ_{j-n+m} (1: the paper's one-step TD;
+    #                docs/agents.md, "The TD target")
 
 
 @dataclass
@@ -118,7 +123,8 @@ class ModelConfig:
 
 @dataclass
 class AgentConfig:
-    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | your own (agent.module's NAME)
+    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | rql_td | your own (agent.module's
+    #                    NAME)
     module: str | None = None  # your own agent: a module path or a .py file (docs/agents.md,
     #                            "Your own agent"); null: the built-in agent of that name
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)
@@ -354,6 +360,7 @@ def _check_critic(cfg: DictConfig) -> None:
     if c.data == "oldest" and not 2 <= c.buffer_size <= c.buffer_rows:
         _fail("agent.critic.buffer_size", c.buffer_size,
               f"must lie in [2, agent.critic.buffer_rows ({c.buffer_rows})] with data=oldest")
+    _check_td(c)
     cs = c.slsqp
     if not (math.isfinite(cs.tol) and cs.tol > 0):
         _fail("agent.critic.slsqp.tol", cs.tol, "must be a finite number > 0")
@@ -362,6 +369,24 @@ def _check_critic(cfg: DictConfig) -> None:
     ftol = a.slsqp.ftol
     if ftol is not None and not (math.isfinite(ftol) and ftol > 0):
         _fail("agent.slsqp.ftol", ftol, "must be null (agent.tol squared) or a finite number > 0")
+
+
+def _check_td(c: DictConfig) -> None:
+    """The TD target's steps: 1 <= td_n < buffer_size (the window keeps buffer_size TD terms,
+    so the ring holds buffer_size + td_n + 1 pairs), and n > 1 only for the default critic
+    (the sliding sums of `engine.critic.critic_update`; the reproduction switches refit
+    one-step rows)."""
+    if c.td_n < 1:
+        _fail("agent.critic.td_n", c.td_n, "must be an integer >= 1 (1: one-step TD)")
+    if c.td_n == 1:
+        return
+    if c.td_n >= c.buffer_size:
+        _fail("agent.critic.td_n", c.td_n, f"must be < agent.critic.buffer_size "
+              f"({c.buffer_size})")
+    for key, default in (("optimizer", "lsq"), ("data", "latest"), ("pair", "applied")):
+        if c[key] != default:
+            _fail("agent.critic.td_n", c.td_n, f"must be 1 with agent.critic.{key}={c[key]} "
+                  f"(the n-step TD target needs optimizer=lsq, data=latest, pair=applied)")
 
 
 def _check_plant(cfg: DictConfig) -> None:
@@ -536,7 +561,7 @@ def config_hash(cfg: DictConfig) -> str:
     (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
     only when they change something, so a run without them keeps the hash it had before they
     existed (`uncertainty.without_effect`); so do the speed choices at their defaults
-    (SPEED_DEFAULTS)."""
+    (SPEED_DEFAULTS) and the one-step TD target (TD_DEFAULTS)."""
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
@@ -544,7 +569,7 @@ def config_hash(cfg: DictConfig) -> str:
         _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
-    for k, default in SPEED_DEFAULTS.items():
+    for k, default in {**SPEED_DEFAULTS, **TD_DEFAULTS}.items():
         if OmegaConf.select(cfg, k) == default:
             _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
