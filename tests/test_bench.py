@@ -36,13 +36,15 @@ def test_bench_writes_its_table(tmp_path):
 
 def test_bench_times_the_new_agents_and_the_example_agent(tmp_path):
     """Every built-in agent and the agent of docs/example_agent/ are in the default list; the
-    RPV and the example agent have a critic, so their critic's share is timed."""
-    assert bench.default_agents() == ["mpc", "rql", "sql", "rpv", "rql_diag", "mpcq"]
+    RPV, the n-step RQL and the example agent have a critic, so their critic's share is
+    timed."""
+    assert bench.default_agents() == ["mpc", "rql", "sql", "rpv", "rql_diag", "rql_td", "mpcq"]
     out = tmp_path / "bench"
     assert bench.main(["--window", "0.2", "--long", "0.3", "--horizons", "3",
-                       "--agents", "rpv", "mpcq", "--systems", "--out", str(out)]) == 0
+                       "--agents", "rpv", "rql_td", "mpcq", "--systems", "--out", str(out)]) == 0
     df = pd.read_csv(out / "bench.csv")
-    assert list(df["agent"]) == ["rpv", "mpcq"] and list(df["status_long"]) == ["ok", "ok"]
+    assert list(df["agent"]) == ["rpv", "rql_td", "mpcq"]
+    assert list(df["status_long"]) == ["ok", "ok", "ok"]
     assert ((0 < df["critic_us"]) & (df["critic_us"] < df["fast_us"])).all()
 
 

@@ -117,7 +117,7 @@ def test_help_and_cfg_are_left_to_hydra(tmp_path):
     p = predrl("--help", cwd=tmp_path)
     # Hydra lists a group's options in name order: every conf/agent/*.yaml
     options = ", ".join(sorted(f.stem for f in (ROOT / "conf" / "agent").glob("*.yaml")))
-    assert {"mpc", "rql", "sql", "rpv", "rql_diag"} <= set(options.split(", "))
+    assert {"mpc", "rql", "sql", "rpv", "rql_diag", "rql_td"} <= set(options.split(", "))
     assert p.returncode == 0 and f"agent: {options}" in p.stdout
     assert all_files(tmp_path) == []
 
