@@ -165,7 +165,7 @@ def _at_goal(system, row) -> bool:
 
 
 @pytest.mark.parametrize("system", ["endi", "kinematic", "pendulum"])
-@pytest.mark.parametrize("name", ["rpv", "rql_diag"])
+@pytest.mark.parametrize("name", ["rpv", "rql_diag", "rql_td"])
 def test_new_agent_reaches_the_goal_on_every_builtin_system(name, system):
     cfg = make_cfg(f"system={system}", f"agent={name}", "experiment.t_final=30",
                    "log.interval=0")

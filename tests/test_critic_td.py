@@ -2,8 +2,9 @@
 terms, their cost and the box-constrained ridge least squares of every update over a logged
 trajectory against a reference written here in numpy and solved by scipy's lsq_linear; n = 1
 the one-step critic as it was (its reference from before td_n existed); the settings refused
-in one line before anything runs; the key in the config hash only when it is not 1; and
-closed loops of the built-in rql_td that reach the goal."""
+in one line before anything runs; the key in the config hash only when it is not 1. (The
+closed loops of the built-in rql_td that reach the goal on every built-in system:
+tests/test_agents.py.)"""
 
 import numpy as np
 import pytest
@@ -15,7 +16,6 @@ from predrl.engine import critic_variants as V
 from predrl.episode import run_episode
 from predrl.experiment.config import config_hash
 from tests.conftest import make_cfg
-from tests.test_agents import _at_goal
 from tests.test_engine_solvers import critic_replay_reference
 from tests.test_robustness import all_files, one_line_exit_2, predrl_cli
 
@@ -206,16 +206,3 @@ def test_td_n_enters_the_hash_only_when_not_one():
     # rql_td is rql with td_n = 3: the same hash, the agent's name is in the run's path
     assert make_cfg("agent=rql_td").agent.critic.td_n == 3
     assert config_hash(make_cfg("agent=rql_td")) == config_hash(three)
-
-
-# ----------------------------------------------------------------------------- closed loops
-
-@pytest.mark.parametrize("system", ["endi"])
-def test_rql_td_reaches_the_goal(system):
-    cfg = make_cfg(f"system={system}", "agent=rql_td", "experiment.t_final=30",
-                   "log.interval=0")
-    df, s = run_episode(cfg, 1)
-    assert s["status"] == "ok" and s["parked"], s
-    assert s["critic"]["updates"] > 0
-    row = df[np.isclose(df.t, s["t_park"])].iloc[0]
-    assert _at_goal(system, row)

@@ -12,6 +12,9 @@ An agent module names its agent and composes it from the engine's built-in parts
 - optional `VALUE` (bool, default False): the critic is a state value V̂(x) = Q̂(x, 0);
 - optional `MIN_HORIZON` (int >= 1, default 1).
 
+The critic's TD target (one-step or n-step, `agent.critic.td_n`) and its other settings are
+the agent's YAML's (`conf/agent/<name>.yaml`), checked with the rest of the config.
+
 Each finding raises AgentModuleError with one line: the module's file, what is wrong, what is
 allowed.
 """
