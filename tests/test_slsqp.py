@@ -193,14 +193,21 @@ def test_critic_solver_is_scipys(numerical):
 def test_slsqp_impl_enters_the_hash_only_when_compiled():
     import hashlib
 
-    from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, SPEED_DEFAULTS, _drop
+    from predrl.experiment.config import (
+        NOT_AFFECTING_RESULTS,
+        PATH_KEYS,
+        SPEED_DEFAULTS,
+        TD_DEFAULTS,
+        _drop,
+    )
     from predrl.experiment.uncertainty import without_effect
 
     cfg = make_cfg("agent=rql", "profile=rcognita")
     compiled = make_cfg("agent=rql", "profile=rcognita", "agent.slsqp_impl=compiled")
     # the hash of the config without the key, computed as config_hash computes it
     d = without_effect(to_plain(cfg))
-    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS, "agent.slsqp_impl", *SPEED_DEFAULTS):
+    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS, "agent.slsqp_impl", *SPEED_DEFAULTS,
+              *TD_DEFAULTS):
         _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     assert config_hash(cfg) == hashlib.sha256(blob.encode()).hexdigest()[:10]
