@@ -59,7 +59,7 @@ def workspace(n):
     n + 1 of an augmented subproblem."""
     n1 = n + 1
     m = 2 * n1
-    size = _NF + n * n + n1 * n1 + 6 * n1 + m * n1 + m * (n1 + 1) + 3 * m + 2 * (n1 + 1)
+    size = _NF + n * n + n1 * n1 + 6 * n1 + m * n1 + m * (n1 + 1) + 4 * m + 2 * (n1 + 1)
     return np.zeros(size), np.zeros(_NI + m, dtype=np.int64)
 
 
@@ -76,12 +76,12 @@ def _views(fw, iw, n):
     o += 6 * n1
     G = fw[o:o + m * n1].reshape((m, n1))
     o += m * n1
-    At = fw[o:o + m * (n1 + 1)].reshape((m, n1 + 1))  # the dual (NNLS) matrix, transposed
+    At = fw[o:o + m * (n1 + 1)]  # room for the dual (NNLS) matrix
     o += m * (n1 + 1)
     h = fw[o:o + m]
     y = fw[o + m:o + 2 * m]
-    dual = fw[o + 2 * m:o + 3 * m]
-    o += 3 * m
+    dual = fw[o + 2 * m:o + 4 * m].reshape((2, m))  # NNLS's scratch
+    o += 4 * m
     b = fw[o:o + n1 + 1]
     z = fw[o + n1 + 1:o + 2 * n1 + 2]
     return L, E, vecs, G, At, h, y, dual, b, z, iw[_NI:]
@@ -148,46 +148,94 @@ def _rotation(a, b):
 
 
 @njit(cache=True)
-def _nnls_remove(At, b, x, index, nsetp, jj):
+def _house_apply_cols(A, c, up, p, l1, c0, t):
+    """`_house_apply` of the reflection in column c of A (M × N) to each of the columns
+    c0 … N-1 of A, row by row over those columns (each column's sums in the same order as
+    `_house_apply`'s, so the same numbers); t: scratch of N entries."""
+    M, N = A.shape
+    if p < 0 or p >= l1 or l1 >= M:
+        return
+    if abs(A[p, c]) <= 0.0:
+        return
+    bb = up * A[p, c]
+    if bb >= 0.0:
+        return
+    bb = 1.0 / bb
+    for k in range(c0, N):
+        t[k] = A[p, k] * up
+    for i in range(l1, M):
+        ui = A[i, c]
+        for k in range(c0, N):
+            t[k] += A[i, k] * ui
+    for k in range(c0, N):  # a column whose sum is zero is left as it is
+        A[p, k] = A[p, k] + (t[k] * bb) * up if t[k] != 0.0 else A[p, k]
+    for i in range(l1, M):
+        ui = A[i, c]
+        for k in range(c0, N):
+            A[i, k] = A[i, k] + (t[k] * bb) * ui if t[k] != 0.0 else A[i, k]
+
+
+@njit(cache=True)
+def _nnls_remove(A, b, x, index, nsetp, jj, col):
     """Move the column at position jj of the passive set out of it (its x set to zero):
-    re-triangularise the remaining columns with Givens rotations. Returns (the new set size,
-    the column). At holds the matrix's columns as rows."""
+    re-triangularise the remaining columns with Givens rotations, shift them left and put it
+    last (position nsetp - 1, the first of the zero set). Returns (the new set size, the
+    column). A holds the columns in the order of index; col: scratch of M entries."""
+    M, N = A.shape
     i = index[jj]
     x[i] = 0.0
     for j in range(jj + 1, nsetp):
-        ii = index[j]
-        index[j - 1] = ii
-        c, s, r = _rotation(At[ii, j - 1], At[ii, j])
-        for k in range(At.shape[0]):
-            t = c * At[k, j - 1] + s * At[k, j]
-            At[k, j] = c * At[k, j] - s * At[k, j - 1]
-            At[k, j - 1] = t
-        At[ii, j - 1] = r
-        At[ii, j] = 0.0
+        index[j - 1] = index[j]
+        c, s, r = _rotation(A[j - 1, j], A[j, j])
+        for k in range(N):
+            t = c * A[j - 1, k] + s * A[j, k]
+            A[j, k] = c * A[j, k] - s * A[j - 1, k]
+            A[j - 1, k] = t
+        A[j - 1, j] = r
+        A[j, j] = 0.0
         t = c * b[j - 1] + s * b[j]
         b[j] = c * b[j] - s * b[j - 1]
         b[j - 1] = t
+    for r in range(M):
+        col[r] = A[r, jj]
+    for j in range(jj + 1, nsetp):
+        for r in range(M):
+            A[r, j - 1] = A[r, j]
+    for r in range(M):
+        A[r, nsetp - 1] = col[r]
+    index[nsetp - 1] = i
     return nsetp - 1, i
 
 
 @njit(cache=True)
-def _nnls_pick(At, b, w, z, index, iz1, nsetp):
-    """The column of the zero set to free next: the largest positive dual w whose reflected
-    column is independent of the passive set and gives a positive coefficient. Returns (its
-    position in index, its reflection's up), position -1: none (the solution is optimal)."""
-    N, M = At.shape
+def _swap_columns(A, index, p, q):
+    """Exchange the columns at positions p and q of A and of index."""
+    for r in range(A.shape[0]):
+        t = A[r, p]
+        A[r, p] = A[r, q]
+        A[r, q] = t
+    j = index[p]
+    index[p] = index[q]
+    index[q] = j
+
+
+@njit(cache=True)
+def _nnls_pick(A, b, w, z, iz1, nsetp):
+    """The column of the zero set (positions iz1 … N-1) to free next: the largest positive
+    dual w whose reflected column is independent of the passive set and gives a positive
+    coefficient. Returns (its position, its reflection's up), position -1: none (the solution
+    is optimal)."""
+    M, N = A.shape
     while True:
         wmax = 0.0
         izmax = -1
         for iz in range(iz1, N):
-            j = index[iz]
-            if w[j] > wmax:
-                wmax = w[j]
+            if w[iz] > wmax:
+                wmax = w[iz]
                 izmax = iz
         if izmax < 0:
             return -1, 0.0
-        j = index[izmax]
-        col = At[j]
+        col = A[:, izmax]
         asave = col[nsetp]
         up = _house_make(col, nsetp, nsetp + 1, M)
         unorm = 0.0
@@ -201,24 +249,21 @@ def _nnls_pick(At, b, w, z, index, iz1, nsetp):
             if z[nsetp] / col[nsetp] > 0.0:
                 return izmax, up
         col[nsetp] = asave
-        w[j] = 0.0
+        w[izmax] = 0.0
 
 
 @njit(cache=True)
-def _nnls_passive(At, z, x, index, nsetp):
+def _nnls_passive(A, z, x, index, nsetp):
     """The least squares solution z on the passive set (back substitution), and the step
     from x towards it that keeps x ≥ 0. Returns (α, position of the column that limits it,
     -1: none, x = z)."""
-    jj = 0
     for ip in range(nsetp - 1, -1, -1):
         if ip != nsetp - 1:
             zi = -z[ip + 1]
             if zi != 0.0:
-                col = At[jj]
                 for r in range(ip + 1):
-                    z[r] += zi * col[r]
-        jj = index[ip]
-        z[ip] = z[ip] / At[jj, ip]
+                    z[r] += zi * A[r, ip + 1]
+        z[ip] = z[ip] / A[ip, ip]
     alpha = 1.0
     jj = -1
     for ip in range(nsetp):
@@ -235,11 +280,14 @@ def _nnls_passive(At, z, x, index, nsetp):
 
 
 @njit(cache=True)
-def nnls(At, b, x, w, z, index):
+def nnls(A, b, x, w, z, index, t):
     """min ‖A x - b‖ subject to x ≥ 0 (Lawson-Hanson NNLS, Kraft's revision, at most 3 N
-    inner iterations) for the M × N matrix A given as its columns At (N × M), in place on At
-    and b (left as Q A, Q b). Returns (mode, residual norm): 1 solved, 3 iteration limit."""
-    N, M = At.shape
+    inner iterations) for the M × N matrix A, in place on A and b (left as Q A, Q b, A's
+    columns permuted as index says: passive ones first). w, t: scratch of N entries, z of M.
+    The columns are kept in the order of index so that the products over the zero set run
+    over contiguous columns, row by row. Returns (mode, residual norm): 1 solved, 3 iteration
+    limit."""
+    M, N = A.shape
     mode = 1
     it = 0
     for i in range(N):
@@ -248,36 +296,34 @@ def nnls(At, b, x, w, z, index):
     iz1 = 0
     nsetp = 0
     while mode == 1 and iz1 < N and nsetp < M:
-        for iz in range(iz1, N):
-            col = At[index[iz]]
-            acc = 0.0
-            for r in range(nsetp, M):
-                acc += col[r] * b[r]
-            w[index[iz]] = acc
-        iz, up = _nnls_pick(At, b, w, z, index, iz1, nsetp)
+        for k in range(iz1, N):
+            w[k] = 0.0
+        for r in range(nsetp, M):
+            br = b[r]
+            for k in range(iz1, N):
+                w[k] += A[r, k] * br
+        iz, up = _nnls_pick(A, b, w, z, iz1, nsetp)
         if iz < 0:
             break
-        j = index[iz]
         b[:] = z
-        index[iz] = index[iz1]
-        index[iz1] = j
+        if iz != iz1:
+            _swap_columns(A, index, iz, iz1)
+            w[iz] = w[iz1]
         iz1 += 1
         nsetp += 1
-        for jz in range(iz1, N):
-            _house_apply(At[j], up, nsetp - 1, nsetp, M, At[index[jz]])
-        At[j, nsetp:] = 0.0
-        w[j] = 0.0
+        _house_apply_cols(A, nsetp - 1, up, nsetp - 1, nsetp, iz1, t)
+        A[nsetp:, nsetp - 1] = 0.0
+        w[nsetp - 1] = 0.0
         while True:
             it += 1
-            jj = _nnls_passive(At, z, x, index, nsetp) if it <= 3 * N else -2
+            jj = _nnls_passive(A, z, x, index, nsetp) if it <= 3 * N else -2
             if jj == -2:
                 mode = 3
             if jj < 0:
                 break
             while jj >= 0:  # remove every passive column whose x reached zero
-                nsetp, i = _nnls_remove(At, b, x, index, nsetp, jj)
+                nsetp = _nnls_remove(A, b, x, index, nsetp, jj, z)[0]
                 iz1 -= 1
-                index[iz1] = i
                 if nsetp <= 0:
                     mode = 3
                     break
@@ -292,8 +338,6 @@ def nnls(At, b, x, w, z, index):
     rn = 0.0
     for r in range(nsetp, M):
         rn += b[r] * b[r]
-    if nsetp >= M:
-        w[:] = 0.0
     return mode, math.sqrt(rn)
 
 
@@ -305,16 +349,17 @@ def _ldp(G, h, mg, x, At, b, y, dual, z, index):
     x[:] = 0.0
     if mg == 0:
         return 1
-    Ad = At[:mg, :n + 1]
+    Ad = At[:(n + 1) * mg].reshape((n + 1, mg))  # column j: G's row j and h[j]
+    for i in range(n):
+        for j in range(mg):
+            Ad[i, j] = G[j, i]
     for j in range(mg):
-        for i in range(n):
-            Ad[j, i] = G[j, i]
-        Ad[j, n] = h[j]
+        Ad[n, j] = h[j]
     bd = b[:n + 1]
     bd[:] = 0.0
     bd[n] = 1.0
     yd = y[:mg]
-    mode, rnorm = nnls(Ad, bd, yd, dual[:mg], z[:n + 1], index[:mg])
+    mode, rnorm = nnls(Ad, bd, yd, dual[0, :mg], z[:n + 1], index[:mg], dual[1, :mg])
     if mode != 1:
         return mode
     if rnorm <= 0.0:
@@ -385,36 +430,53 @@ def _least_squares_form(L, g, aug, E, f):
 
 
 @njit(cache=True)
-def _bound_rows(E, f, lo, hi, G, h, r):
+def _bound_rows(E, f, lo, hi, G, h, work):
     """The rows of the bounds lo ≤ s ≤ hi (those that are finite; lower ones first) in the
     variables of the least distance problem: G = ±eₖᵀ E⁻¹, h = bound ∓ G f; a lower bound's
-    row is computed once and negated for the upper one. Returns the number of rows."""
+    row is computed once and negated for the upper one. Returns the number of rows.
+    The rows eₖᵀ E⁻¹ (forward substitution with Eᵀ) are computed for all k at once, column j
+    of E⁻¹ from the ones before it, so that the inner loop runs over k (each row's sums in
+    the order of its own substitution, hence the same numbers); work: scratch of
+    na (na + 2) entries."""
     na = E.shape[0]
+    RT = work[:na * na].reshape((na, na))  # RT[j, k]: entry j of row k of E⁻¹ (j ≥ k)
+    acc = work[na * na:na * na + na]
+    hacc = work[na * na + na:na * na + 2 * na]  # (eₖᵀ E⁻¹) · f
+    for k in range(na):
+        hacc[k] = 0.0
+    for j in range(na):
+        for k in range(j + 1):
+            acc[k] = 0.0
+        for q in range(j):
+            e = E[q, j]
+            for k in range(q + 1):
+                acc[k] += RT[q, k] * e
+        ejj = E[j, j]
+        fj = f[j]
+        for k in range(j + 1):
+            RT[j, k] = ((1.0 if j == k else 0.0) - acc[k]) / ejj
+            hacc[k] += RT[j, k] * fj
     nlow = 0
     for k in range(na):
         if math.isfinite(lo[k]):
             nlow += 1
     il = 0
     iu = nlow
+    zero = 0.0
     for k in range(na):
-        for j in range(k):
-            r[j] = 0.0
-        for j in range(k, na):
-            acc = 0.0
-            for q in range(k, j):
-                acc += r[q] * E[q, j]
-            r[j] = ((1.0 if j == k else 0.0) - acc) / E[j, j]
-        acc = 0.0
-        for j in range(k, na):
-            acc += r[j] * f[j]
         if math.isfinite(lo[k]):
-            G[il, :na] = r[:na]
-            h[il] = lo[k] - acc
+            for j in range(k):
+                G[il, j] = zero
+            for j in range(k, na):
+                G[il, j] = RT[j, k]
+            h[il] = lo[k] - hacc[k]
             il += 1
         if math.isfinite(hi[k]):
-            for j in range(na):
-                G[iu, j] = -r[j]
-            h[iu] = -hi[k] - (-acc)
+            for j in range(k):
+                G[iu, j] = -zero
+            for j in range(k, na):
+                G[iu, j] = -RT[j, k]
+            h[iu] = -hi[k] - (-hacc[k])
             iu += 1
     return iu
 
@@ -431,7 +493,7 @@ def _subproblem(L, g, lo, hi, s, Eb, fb, Gb, h, At, y, dual, b, z, index, r, aug
     E = Eb[:na, :na]
     f = fb[:na]
     _least_squares_form(L, g, aug, E, f)
-    mg = _bound_rows(E, f, lo, hi, Gb, h, r)
+    mg = _bound_rows(E, f, lo, hi, Gb, h, At)
     if mg > 0:
         for j in range(na):
             if not abs(E[j, j]) >= EPMACH:
@@ -756,44 +818,54 @@ def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
 
 
 @njit(cache=True)
-def _td_value(theta, Phi_prev, rho_prev, c, pre):
+def _td_value(theta, PT, rho_prev, c, preT, a):
     """rcognita's critic cost `td_cost` with c = γ ϑ⁻·φ_j precomputed per row (the same
-    arithmetic); pre[r, i] receives the partial sums of ϑ·φ_{j-1} before term i."""
+    arithmetic) from PT, the rows φ_{j-1} as columns; preT[i, r] receives the partial sum of
+    ϑ·φ_{j-1} before term i (row r); a: scratch of one entry per row. All rows at once, each
+    in the order of `td_cost`."""
+    n, m = PT.shape
+    for r in range(m):
+        a[r] = 0.0
+    for i in range(n):
+        ti = theta[i]
+        for r in range(m):
+            preT[i, r] = a[r]
+            a[r] += ti * PT[i, r]
     J = 0.0
-    for r in range(Phi_prev.shape[0]):
-        a = 0.0
-        for i in range(theta.shape[0]):
-            pre[r, i] = a
-            a += theta[i] * Phi_prev[r, i]
-        e = a - c[r] - rho_prev[r]
+    for r in range(m):
+        e = a[r] - c[r] - rho_prev[r]
         J += 0.5 * e * e
     return J
 
 
 @njit(cache=True)
-def _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin,
-                 wmax, numerical, g, c, pre):
+def _critic_eval(mode, f, x, xc, PT, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, wmin,
+                 wmax, numerical, g, c, preT, a):
     """What `mode` asks for at x clipped into [wmin, wmax], as `critic_variants.critic_slsqp`
     computes it: NEED_F: returns J_c; NEED_G: ∇J_c into g (analytic, or the forward
-    differences of `td_cost_fd`, each from the partial sums before the perturbed term),
-    returns f."""
+    differences of `td_cost_fd`, each from the partial sums before the perturbed term, all
+    rows at once), returns f."""
     n = x.shape[0]
     for i in range(n):
         xc[i] = min(max(x[i], wmin), wmax)
     if mode == NEED_F:
-        return _td_value(xc, Phi_prev, rho_prev, c, pre)
+        return _td_value(xc, PT, rho_prev, c, preT, a)
     if not numerical:
         td_cost(xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma, g)
         return f
-    f0 = f  # J_c here, and pre its partial sums: J_c was evaluated here last
+    f0 = f  # J_c here, and preT its partial sums: J_c was evaluated here last
+    m = PT.shape[1]
     for i in range(n):
         t1 = xc[i] + fd_step(xc[i], SLSQP_EPS, wmin, wmax)
+        for r in range(m):
+            a[r] = preT[i, r] + t1 * PT[i, r]
+        for q in range(i + 1, n):
+            xq = xc[q]
+            for r in range(m):
+                a[r] += xq * PT[q, r]
         J = 0.0
-        for r in range(Phi_prev.shape[0]):
-            a = pre[r, i] + t1 * Phi_prev[r, i]
-            for q in range(i + 1, n):
-                a += xc[q] * Phi_prev[r, q]
-            e = a - c[r] - rho_prev[r]
+        for r in range(m):
+            e = a[r] - c[r] - rho_prev[r]
             J += 0.5 * e * e
         g[i] = (J - f0) / (t1 - xc[i])
     return f
@@ -808,9 +880,15 @@ def slsqp_critic(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, w
     n = theta_start.shape[0]
     buf = np.empty((5, n))
     lo, hi, x, g, xc = buf[0], buf[1], buf[2], buf[3], buf[4]
-    c = np.empty(Phi_prev.shape[0])
-    pre = np.empty((Phi_prev.shape[0], n))
-    for r in range(Phi_prev.shape[0]):
+    m = Phi_prev.shape[0]
+    c = np.empty(m)
+    a = np.empty(m)
+    PT = np.empty((n, m))
+    preT = np.empty((n, m))
+    for r in range(m):
+        for i in range(n):
+            PT[i, r] = Phi_prev[r, i]
+    for r in range(m):
         b = 0.0
         for i in range(n):
             b += theta_prev[i] * Phi_next[r, i]
@@ -821,13 +899,13 @@ def slsqp_critic(Phi_prev, Phi_next, rho_prev, theta_prev, theta_start, gamma, w
         x[i] = min(max(theta_start[i], wmin), wmax)
     f = 0.0
     for mode in (NEED_F, NEED_G):
-        f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
-                         wmin, wmax, numerical, g, c, pre)
+        f = _critic_eval(mode, f, x, xc, PT, Phi_prev, Phi_next, rho_prev, theta_prev,
+                         gamma, wmin, wmax, numerical, g, c, preT, a)
     fw, iw = workspace(n)
     mode = slsqp_start(fw, iw, x, lo, hi, f, g, tol, max_iter)
     while mode == NEED_F or mode == NEED_G:
-        f = _critic_eval(mode, f, x, xc, Phi_prev, Phi_next, rho_prev, theta_prev, gamma,
-                         wmin, wmax, numerical, g, c, pre)
+        f = _critic_eval(mode, f, x, xc, PT, Phi_prev, Phi_next, rho_prev, theta_prev,
+                         gamma, wmin, wmax, numerical, g, c, preT, a)
         mode = slsqp_step(fw, iw, x, lo, hi, f, g, mode)
     for i in range(n):
         out[i] = min(max(x[i], wmin), wmax)
