@@ -39,8 +39,8 @@ import numpy as np
 from numba import njit
 
 from .critic_variants import SLSQP_EPS, fd_step, td_cost
-from .model import NU, NX, NZ
-from .objective import objective_scaled_into
+from .model import NU, NX, NZ, predict_step
+from .objective import _quad, objective_scaled_into
 
 EPMACH = 2.22e-16  # Kraft's machine precision constant
 NEED_F, NEED_G, CONVERGED = 1, -1, 0  # the modes that ask for a value, for a gradient; success
@@ -151,9 +151,10 @@ def _rotation(a, b):
 def _house_apply_cols(A, c, up, p, l1, c0, t):
     """`_house_apply` of the reflection in column c of A (M × N) to each of the columns
     c0 … N-1 of A, row by row over those columns (each column's sums in the same order as
-    `_house_apply`'s, so the same numbers); t: scratch of N entries."""
+    `_house_apply`'s, so the same numbers); t: scratch of N entries. (The rows are taken as
+    views from column c0 so that the inner loops index from 0, which lets them vectorize.)"""
     M, N = A.shape
-    if p < 0 or p >= l1 or l1 >= M:
+    if p < 0 or p >= l1 or l1 >= M or c0 >= N:
         return
     if abs(A[p, c]) <= 0.0:
         return
@@ -161,18 +162,24 @@ def _house_apply_cols(A, c, up, p, l1, c0, t):
     if bb >= 0.0:
         return
     bb = 1.0 / bb
-    for k in range(c0, N):
-        t[k] = A[p, k] * up
+    nc = N - c0
+    tc = t[c0:N]
+    row = A[p, c0:N]
+    for k in range(nc):
+        tc[k] = row[k] * up
     for i in range(l1, M):
         ui = A[i, c]
-        for k in range(c0, N):
-            t[k] += A[i, k] * ui
-    for k in range(c0, N):  # a column whose sum is zero is left as it is
-        A[p, k] = A[p, k] + (t[k] * bb) * up if t[k] != 0.0 else A[p, k]
+        row = A[i, c0:N]
+        for k in range(nc):
+            tc[k] += row[k] * ui
+    row = A[p, c0:N]
+    for k in range(nc):  # a column whose sum is zero is left as it is
+        row[k] = row[k] + (tc[k] * bb) * up if tc[k] != 0.0 else row[k]
     for i in range(l1, M):
         ui = A[i, c]
-        for k in range(c0, N):
-            A[i, k] = A[i, k] + (t[k] * bb) * ui if t[k] != 0.0 else A[i, k]
+        row = A[i, c0:N]
+        for k in range(nc):
+            row[k] = row[k] + (tc[k] * bb) * ui if tc[k] != 0.0 else row[k]
 
 
 @njit(cache=True)
@@ -296,12 +303,14 @@ def nnls(A, b, x, w, z, index, t):
     iz1 = 0
     nsetp = 0
     while mode == 1 and iz1 < N and nsetp < M:
-        for k in range(iz1, N):
-            w[k] = 0.0
+        wz = w[iz1:N]  # from 0: the loops vectorize
+        for k in range(N - iz1):
+            wz[k] = 0.0
         for r in range(nsetp, M):
             br = b[r]
-            for k in range(iz1, N):
-                w[k] += A[r, k] * br
+            row = A[r, iz1:N]
+            for k in range(N - iz1):
+                wz[k] += row[k] * br
         iz, up = _nnls_pick(A, b, w, z, iz1, nsetp)
         if iz < 0:
             break
@@ -748,34 +757,73 @@ def _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius, 
 
 
 @njit(cache=True)
+def _actor_tail(x0, xp0, U, P, pred_step, params, method, i0, Xb, qb, X, q, work):
+    """J of `objective_into` (the same arithmetic) when the actions before i0 are those of
+    the base evaluation, whose predictions Xb and stage terms qb are kept: the predictions
+    from x̂_{i0+1} on into X (X[i0] is Xb's), the terms from i0 on into q, the sum from the
+    last term down as `objective_into` adds them. i0 = 0 with X, q = Xb, qb: the base."""
+    N = U.shape[0]
+    z = work[12]
+    nograd = work[13, :0]
+    nojac = work[:0]
+    if i0 == 0:
+        X[0, :] = x0
+    for i in range(i0, N - 1):
+        xi = xp0 if i == 0 else (Xb[i] if i == i0 else X[i])
+        predict_step(xi, U[i], pred_step, params, method, X[i + 1], nojac, work)
+    J = 0.0
+    for i in range(N - 1, -1, -1):
+        if i >= i0:
+            q[i] = _quad(P[i], Xb[i] if i == i0 else X[i], U[i], z, nograd)
+            J += q[i]
+        else:
+            J += qb[i]
+    return J
+
+
+@njit(cache=True)
 def _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method, center,
-                radius, physical, numerical, G, g, scratch):
+                radius, physical, numerical, G, g, scratch, fd):
     """What `mode` asks for at the variables v clipped into [lo, hi]: NEED_F: returns J;
     NEED_G: the gradient over v into g (the adjoint one, or the forward differences of
     `actor.objective_fd`, scipy's: absolute step sqrt(eps), one-sided inside the bounds,
-    from f, J at v), returns f."""
+    from f, J at v), returns f. With forward differences J is evaluated on fd (physical
+    actions, predictions and stage terms of the base point, and of the perturbed one), so
+    that a perturbed action's J recomputes only the prediction after it (the same numbers)."""
     N = Wv.shape[0]
     n = v.shape[0]
     for k in range(n):
         vc[k] = min(max(v[k], lo[k]), hi[k])
-    if mode == NEED_F:
-        return _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius,
-                            physical, G[:0], scratch)
     if not numerical:
+        if mode == NEED_F:
+            return _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius,
+                                physical, G[:0], scratch)
         _actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius, physical,
                      G, scratch)
         for i in range(N):
             for a in range(NU):
                 g[i * NU + a] = G[i, a] / radius[a] if physical else G[i, a]
         return f
-    f0 = f  # J at this point: the gradient is asked for where J was evaluated last
+    U, Xb, qb, X, q = fd
+    work = scratch[4]
+    for i in range(N):
+        for a in range(NU):
+            vk = vc[i * NU + a]
+            Wv[i, a] = (vk - center[a]) / radius[a] if physical else vk
+            U[i, a] = center[a] + radius[a] * Wv[i, a]
+    if mode == NEED_F:
+        return _actor_tail(x0, xp0, U, P, pred_step, params, method, 0, Xb, qb, Xb, qb, work)
+    f0 = f  # J at this point, and Xb, qb its predictions and terms: evaluated here last
     for k in range(n):
+        i, a = k // NU, k % NU
         vk = vc[k]
-        vc[k] = vk + fd_step(vk, SLSQP_EPS, lo[k], hi[k])
-        dx = vc[k] - vk
-        g[k] = (_actor_value(vc, x0, xp0, Wv, P, pred_step, params, method, center, radius,
-                             physical, G[:0], scratch) - f0) / dx
-        vc[k] = vk
+        vp = vk + fd_step(vk, SLSQP_EPS, lo[k], hi[k])
+        wp = (vp - center[a]) / radius[a] if physical else vp
+        ub = U[i, a]
+        U[i, a] = center[a] + radius[a] * wp
+        J = _actor_tail(x0, xp0, U, P, pred_step, params, method, i, Xb, qb, X, q, work)
+        g[k] = (J - f0) / (vp - vk)
+        U[i, a] = ub
     return f
 
 
@@ -793,6 +841,7 @@ def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
     G = np.empty((N, NU))
     scratch = (np.empty((N, NU)), np.empty((N, NX)), np.empty((N, NX, NZ)),
                np.empty((N, 0, 0)), np.empty((16, NZ)))
+    fd = (np.empty((N, NU)), np.empty((N, NX)), np.empty(N), np.empty((N, NX)), np.empty(N))
     for i in range(N):
         for a in range(NU):
             k = i * NU + a
@@ -803,12 +852,12 @@ def slsqp_actor(x0, xp0, W, P, pred_step, params, method, center, radius, max_it
     f = 0.0
     for mode in (NEED_F, NEED_G):
         f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
-                        center, radius, physical, numerical, G, g, scratch)
+                        center, radius, physical, numerical, G, g, scratch, fd)
     fw, iw = workspace(n)
     mode = slsqp_start(fw, iw, v, lo, hi, f, g, ftol, max_iter)
     while mode == NEED_F or mode == NEED_G:
         f = _actor_eval(mode, f, v, lo, hi, vc, x0, xp0, Wv, P, pred_step, params, method,
-                        center, radius, physical, numerical, G, g, scratch)
+                        center, radius, physical, numerical, G, g, scratch, fd)
         mode = slsqp_step(fw, iw, v, lo, hi, f, g, mode)
     for k in range(n):
         vc[k] = min(max(v[k], lo[k]), hi[k])
