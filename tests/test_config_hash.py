@@ -118,7 +118,8 @@ def cfg(request):
 
 def test_the_lists_are_the_documented_ones():
     """Changing what is not hashed is a decision this test (and docs/config-hash.md) records."""
-    assert set(NOT_AFFECTING_RESULTS) == {"experiment.runs", "runner", "study", "results_dir"}
+    assert set(NOT_AFFECTING_RESULTS) == {"experiment.runs", "runner", "study", "results_dir",
+                                          "agent.slsqp_impl"}
     assert PATH_KEYS == ("agent.name", *PARTITION_KEYS[1:]) and PARTITION_KEYS[0] == "agent"
     keys = {k for k, _ in schema_fields()}
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):

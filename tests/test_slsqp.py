@@ -190,21 +190,29 @@ def test_critic_solver_is_scipys(numerical):
     assert len(statuses) >= 2
 
 
-def test_slsqp_impl_enters_the_hash_only_when_compiled():
+def test_slsqp_impl_does_not_enter_the_hash():
     import hashlib
+
+    from omegaconf import OmegaConf
 
     from predrl.experiment.config import NOT_AFFECTING_RESULTS, PATH_KEYS, SPEED_DEFAULTS, _drop
     from predrl.experiment.uncertainty import without_effect
 
     cfg = make_cfg("agent=rql", "profile=rcognita")
-    compiled = make_cfg("agent=rql", "profile=rcognita", "agent.slsqp_impl=compiled")
-    # the hash of the config without the key, computed as config_hash computes it
-    d = without_effect(to_plain(cfg))
-    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS, "agent.slsqp_impl", *SPEED_DEFAULTS):
+    assert cfg.agent.slsqp_impl == "compiled"  # profile=rcognita's
+    scipy_driven = make_cfg("agent=rql", "profile=rcognita", "agent.slsqp_impl=scipy")
+    # the hash of the config without the key (as before the key existed), computed as
+    # config_hash computes it
+    d = without_effect(to_plain(scipy_driven))
+    _drop(d, "agent.slsqp_impl")
+    for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
+    for k, default in SPEED_DEFAULTS.items():
+        if OmegaConf.select(scipy_driven, k) == default:
+            _drop(d, k)
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
-    assert config_hash(cfg) == hashlib.sha256(blob.encode()).hexdigest()[:10]
-    assert config_hash(compiled) != config_hash(cfg)
+    assert config_hash(scipy_driven) == hashlib.sha256(blob.encode()).hexdigest()[:10]
+    assert config_hash(cfg) == config_hash(scipy_driven)
 
 
 def test_compiled_loop_is_the_scipy_driven_one():
@@ -212,9 +220,94 @@ def test_compiled_loop_is_the_scipy_driven_one():
     buffer's oldest rows filled), the actor's at every sample; both implementations give the
     same closed loop."""
     over = ["agent=sql", "profile=rcognita", "log.interval=1", "experiment.t_final=2.2"]
-    a = predrl.run_episode(make_cfg(*over), 0)
+    a = predrl.run_episode(make_cfg(*over, "agent.slsqp_impl=scipy"), 0)
     b = predrl.run_episode(make_cfg(*over, "agent.slsqp_impl=compiled"), 0)
     assert a[1]["critic"]["updates"] > 10
     np.testing.assert_allclose(b[0].to_numpy(), a[0].to_numpy(), rtol=1e-9, atol=1e-9)
     assert b[1]["critic"]["final_weights"] == pytest.approx(a[1]["critic"]["final_weights"],
                                                            rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_nnls_is_scipys(seed):
+    """The NNLS of the subproblem (columns kept in active-set order) against scipy's nnls on
+    random problems, some with a solution on the boundary (columns removed on the way)."""
+    from scipy.optimize import nnls as scipy_nnls
+
+    rng = np.random.default_rng(seed)
+    M, N = int(rng.integers(3, 12)), int(rng.integers(2, 25))
+    A = rng.normal(size=(M, N))
+    b = rng.normal(size=M) * 3
+    ref, rnorm = scipy_nnls(A, b)
+    x, w, z, t = np.empty(N), np.empty(N), np.empty(M), np.empty(N)
+    mode, rn = S.nnls(A.copy(), b.copy(), x, w, z, np.empty(N, dtype=np.int64), t)
+    assert mode == 1
+    np.testing.assert_allclose(x, ref, rtol=1e-9, atol=1e-10)
+    assert rn == pytest.approx(rnorm, rel=1e-9, abs=1e-10)
+
+
+def test_bound_rows_are_the_inverse_rows():
+    """G = ±eₖᵀ E⁻¹ and h = bound ∓ G f for the finite bounds (lower ones first), against
+    numpy's inverse of the triangular E."""
+    rng = np.random.default_rng(5)
+    n = 9
+    E = np.triu(rng.normal(size=(n, n))) + 4 * np.eye(n)
+    f = rng.normal(size=n)
+    lo, hi = -rng.uniform(0.1, 2, n), rng.uniform(0.1, 2, n)
+    lo[3], hi[5] = -np.inf, np.inf
+    G, h = np.zeros((2 * n, n)), np.zeros(2 * n)
+    mg = S._bound_rows(E, f, lo, hi, G, h, np.empty(n * (n + 2)))
+    Einv = np.linalg.inv(E)
+    low, up = np.isfinite(lo), np.isfinite(hi)
+    G_ref = np.vstack([Einv[low], -Einv[up]])
+    h_ref = np.r_[lo[low] - Einv[low] @ f, -hi[up] + Einv[up] @ f]
+    assert mg == low.sum() + up.sum() == 2 * n - 2
+    np.testing.assert_allclose(G[:mg], G_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(h[:mg], h_ref, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind,method,physical", itertools.product(
+    ["mpc", "rql", "sql"], [EULER, RK4], [False, True]))
+def test_actor_differences_from_the_prefix_are_the_full_ones(kind, method, physical):
+    """The actor's forward differences that recompute only the prediction after the perturbed
+    action equal, bit for bit, those that recompute the whole objective (`actor.objective_fd`,
+    itself scipy's), inside the box and at its bounds."""
+    N = 5
+    x, xp, P = _actor_problem(11, kind, N)
+    params, c, r = np.array([10.0, 1.0]), np.zeros(2), np.array([300.0, 100.0])
+    lo = np.tile(c - r, N) if physical else -np.ones(2 * N)
+    hi = np.tile(c + r, N) if physical else np.ones(2 * N)
+    rng = np.random.default_rng(3)
+    for v in (rng.uniform(lo, hi), np.r_[hi[:3], lo[3:6], rng.uniform(lo[6:], hi[6:])]):
+        vc, g, G = np.empty(2 * N), np.empty(2 * N), np.empty((N, 2))
+        scratch = (np.empty((N, 2)), np.empty((N, 5)), np.empty((N, 5, 7)), np.empty((N, 0, 0)),
+                   np.empty((16, 7)))
+        fd = (np.empty((N, 2)), np.empty((N, 5)), np.empty(N), np.empty((N, 5)), np.empty(N))
+        args = (v, lo, hi, vc, x, xp, np.empty((N, 2)), P, 0.02, params, method, c, r,
+                physical, True, G, g, scratch, fd)
+        f = S._actor_eval(S.NEED_F, 0.0, *args)
+        assert S._actor_eval(S.NEED_G, f, *args) == f
+        ref = np.empty(2 * N)
+        A.objective_fd(v, x, xp, P, 0.02, params, method, c, r, physical, V.SLSQP_EPS, ref)
+        np.testing.assert_array_equal(g, ref)
+        W = ((v - np.tile(c, N)) / np.tile(r, N)).reshape(N, 2) if physical else v.reshape(N, 2)
+        assert f == O.objective_scaled(x, xp, W, P, 0.02, params, method, c, r, np.empty((0, 0)))
+
+
+def test_critic_differences_over_all_rows_are_td_cost_fd():
+    """The critic's cost and forward differences computed over all rows at once equal
+    `td_cost` and `td_cost_fd` (scipy's differences) bit for bit."""
+    P0, P1, r0 = _critic_rows(4)
+    m = P0.shape[0]
+    tp = np.random.default_rng(4).uniform(0.5, 2, NFEAT)
+    c = np.array([0.9 * sum(tp[i] * P1[r, i] for i in range(NFEAT)) for r in range(m)])
+    theta = np.r_[np.zeros(4), np.full(4, 1e3), np.random.default_rng(8).uniform(0, 1e3, 20)]
+    x, xc, g = theta.copy(), np.empty(NFEAT), np.empty(NFEAT)
+    args = (x, xc, np.ascontiguousarray(P0.T), P0, P1, r0, tp, 0.9, 0.0, 1e3, True, g, c,
+            np.empty((NFEAT, m)), np.empty(m))
+    f = S._critic_eval(S.NEED_F, 0.0, *args)
+    assert f == V.td_cost(theta, P0, P1, r0, tp, 0.9, np.empty(0))
+    S._critic_eval(S.NEED_G, f, *args)
+    ref = np.empty(NFEAT)
+    V.td_cost_fd(theta, P0, P1, r0, tp, 0.9, 0.0, 1e3, V.SLSQP_EPS, ref)
+    np.testing.assert_array_equal(g, ref)

@@ -139,7 +139,8 @@ class AgentConfig:
     #                 docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
     slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
-    #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
+    #                            | compiled (predrl.engine.slsqp: the same iterates, compiled;
+    #                            profile=rcognita's)
     critic: CriticConfig = field(default_factory=CriticConfig)
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
@@ -519,6 +520,10 @@ NOT_AFFECTING_RESULTS = {
     "study": "the study folder the runs go to (runner.share_runs takes a run from another "
              "study when its path below runs/ is the same)",
     "results_dir": "the folder the studies are in",
+    "agent.slsqp_impl": "which implementation runs SLSQP: scipy's (driven through minimize) or "
+                        "the compiled one (predrl.engine.slsqp), which takes the same iterates "
+                        "(bit for bit on the tested problems and closed loops; "
+                        "docs/rcognita-speed.md)",
 }
 
 
@@ -540,8 +545,6 @@ def config_hash(cfg: DictConfig) -> str:
     from predrl.experiment.uncertainty import without_effect
 
     d = without_effect(to_plain(cfg))
-    if d.get("agent", {}).get("slsqp_impl") == "scipy":  # hashes from before the key existed
-        _drop(d, "agent.slsqp_impl")
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
     for k, default in SPEED_DEFAULTS.items():
