@@ -70,6 +70,9 @@ def simulate(cfg: DictConfig, x0, run: int = 0) -> tuple[pd.DataFrame, dict]:
         },
         "critic": {"updates": int(st.critic_updates), "failed": int(st.critic_failed)},
     }
+    if agent.spec.certificate:  # CALF: samples the actor acted at, and π₀'s
+        summary["critic"]["certified"] = int(st.certified)
+        summary["critic"]["fallbacks"] = int(st.fallbacks)
     if agent.uses_critic:
         summary["critic"]["final_weights"] = [float(v) for v in res.weights]
     return df, summary

@@ -26,6 +26,7 @@ from predrl.agents.choices import (
 )
 from predrl.agents.spec import spec_of
 from predrl.engine import actor as A
+from predrl.engine import calf as F
 from predrl.engine import critic as C
 from predrl.engine import critic_variants as V
 from predrl.engine import model as M
@@ -145,6 +146,8 @@ class Agent:
         self.actor_settings = record(A.ActorSettings, ACTOR_KEYS, cfg, **self._derived(cfg))
         self.critic_settings = record(C.CriticSettings, CRITIC_KEYS, cfg,
                              features=self.spec.mask(self.nx, self.nu))
+        if self.spec.certificate:  # the critic's sums only: CALF solves its own problem
+            self.critic_settings = self.critic_settings._replace(period=F.PERIOD_SUMS_ONLY)
         self.plant_settings = record(M.PlantSettings, PLANT_KEYS, cfg, params=sysm.params,
                             max_step=float(cfg.plant.max_step) * float(cfg.sampling_time))
         if cfg.agent.slsqp_impl == "compiled":  # SLSQP's compiled implementation (engine.slsqp)
@@ -163,7 +166,16 @@ class Agent:
         return {"stages": self.spec.table(int(cfg.horizon), float(a.gamma)),
                 "lo": self.system.lo, "hi": self.system.hi,
                 "pred_step": float(cfg.step_multiplier) * float(cfg.sampling_time),
-                "slsqp_ftol": float(a.tol) ** 2 if a.slsqp.ftol is None else float(a.slsqp.ftol)}
+                "slsqp_ftol": float(a.tol) ** 2 if a.slsqp.ftol is None else float(a.slsqp.ftol),
+                "calf": self._certificate(cfg)}
+
+    def _certificate(self, cfg) -> F.CalfSettings:
+        """The CALF agent's certificate settings (agent.calf); off for every other agent."""
+        if not self.spec.certificate:
+            return F.CALF_OFF
+        c = cfg.agent.calf
+        return F.CalfSettings(True, float(c.decay), float(c.lower_bound),
+                              float(c.norm_threshold), F.CALF_OFF.margin)
 
     # ------------------------------------------------------------------ state
     @property

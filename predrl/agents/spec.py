@@ -11,10 +11,12 @@ Built in (docs/agents.md has their equations and sources):
 | sql | Σ_{i=1..N} Q̂(x̂_i, u_i) | Q̂, full quadratic |
 | rpv | Σ_{i=1..N-1} γ^{i-1} ρ(x̂_i, u_i) + γ^{N-1} V̂(x̂_N) | V̂(x), diagonal |
 | rql_diag | as rql | Q̂, diagonal (quadratic without mixed terms) |
+| calf | as rpv, or the system's nominal policy π₀ | V̂(x), diagonal, under the certificate |
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -28,14 +30,17 @@ class AgentSpec:
     """An agent as parts: its name, its stage table `stages(N, γ)` (N × 2: the weights of ρ
     and of the critic at each predicted stage), its critic's feature map (a built-in
     `Features` or a function (nx, nu) -> mask over the quadratic monomials), whether the
-    critic is a state value V̂(x) = Q̂(x, 0), the smallest horizon it is defined for, and
-    (for an agent from outside the package) the file of its module."""
+    critic is a state value V̂(x) = Q̂(x, 0), the smallest horizon it is defined for, whether
+    it is certified (CALF: its critic is solved under the certificate and the system's
+    nominal policy acts where the certificate fails; `predrl.engine.calf`) and (for an agent
+    from outside the package) the file of its module."""
     name: str
     stages: Callable[[int, float], np.ndarray]
     features: Features | Callable[[int, int], np.ndarray] = Features.full
     value: bool = False
     min_horizon: int = 1
     module: str | None = None
+    certificate: bool = False
 
     def table(self, N: int, gamma: float) -> np.ndarray:
         """The stage table for horizon N, as the engine takes it (C-ordered floats)."""
@@ -61,6 +66,8 @@ BUILTIN = {
     "sql": AgentSpec("sql", Objective.sql.stages),
     "rpv": AgentSpec("rpv", Objective.rpv.stages, Features.diagonal, value=True, min_horizon=2),
     "rql_diag": AgentSpec("rql_diag", Objective.rql.stages, Features.diagonal),
+    "calf": AgentSpec("calf", Objective.rpv.stages, Features.diagonal, value=True,
+                      min_horizon=2, certificate=True),
 }
 NAMES = tuple(BUILTIN)  # the built-in agents, in the order they are listed
 
@@ -104,9 +111,35 @@ def check(cfg, fail) -> None:
     except ValueError as e:
         fail("agent.module" if a.get("module") else "agent.name",
              a.get("module") or a.name, str(e))
+    if spec.certificate:
+        check_certificate(cfg, sysm, fail)
     c = a.critic
     masked = spec.value or spec.features is not Features.full
     if masked and not c.weight_min <= 0.0 <= c.weight_max:
         fail("agent.critic.weight_min", c.weight_min, "must be <= 0 <= agent.critic."
              f"weight_max for agent {a.name}, whose critic holds the weights of the features "
              "it does not have at 0")
+
+
+# the critic settings the certified critic solve is built on (`engine.calf`), key: allowed
+_CALF_CRITIC = {"period": 1, "optimizer": "lsq", "data": "latest", "pair": "applied",
+                "learning": True, "weight_min": 0.0}
+
+
+def check_certificate(cfg, sysm, fail) -> None:
+    """The CALF agent needs the system's nominal policy (HAS_NOMINAL, `nominal_policy`), the
+    critic it is built on (_CALF_CRITIC: solved every sample by the box least squares over the
+    latest applied transitions; weights >= 0, so that V̂ >= 0 everywhere) and a certificate
+    with finite settings, decay and lower bound >= 0."""
+    if not getattr(sysm, "HAS_NOMINAL", False):
+        fail("agent.name", cfg.agent.name, f"agent calf needs a nominal policy; system "
+             f"{sysm.NAME} has none (allowed systems: those whose module defines "
+             "nominal_policy, e.g. pendulum, kinematic)")
+    c = cfg.agent.critic
+    for key, want in _CALF_CRITIC.items():
+        if c[key] != want:
+            fail(f"agent.critic.{key}", c[key], f"must be {want!r} for agent calf (its "
+                 "certified critic solve, predrl.engine.calf)")
+    for key, v in cfg.agent.calf.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            fail(f"agent.calf.{key}", v, "must be a finite number >= 0")

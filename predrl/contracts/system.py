@@ -24,7 +24,8 @@ from predrl.engine.binding import OPTIONAL, REQUIRED, SystemModuleError
 from predrl.store.runformat import ID_COLUMNS
 
 # the compiled functions and the arguments the engine calls them with (engine.model,
-# engine.actor); euler_curvature only when HAS_CURVATURE
+# engine.actor); euler_curvature only when HAS_CURVATURE, nominal_policy (the CALF agent's
+# fallback, engine.calf) only when HAS_NOMINAL
 COMPILED = {
     "dynamics": ("x", "u", "p", "out"),
     "jacobian": ("x", "u", "p", "J"),
@@ -32,6 +33,7 @@ COMPILED = {
     "goal": ("x", "g"),
     "runaway": ("x", "max_norm"),
     "euler_curvature": ("x", "u", "p", "lam", "pred_step", "S", "col", "radius", "m", "Cout"),
+    "nominal_policy": ("x", "p", "out"),
 }
 PYTHON = {"start_state": ("draw", "start"), "goal_params": ("goal",)}
 # trajectory columns of a run file besides the state and action names (predrl.store.runformat)
@@ -142,8 +144,15 @@ def check_names(mod: ModuleType) -> None:
     if hc and not hasattr(mod, "euler_curvature"):
         _bad(mod, "HAS_CURVATURE = True but euler_curvature is not defined; define it or set "
              "HAS_CURVATURE = False (the fast solver then uses the Gauss-Newton Hessian)")
+    hn = getattr(mod, "HAS_NOMINAL", OPTIONAL["HAS_NOMINAL"])
+    if not isinstance(hn, (bool, np.bool_)):
+        _bad(mod, f"HAS_NOMINAL = {hn!r}: must be True or False")
+    if hn and not hasattr(mod, "nominal_policy"):
+        _bad(mod, "HAS_NOMINAL = True but nominal_policy is not defined; define "
+             "nominal_policy(x, p, out) (the action of a stabilising policy at x) or set "
+             "HAS_NOMINAL = False (the CALF agent is then refused on this system)")
     for key, args in COMPILED.items():
-        if key != "euler_curvature" or hasattr(mod, key):
+        if key not in ("euler_curvature", "nominal_policy") or hasattr(mod, key):
             _function(mod, key, args, compiled=True)
     for key, args in PYTHON.items():
         _function(mod, key, args, compiled=False)
@@ -271,6 +280,8 @@ def check_functions(mod: ModuleType, params: np.ndarray, start: dict, goal: dict
                 if not isinstance(r, (bool, np.bool_)):
                     _bad(mod, f"{key}({', '.join(COMPILED[key])}) at {what} returned {r!r}; it "
                          "must return True or False")
+            if getattr(mod, "HAS_NOMINAL", False):
+                _probe(mod, "nominal_policy", (x, p, np.full(nu, np.nan)), {2: "π₀(x)"}, what)
             if curvature:
                 S = rng.standard_normal((nx, n))
                 _probe(mod, "euler_curvature",

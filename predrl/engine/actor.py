@@ -17,6 +17,7 @@ from .objective import (  # noqa: F401
     objective_scaled_into,
 )
 from .spectral import modify_spectrum
+from .calf import CALF_OFF
 from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `slsqp`'s)
@@ -30,13 +31,14 @@ FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `s
 # predictor_start (PREDICT_FROM_CURRENT, PREDICT_FROM_STALE), fallback (bool), and for SLSQP
 # slsqp_ftol (float), slsqp_numerical, slsqp_physical (bools); hessian (HESSIAN_FALLBACK,
 # HESSIAN_MODIFIED: the fast solver's answer to an exact Hessian that is indefinite on the
-# free set, `solve_fast`). The compiled functions take
+# free set, `solve_fast`); calf (`calf.CalfSettings`: the CALF agent's certificate, off for
+# every other agent). The compiled functions take
 # the record whole: a new agent's setting is a new field here (stages gives the objective's
 # stage matrices, `objective.stage_weights`, from R and the critic).
 ActorSettings = namedtuple("ActorSettings", [
     "stages", "solver", "method", "warm_start", "init_action", "lo", "hi", "R", "gamma",
     "max_iter", "tol", "horizon", "pred_step", "predictor_start", "fallback", "slsqp_ftol",
-    "slsqp_numerical", "slsqp_physical", "hessian"])
+    "slsqp_numerical", "slsqp_physical", "hessian", "calf"], defaults=(CALF_OFF,))
 PREDICT_FROM_CURRENT, PREDICT_FROM_STALE = 0, 1
 HESSIAN_FALLBACK, HESSIAN_MODIFIED = 0, 1
 # `agent.hessian=modified` also stops when the model predicts a decrease of J below

@@ -43,11 +43,21 @@ def _no_curvature(x, u, p, lam, pred_step, S, col, radius, m, Cout):
     return
 
 
+@njit(cache=True)
+def no_nominal(x, p, out):
+    """A system without a nominal policy (HAS_NOMINAL False): zero action. The CALF agent,
+    the only one that calls it, is refused on such a system before anything runs."""
+    for a in range(out.shape[0]):
+        out[a] = 0.0
+
+
 # optional names and their defaults: the Euler predictor's curvature for the exact Hessian
 # of the fast solver (HAS_CURVATURE, euler_curvature), parameters that must be > 0 (POSITIVE),
-# the size of the committed studies (STUDY_SIZE)
+# the size of the committed studies (STUDY_SIZE), a nominal stabilising policy
+# `nominal_policy(x, p, out)` for the CALF agent (HAS_NOMINAL, nominal_policy)
 OPTIONAL = {"HAS_CURVATURE": False, "euler_curvature": _no_curvature, "POSITIVE": (),
-            "STUDY_SIZE": {"runs": 10, "t_final": 30.0}}
+            "STUDY_SIZE": {"runs": 10, "t_final": 30.0}, "HAS_NOMINAL": False,
+            "nominal_policy": no_nominal}
 
 Engine = namedtuple("Engine", ["model", "objective", "linalg", "critic", "critic_variants",
                                "actor", "rk45", "loop"])

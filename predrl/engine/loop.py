@@ -27,6 +27,7 @@ from .actor import (
     actor_step,
     actor_work,
 )
+from .calf import CALF_ACCEPTED, CALF_FALLBACKS, calf_sample, calf_work, nominal_action
 from .critic import critic_matrix, critic_update, critic_work, features_masked
 from .critic_variants import (
     PAIR_APPLIED,
@@ -68,11 +69,13 @@ Uncertainty = namedtuple("Uncertainty", ["model_params", "noise", "disturbance"]
 
 # The solver and critic statistics of a run (ints), and the actor's work over the run
 # (`actor.TALLY_*`: objective evaluations, Hessian builds, box QPs, their active-set
-# iterations, failed QPs; SLSQP's own evaluations are not counted).
+# iterations, failed QPs; SLSQP's own evaluations are not counted), and the CALF agent's
+# samples (`engine.calf`): certified (the actor acted) and fallbacks (π₀ acted); 0 for the
+# other agents.
 EpisodeStats = namedtuple("EpisodeStats", [
     "solves", "iterations_sum", "iterations_max", "not_converged", "failed",
     "critic_updates", "critic_failed", "integrator_steps", "objectives", "hessians", "qps",
-    "qp_iterations", "qp_failed"])
+    "qp_iterations", "qp_failed", "certified", "fallbacks"])
 # their positions in the loop's counter array
 (STAT_SOLVES, STAT_ITERATIONS_SUM, STAT_ITERATIONS_MAX, STAT_NOT_CONVERGED, STAT_FAILED,
  STAT_CRITIC_UPDATES, STAT_CRITIC_FAILED, STAT_INTEGRATOR_STEPS) = range(8)
@@ -84,10 +87,12 @@ EpisodeStats = namedtuple("EpisodeStats", [
 # length), both sums (cost_control: Σ_k ρ(x_k, u_k) δ per sample; cost_integrator: ρ δ after
 # every integrator step, rcognita's), the first sample at the goal (-1 if none)
 # and its time [s] (-1 if none), at the goal at the last sample, the time at the end [s], the
-# stats (EpisodeStats), the final critic weights.
+# stats (EpisodeStats), the final critic weights, and (CALF) the critic weights accepted at
+# each sample (rows, NaN where the nominal policy acted; no rows for the other agents).
 EpisodeResult = namedtuple("EpisodeResult", [
     "log", "n_rows", "status", "steps", "total_cost", "cost_integral", "cost_control",
-    "cost_integrator", "k_park", "t_park", "parked_at_end", "t_end", "stats", "weights"])
+    "cost_integrator", "k_park", "t_park", "parked_at_end", "t_end", "stats", "weights",
+    "certified_weights"])
 LOG_WIDTH = NZ + 3
 
 
@@ -160,6 +165,9 @@ def episode(x0, plant, actor, critic, run, world):
     nb = bphi.shape[0]
     nh = hphi.shape[0]
     n_pushed = 0
+    calf = actor.calf
+    calf_on = calf.on
+    cst = calf_work(calf, critic, x0, theta, max_samples)  # CALF's state (x†, V̂†; ϑ† is theta)
     critic_matrix(theta, PQ)
     stage_weights(stages, R, PQ, P)
     stats = np.zeros(8, dtype=np.int64)  # indexed by STAT_*
@@ -230,8 +238,14 @@ def episode(x0, plant, actor, critic, run, world):
                 xp_obs[i] = xpo[i] + world.noise[k, i]
             xo = x_obs
             xpo = xp_obs
-        # --- critic
-        if use_critic:
+        # --- critic (CALF: certified, or not and π₀ acts below)
+        certified = False
+        if calf_on:
+            certified = calf_sample(k, xo, dt, critic, cw, calf, cst)
+            if certified:
+                critic_matrix(theta, PQ)
+                stage_weights(stages, R, PQ, P)
+        elif use_critic:
             if fast_critic:
                 updated, ok = critic_update(k, critic, cw, gamma)
             else:
@@ -251,22 +265,25 @@ def episode(x0, plant, actor, critic, run, world):
                 critic_matrix(theta, PQ)
                 stage_weights(stages, R, PQ, P)
         # --- actor
-        it, conv, failed, J = actor_step(xo, xpo, plan, actor, aw, tally)
-        stats[STAT_SOLVES] += 1
-        stats[STAT_ITERATIONS_SUM] += it
-        stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
-        if not conv:
-            stats[STAT_NOT_CONVERGED] += 1
-        if failed:
-            stats[STAT_FAILED] += 1
-        if not math.isfinite(J) and not runaway(xo, max_norm):
-            # the actor's objective is not finite even at the shifted previous plan, at a
-            # state that is: stop before applying anything (the run is reported as failed,
-            # naming the sample); a state gone non-finite diverges below, as it always did
-            status = STATUS_NOT_FINITE
-            break
-        for a in range(NU):
-            u[a] = center[a] + radius[a] * plan[0, a]
+        if calf_on and not certified:
+            nominal_action(xo, model_params, center, radius, u, plan)
+        else:
+            it, conv, failed, J = actor_step(xo, xpo, plan, actor, aw, tally)
+            stats[STAT_SOLVES] += 1
+            stats[STAT_ITERATIONS_SUM] += it
+            stats[STAT_ITERATIONS_MAX] = max(stats[STAT_ITERATIONS_MAX], it)
+            if not conv:
+                stats[STAT_NOT_CONVERGED] += 1
+            if failed:
+                stats[STAT_FAILED] += 1
+            if not math.isfinite(J) and not runaway(xo, max_norm):
+                # the actor's objective is not finite even at the shifted previous plan, at a
+                # state that is: stop before applying anything (the run is reported as failed,
+                # naming the sample); a state gone non-finite diverges below, as it always did
+                status = STATUS_NOT_FINITE
+                break
+            for a in range(NU):
+                u[a] = center[a] + radius[a] * plan[0, a]
         if disturb:
             for a in range(NU):
                 ua[a] = u[a] + world.disturbance[k, a]
@@ -350,7 +367,9 @@ def episode(x0, plant, actor, critic, run, world):
     t_end = steps * dt if exact_clock else t
     named = EpisodeStats(stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6],
                          stats[7], tally[TALLY_OBJECTIVES], tally[TALLY_HESSIANS],
-                         tally[TALLY_QPS], tally[TALLY_QP_ITERATIONS], tally[TALLY_QP_FAILED])
+                         tally[TALLY_QPS], tally[TALLY_QP_ITERATIONS], tally[TALLY_QP_FAILED],
+                         cst.counts[CALF_ACCEPTED], cst.counts[CALF_FALLBACKS])
     total = cost_int if cost_per_substep else cost_ctl
     return EpisodeResult(log[:n_rows], n_rows, status, steps, total, integral, cost_ctl,
-                         cost_int, k_park, t_park, parked_now, t_end, named, theta)
+                         cost_int, k_park, t_park, parked_now, t_end, named, theta,
+                         cst.history[:steps])

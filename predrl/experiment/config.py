@@ -11,7 +11,7 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +106,15 @@ class CriticConfig:
 
 
 @dataclass
+class CalfConfig:
+    """The CALF agent's certificate (agent=calf; docs/agents.md, "CALF"): the critic's value
+    at x_k must lie in [lb Σ_{j=k-M+1..k-1} |x_j|², V̂†(x†) − δ ν], else the nominal policy acts."""
+    decay: float = 1.0  # ν [1/s]: the certified decrease of V̂ per sample is δ ν (regelum: 1e-3)
+    lower_bound: float = 1e-3  # lb (regelum's default 0; its pendulum script 1e-3)
+    norm_threshold: float = 0.0  # |x_k| at or below it: the nominal policy acts (regelum: 0)
+
+
+@dataclass
 class ModelConfig:
     """The predictor's model when it differs from the plant (predrl.experiment.uncertainty): per
     parameter of system.params, a relative error (p̂ = p (1 + error)) or an absolute value."""
@@ -141,6 +150,7 @@ class AgentConfig:
     slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
     #                            | compiled (predrl.engine.slsqp: the same algorithm, compiled)
     critic: CriticConfig = field(default_factory=CriticConfig)
+    calf: CalfConfig = field(default_factory=CalfConfig)  # acts on agent=calf only
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
 
 
@@ -547,5 +557,7 @@ def config_hash(cfg: DictConfig) -> str:
     for k, default in SPEED_DEFAULTS.items():
         if OmegaConf.select(cfg, k) == default:
             _drop(d, k)
+    if d.get("agent", {}).get("calf") == asdict(CalfConfig()):
+        _drop(d, "agent.calf")  # hashes from before the CALF agent's settings existed
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from predrl.systems.common import not_finite, parked, parking_params
+from predrl.systems.common import not_finite, parked, parking_params, wrap_angle
 
 NAME = "kinematic"
 STATE_NAMES = ("x", "y", "alpha")
@@ -27,6 +27,10 @@ POSITIVE = ("start.radius", "goal.radius", "goal.angle_deg")
 HAS_CURVATURE = True
 # the committed studies of this system (predrl.studies.paper --system kinematic)
 STUDY_SIZE = {"runs": 30, "t_final": 60.0}
+HAS_NOMINAL = True  # nominal_policy, for the CALF agent
+NOMINAL_GAIN = 3.0  # K of the nominal policy (regelum-control's nominal_3wrobot_kin preset)
+NOMINAL_ATOL = 1e-3  # "close" in the nominal policy (numpy's isclose / allclose: atol 1e-3,
+NOMINAL_RTOL = 1e-5  # rtol 1e-5, as regelum calls them)
 
 
 def start_state(draw: float, start: dict) -> np.ndarray:
@@ -103,3 +107,45 @@ goal = parked  # ENDI's parking test
 def runaway(x, max_norm):
     """A non-finite state or |(x, y)| above max_norm."""
     return not_finite(x) or x[0] * x[0] + x[1] * x[1] > max_norm * max_norm
+
+
+@njit(cache=True, inline="always")
+def _close(a, b):
+    """numpy.isclose(a, b, atol=NOMINAL_ATOL) (rtol 1e-5 of |b|)."""
+    return abs(a - b) <= NOMINAL_ATOL + NOMINAL_RTOL * abs(b)
+
+
+@njit(cache=True, inline="always")
+def _sign(a):
+    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def nominal_policy(x, p, out):
+    """The nominal stabilising policy of the CALF agent, regelum-control's piecewise
+    `ThreeWheeledWRobotKinematicStabilizingPolicy` (regelum/policy.py:1124-1166, commit
+    fa66d8e; K = 3, its preset nominal_3wrobot_kin.yaml), with α_c = atan2(y, x):
+
+    - away from the origin, heading not along α_c: turn on the spot,
+      ω = −K sign(e) √|e|, e = α − α_c, v = 0;
+    - heading along α_c (|e| ≤ 1e-3): drive backwards to the origin, v = −K √|(x, y)|, ω = 0;
+    - at the origin (|x|, |y| ≤ 1e-3): turn to α = 0, ω = −K sign(α) √|α|, v = 0.
+
+    regelum does not wrap angles; here e and α are wrapped to (−π, π], so a robot heading
+    away at α ≥ π (predrl's starts: α = polar angle ∈ [0, 2π)) turns by less than π. The
+    engine clips (v, ω) to the action bounds."""
+    at_origin = _close(x[0], 0.0) and _close(x[1], 0.0)
+    v = 0.0
+    w = 0.0
+    if not at_origin:
+        e = wrap_angle(x[2] - math.atan2(x[1], x[0]))
+        if not _close(e, 0.0):
+            w = -NOMINAL_GAIN * _sign(e) * math.sqrt(abs(e))
+        else:
+            v = -NOMINAL_GAIN * math.sqrt(math.sqrt(x[0] * x[0] + x[1] * x[1]))
+    else:
+        a = wrap_angle(x[2])
+        if not _close(a, 0.0):
+            w = -NOMINAL_GAIN * _sign(a) * math.sqrt(abs(a))
+    out[0] = v
+    out[1] = w

@@ -28,6 +28,8 @@ GOAL = ("angle_deg", "rate")  # |wrap θ| <= angle_deg, |ω| <= rate [rad/s]
 POSITIVE = ("params.mass", "params.gravity", "params.length", "goal.angle_deg", "goal.rate")
 HAS_CURVATURE = True
 STUDY_SIZE = {"runs": 30, "t_final": 30.0}
+HAS_NOMINAL = True  # nominal_policy, for the CALF agent
+NOMINAL_GAIN = 20.0  # K of the nominal PD law (regelum-control's nominal_pendulum preset)
 PLANT_MAX_STEP = 1e-3  # [s]
 PLANT_MAX_TURN = 0.01  # [rad] of rotation per sub-step
 
@@ -107,3 +109,14 @@ def goal(x, g):
 def runaway(x, max_norm):
     """A non-finite state, or |(θ, ω)| above max_norm."""
     return not_finite(x) or x[0] * x[0] + x[1] * x[1] > max_norm * max_norm
+
+
+@njit(cache=True, inline="always")
+def nominal_policy(x, p, out):
+    """The nominal stabilising policy of the CALF agent, regelum-control's
+    `PendulumStabilizingPolicy` (regelum/policy.py:1169-1184, commit fa66d8e; gain K = 20 of
+    its preset nominal_pendulum.yaml) on the same model (θ = 0 upright):
+    u = −K (wrap θ + 0.1 ω). regelum does not wrap θ; here θ is wrapped to (−π, π], so a
+    pendulum that has turned over is raised to the nearest upright position. The engine clips
+    u to the action bounds."""
+    out[0] = -NOMINAL_GAIN * (wrap_angle(x[0]) + 0.1 * x[1])
