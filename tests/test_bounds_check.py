@@ -20,6 +20,7 @@ import pytest
 from predrl.agents.spec import NAMES as AGENTS
 from predrl.studies.baseline import SOLVERS
 from predrl.systems import BUILTIN
+from predrl.tools.check import _agents_on
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -53,7 +54,9 @@ def test_every_agent_and_solver_in_plain_python(system):
     p = check(*SYSTEMS[system], "--no-compiled", "--steps", "5", timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr[-2000:]
     got = loop_lines(p.stdout, "closed loop in plain Python")
-    assert got == {f"{a}/{s}": "ok" for a in AGENTS for s in SOLVERS}, p.stdout
+    agents = _agents_on(SYSTEMS[system])  # calf where the system has a nominal policy
+    assert set(agents) == set(AGENTS) - ({"calf"} if system in ("endi", "example") else set())
+    assert got == {f"{a}/{s}": "ok" for a in agents for s in SOLVERS}, p.stdout
 
 
 AGENT_EXAMPLE = ROOT / "docs" / "example_agent"

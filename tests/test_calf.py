@@ -173,3 +173,15 @@ def test_calf_closed_loop_reaches_the_goal_under_its_certificate(system):
     assert st.solves == st.certified  # the actor solves only at certified samples
     acc = _certificate_holds(cfg, ag, res)
     assert acc.size == st.certified and acc[0] > M
+
+
+def test_calf_is_listed_where_the_system_has_a_nominal_policy():
+    from predrl.agents.spec import names_on
+    from predrl.systems import endi
+    from predrl.tools import bench
+
+    assert "calf" in names_on(pendulum) and "calf" in names_on(kinematic)
+    assert "calf" not in names_on(endi)
+    assert "calf" not in bench.default_agents()  # the main table is ENDI's
+    assert bench._on_system(bench.default_agents(), "pendulum")[-1] == "calf"
+    assert "calf" not in bench._on_system(bench.default_agents(), "endi")

@@ -214,7 +214,7 @@ def test_integer_action_bounds_are_taken_as_floats_with_the_same_hash():
     ("runner.overwrite=yes", ["runner.overwrite='yes'", "must be true or false"]),
     ("agent.warm_start=0", ["agent.warm_start=0", "must be true or false"]),
     ("system.goal.angle_deg=400", ["system.goal.angle_deg=400", "<= 180"]),
-    ("agent=foo", ["agent/foo", "available: mpc, rpv, rql, rql_diag, sql"]),
+    ("agent=foo", ["agent/foo", "available: calf, mpc, rpv, rql, rql_diag, sql"]),
     ("nokey=1", ["nokey"]),
 ])
 def test_bad_values_raise_config_error_from_load_config(override, words):

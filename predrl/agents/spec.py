@@ -72,6 +72,17 @@ BUILTIN = {
 NAMES = tuple(BUILTIN)  # the built-in agents, in the order they are listed
 
 
+def runs_on(spec: AgentSpec, sysm) -> bool:
+    """Whether the agent runs on the system module `sysm`: a certified agent (CALF) needs the
+    system's nominal policy (HAS_NOMINAL)."""
+    return not spec.certificate or bool(getattr(sysm, "HAS_NOMINAL", False))
+
+
+def names_on(sysm) -> tuple[str, ...]:
+    """The built-in agents that run on the system module `sysm` (`runs_on`)."""
+    return tuple(n for n in NAMES if runs_on(BUILTIN[n], sysm))
+
+
 def spec_of(cfg_agent) -> AgentSpec:
     """The spec of the config's agent node: the module `agent.module` names (checked), else
     the built-in agent `agent.name` (KeyError if there is none: `check` refuses it first)."""
@@ -131,7 +142,7 @@ def check_certificate(cfg, sysm, fail) -> None:
     critic it is built on (_CALF_CRITIC: solved every sample by the box least squares over the
     latest applied transitions; weights >= 0, so that V̂ >= 0 everywhere) and a certificate
     with finite settings, decay and lower bound >= 0."""
-    if not getattr(sysm, "HAS_NOMINAL", False):
+    if not runs_on(BUILTIN["calf"], sysm):
         fail("agent.name", cfg.agent.name, f"agent calf needs a nominal policy; system "
              f"{sysm.NAME} has none (allowed systems: those whose module defines "
              "nominal_policy, e.g. pendulum, kinematic)")

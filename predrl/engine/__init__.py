@@ -12,6 +12,7 @@
 - `actor`: the fast solver (box SQP), the SLSQP reference, one actor update, the solver /
   predictor codes, `ActorSettings` (with the agent's stage table) and its workspace
   `ActorWork`;
+- `calf`: the CALF agent's own state, its certified critic solve and nominal-policy fallback;
 - `loop`: the closed loop `episode`, `RunSettings`, `EpisodeResult`, `EpisodeStats`;
 - `fingerprint`: the hash of the engine's code, which keys numba's cache folder.
 

@@ -127,7 +127,7 @@ class ModelConfig:
 
 @dataclass
 class AgentConfig:
-    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | your own (agent.module's NAME)
+    name: str = "mpc"  # mpc | rql | sql | rpv | rql_diag | calf | your own (agent.module's NAME)
     module: str | None = None  # your own agent: a module path or a .py file (docs/agents.md,
     #                            "Your own agent"); null: the built-in agent of that name
     solver: str = "fast"  # fast (compiled) | slsqp (scipy reference)

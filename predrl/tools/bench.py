@@ -48,9 +48,14 @@ def agent_overrides(agent: str) -> list[str]:
     return [f"agent={agent}"]
 
 
-def default_agents() -> list[str]:
-    """Every built-in agent, and the example agent if the checkout has it."""
-    return [*AGENTS, *([EXAMPLE_AGENT] if (_EXAMPLE_DIR / "mpcq.py").is_file() else [])]
+def default_agents(system: str = "endi") -> list[str]:
+    """Every built-in agent that runs on `system` (calf: where it has a nominal policy), and
+    the example agent if the checkout has it."""
+    from predrl.agents.spec import names_on
+    from predrl.systems import module_of
+
+    names = names_on(module_of(load_config([f"system={system}"]).system))
+    return [*names, *([EXAMPLE_AGENT] if (_EXAMPLE_DIR / "mpcq.py").is_file() else [])]
 
 
 def time_episode(cfg, one_step, x0, repeats: int, clock=time.perf_counter) -> tuple:
@@ -148,6 +153,19 @@ def _anchor_rows(args, base: list[str], fast: dict) -> list[dict]:
     return rows
 
 
+def _on_system(agents: list[str], system: str) -> list[str]:
+    """Of `agents`, those that run on `system`; with the default agents (ENDI's, which has no
+    nominal policy) also the certified built-in ones (CALF) that run on it."""
+    from predrl.agents.spec import BUILTIN, names_on, runs_on
+    from predrl.systems import module_of
+
+    mod = module_of(load_config([f"system={system}"]).system)
+    keep = [a for a in agents if a not in BUILTIN or runs_on(BUILTIN[a], mod)]
+    if agents != default_agents():
+        return keep
+    return keep + [n for n in names_on(mod) if BUILTIN[n].certificate and n not in keep]
+
+
 def _system_rows(args, base: list[str]) -> list[dict]:
     """The systems table: every agent at N = 5 on each of `args.systems`."""
     from predrl.systems import module_of, option
@@ -156,7 +174,7 @@ def _system_rows(args, base: list[str]) -> list[dict]:
     for system in args.systems:
         t_long = option(module_of(load_config([f"system={system}"]).system),
                         "STUDY_SIZE")["t_final"]
-        for agent in args.agents:
+        for agent in _on_system(args.agents, system):
             common = base + [f"system={system}", *agent_overrides(agent), "horizon=5",
                              "agent.solver=fast"]
             us, _, s = _time_loop(common + [f"experiment.t_final={args.window}"], repeats=10)

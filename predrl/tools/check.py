@@ -248,6 +248,19 @@ def run_loops(mode: str, overrides: list[str], agents, solvers, steps: int,
 
 # ----------------------------------------------------------------------------- entry point
 
+def _agents_on(overrides) -> tuple[str, ...]:
+    """The built-in agents that run on the overrides' system (all, if it cannot be loaded:
+    the module checks then say why)."""
+    from predrl.agents.spec import NAMES, names_on
+    from predrl.experiment.config import compose_config
+    from predrl.systems import module_of
+
+    try:
+        return names_on(module_of(compose_config(list(overrides)).system))
+    except Exception:  # noqa: BLE001
+        return NAMES
+
+
 def parse_args(argv):
     from predrl.agents.spec import NAMES as AGENTS
     from predrl.studies.baseline import SOLVERS
@@ -255,8 +268,9 @@ def parse_args(argv):
     p = argparse.ArgumentParser(prog="python -m predrl.tools.check",
                                 description=__doc__.splitlines()[0])
     p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. system=pendulum")
-    p.add_argument("--agents", default=",".join(AGENTS),
-                   help=f"comma-separated, of {', '.join(AGENTS)} (default: all) or your own "
+    p.add_argument("--agents", default=None,
+                   help=f"comma-separated, of {', '.join(AGENTS)} (default: all that run on the "
+                        "system; calf needs its nominal policy) or your own "
                         "(its conf/agent/<name>.yaml on hydra.searchpath)")
     p.add_argument("--solvers", default=",".join(SOLVERS),
                    help=f"comma-separated, of {', '.join(SOLVERS)} (default: all)")
@@ -268,6 +282,8 @@ def parse_args(argv):
                    help="numba cache folder of the bounds-checked engine, kept between checks "
                         "(use it for nothing else); default: a fresh temporary one")
     args = p.parse_intermixed_args(argv)
+    if args.agents is None:
+        args.agents = ",".join(_agents_on(args.overrides))
     args.agents = [a for a in args.agents.split(",") if a]
     args.solvers = [s for s in args.solvers.split(",") if s]
     own = any(o.startswith("hydra.searchpath=") for o in args.overrides)
