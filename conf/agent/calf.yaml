@@ -8,6 +8,6 @@ critic:
   buffer_size: 10
   ridge: 1e-3
 calf:
-  decay: 1.0
+  decay: 1e-3
   lower_bound: 1e-3
   norm_threshold: 0.0

@@ -109,7 +109,8 @@ class CriticConfig:
 class CalfConfig:
     """The CALF agent's certificate (agent=calf; docs/agents.md, "CALF"): the critic's value
     at x_k must lie in [lb Σ_{j=k-M+1..k-1} |x_j|², V̂†(x†) − δ ν], else the nominal policy acts."""
-    decay: float = 1.0  # ν [1/s]: the certified decrease of V̂ per sample is δ ν (regelum: 1e-3)
+    decay: float = 1e-3  # ν [1/s]: the certified decrease of V̂ per sample is δ ν (regelum's
+    #                     default)
     lower_bound: float = 1e-3  # lb (regelum's default 0; its pendulum script 1e-3)
     norm_threshold: float = 0.0  # |x_k| at or below it: the nominal policy acts (regelum: 0)
 
