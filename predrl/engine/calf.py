@@ -114,46 +114,46 @@ def certified_solve(H, C, d, theta_prev, gamma, ridge, wmin, wmax, phi, s_lo, s_
     # the unconstrained QP needs μ = (s0 − target) / φᵀH⁻¹φ <= |s0 − target| trace(H) / |φ|²
     step = abs(s0 - target) * max(trace, 1e-300) / pp
     lo_mu, f_lo = 0.0, s0 - target  # the infeasible end (f has the sign of s0 − target)
-    hi_mu = step
-    n = 1
-    while True:
-        ok, s = _solve_at(sign * hi_mu, H, C, d, theta_prev, gamma, ridge, wmin, wmax, phi,
-                          d_mu, out)
-        n += 1
-        if not ok:
-            return False, n
-        f_hi = s - target
-        if f_hi * sign <= 0.0:
-            break
-        if n >= MAX_TRIALS // 2:
-            return False, n  # not reachable within the box
-        lo_mu, f_lo = hi_mu, f_hi
-        hi_mu *= 2.0
+    hi_mu, f_hi, gap = step, 0.0, 0.0  # the feasible end, once bracketed
+    bracketed = False
     tol = 1e-12 * (1.0 + abs(target))
-    side = 0
-    gap = f_hi  # s − target at hi_mu (f_hi itself may be halved by the Illinois rule)
-    while abs(gap) > tol and n < MAX_TRIALS:
-        mid = (lo_mu * f_hi - hi_mu * f_lo) / (f_hi - f_lo)
-        if not lo_mu < mid < hi_mu:
-            mid = 0.5 * (lo_mu + hi_mu)
-        if mid == lo_mu or mid == hi_mu:
-            break
+    side = 0  # the end the last trial replaced (Illinois: halve the other's f if repeated)
+    n = 1
+    while n < MAX_TRIALS:
+        if not bracketed:
+            mid = hi_mu  # doubling until s(μ) crosses the bound
+        else:
+            if abs(gap) <= tol:
+                break
+            mid = (lo_mu * f_hi - hi_mu * f_lo) / (f_hi - f_lo)
+            if not lo_mu < mid < hi_mu:
+                mid = 0.5 * (lo_mu + hi_mu)
+            if mid == lo_mu or mid == hi_mu:
+                break
         ok, s = _solve_at(sign * mid, H, C, d, theta_prev, gamma, ridge, wmin, wmax, phi,
                           d_mu, out)
         n += 1
         if not ok:
             return False, n
         f = s - target
-        if f * sign <= 0.0:
-            hi_mu, f_hi, gap = mid, f, f
+        if f * sign <= 0.0:  # feasible
             if side == 1:
                 f_lo *= 0.5
-            side = 1
-        else:
+            side = 1 if bracketed else 0
+            hi_mu, f_hi, gap = mid, f, f
+            bracketed = True
+        elif not bracketed:
+            if n >= MAX_TRIALS // 2:
+                return False, n  # not reachable within the box
             lo_mu, f_lo = mid, f
+            hi_mu = 2.0 * mid
+        else:
             if side == -1:
                 f_hi *= 0.5
             side = -1
+            lo_mu, f_lo = mid, f
+    if not bracketed:
+        return False, n
     # out holds the last trial: make it the feasible end's
     ok, s = _solve_at(sign * hi_mu, H, C, d, theta_prev, gamma, ridge, wmin, wmax, phi, d_mu,
                       out)
