@@ -173,6 +173,8 @@ def test_calf_closed_loop_reaches_the_goal_under_its_certificate(system):
     assert st.solves == st.certified  # the actor solves only at certified samples
     acc = _certificate_holds(cfg, ag, res)
     assert acc.size == st.certified and acc[0] > M
+    with pytest.raises(AttributeError, match="certificate"):  # no replay without the loop
+        ag.critic_replay(np.zeros((3, ag.nx)), np.zeros((3, ag.nu)))
 
 
 def test_calf_is_listed_where_the_system_has_a_nominal_policy():

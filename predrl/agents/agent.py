@@ -295,6 +295,9 @@ class Agent:
         K × NX, and actions, K × NU) without the actor; returns the final weights."""
         if not self.uses_critic:
             raise AttributeError(f"{self.name} has no critic")
+        if self.spec.certificate:
+            raise AttributeError(f"{self.name}'s critic is solved under its certificate in the "
+                                 "closed loop (engine.calf); it has no replay")
         return self._C.critic_replay(
             np.ascontiguousarray(states, dtype=float), np.ascontiguousarray(actions, dtype=float),
             self.actor_settings.R, self.actor_settings.gamma, self.critic_settings)
