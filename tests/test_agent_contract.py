@@ -59,7 +59,8 @@ def test_a_missing_agent_module_file_is_refused(tmp_path):
 
 
 def test_an_unknown_builtin_agent_is_refused():
-    with pytest.raises(ConfigError, match="allowed: mpc, rql, sql, rpv, rql_diag, calf, or an agent"):
+    with pytest.raises(ConfigError,
+                       match="allowed: mpc, rql, sql, rpv, rql_diag, calf, or an agent"):
         load_config(["agent.name=dqn"])
 
 

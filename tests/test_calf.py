@@ -171,6 +171,9 @@ def test_calf_closed_loop_reaches_the_goal_under_its_certificate(system):
     assert st.fallbacks >= M + 1  # π₀ acts until the window holds M transitions
     assert st.certified > 0 and st.certified + st.fallbacks == res.steps
     assert st.solves == st.certified  # the actor solves only at certified samples
+    # the critic solved at every sample with a full window; the infeasible ones failed
+    assert st.critic_updates == res.steps - (M + 1)
+    assert st.critic_updates - st.critic_failed == st.certified
     acc = _certificate_holds(cfg, ag, res)
     assert acc.size == st.certified and acc[0] > M
     with pytest.raises(AttributeError, match="certificate"):  # no replay without the loop

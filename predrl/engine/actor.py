@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit, objmode
 
 from . import slsqp as _slsqp
+from .calf import CALF_OFF
 from .critic_variants import SLSQP_EPS, fd_step
 from .linalg import box_qp, box_qp_into  # noqa: F401
 from .model import EULER, NU, NX, NZ, RK4, predict_step  # noqa: F401
@@ -17,7 +18,6 @@ from .objective import (  # noqa: F401
     objective_scaled_into,
 )
 from .spectral import modify_spectrum
-from .calf import CALF_OFF
 from .system import HAS_CURVATURE, euler_curvature
 
 FAST, SLSQP, SLSQP_COMPILED = 0, 1, 2  # the actor's solvers (SLSQP: scipy's; `slsqp`'s)

@@ -27,7 +27,14 @@ from .actor import (
     actor_step,
     actor_work,
 )
-from .calf import CALF_ACCEPTED, CALF_FALLBACKS, calf_sample, calf_work, nominal_action
+from .calf import (
+    CALF_ACCEPTED,
+    CALF_FALLBACKS,
+    CALF_INFEASIBLE,
+    calf_sample,
+    calf_work,
+    nominal_action,
+)
 from .critic import critic_matrix, critic_update, critic_work, features_masked
 from .critic_variants import (
     PAIR_APPLIED,
@@ -365,6 +372,9 @@ def episode(x0, plant, actor, critic, run, world):
         log[n_rows, :] = last_row
         n_rows += 1
     t_end = steps * dt if exact_clock else t
+    if calf_on:  # CALF's critic solves: certified, or infeasible (a failed update)
+        stats[STAT_CRITIC_UPDATES] = cst.counts[CALF_ACCEPTED] + cst.counts[CALF_INFEASIBLE]
+        stats[STAT_CRITIC_FAILED] = cst.counts[CALF_INFEASIBLE]
     named = EpisodeStats(stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6],
                          stats[7], tally[TALLY_OBJECTIVES], tally[TALLY_HESSIANS],
                          tally[TALLY_QPS], tally[TALLY_QP_ITERATIONS], tally[TALLY_QP_FAILED],

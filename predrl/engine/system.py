@@ -5,7 +5,6 @@ optional ones of `binding.OPTIONAL`)."""
 
 from predrl.engine.binding import no_nominal as _no_nominal
 from predrl.systems import endi as _endi
-
 from predrl.systems.endi import (  # noqa: F401
     ACTION_NAMES,
     HAS_CURVATURE,

@@ -25,7 +25,6 @@ import numpy as np
 import pandas as pd
 
 from predrl.agents import WORK, Agent
-from predrl.agents.spec import NAMES as AGENTS
 from predrl.episode import simulate, start_angle
 from predrl.experiment.config import load_config
 from predrl.store.runformat import format_value
