@@ -195,8 +195,11 @@ def test_slsqp_impl_does_not_enter_the_hash():
 
     from omegaconf import OmegaConf
 
+    from dataclasses import asdict
+
     from predrl.experiment.config import (
         NOT_AFFECTING_RESULTS,
+        CalfConfig,
         PATH_KEYS,
         SPEED_DEFAULTS,
         TD_DEFAULTS,
@@ -216,6 +219,8 @@ def test_slsqp_impl_does_not_enter_the_hash():
     for k, default in {**SPEED_DEFAULTS, **TD_DEFAULTS}.items():
         if OmegaConf.select(scipy_driven, k) == default:
             _drop(d, k)
+    if d["agent"].get("calf") == asdict(CalfConfig()):
+        _drop(d, "agent.calf")
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     assert config_hash(scipy_driven) == hashlib.sha256(blob.encode()).hexdigest()[:10]
     assert config_hash(cfg) == config_hash(scipy_driven)
