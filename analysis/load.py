@@ -336,9 +336,9 @@ def agents_in(df: pd.DataFrame) -> list[str]:
 
 def agent_slots(agents) -> dict[str, int]:
     """A style slot (colour, marker) per agent, the same in every figure and page of a study: a
-    built-in agent keeps its own slot (its index in predrl.studies.baseline.AGENTS), the other agents
-    take the slots after those, in the order given (`agents_in` order), so any number of agents
-    get distinct slots."""
+    built-in agent keeps its own slot (its index in predrl.studies.baseline.AGENTS), the other
+    agents take the slots after those, in the order given (`agents_in` order), so any number of
+    agents get distinct slots."""
     agents = list(agents)
     others = [a for a in agents if a not in AGENTS]
     return {a: AGENTS.index(a) if a in AGENTS else len(AGENTS) + others.index(a)

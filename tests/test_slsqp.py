@@ -15,13 +15,13 @@ from scipy.optimize import Bounds, minimize
 
 import predrl
 from predrl.agents.spec import BUILTIN
-from predrl.experiment.config import config_hash, to_plain
 from predrl.engine import actor as A
 from predrl.engine import critic_variants as V
 from predrl.engine import objective as O
 from predrl.engine import slsqp as S
 from predrl.engine.critic import NFEAT, critic_matrix, features
 from predrl.engine.model import EULER, RK4
+from predrl.experiment.config import config_hash, to_plain
 from tests.conftest import make_cfg
 
 
@@ -192,17 +192,16 @@ def test_critic_solver_is_scipys(numerical):
 
 def test_slsqp_impl_does_not_enter_the_hash():
     import hashlib
+    from dataclasses import asdict
 
     from omegaconf import OmegaConf
 
-    from dataclasses import asdict
-
     from predrl.experiment.config import (
         NOT_AFFECTING_RESULTS,
-        CalfConfig,
         PATH_KEYS,
         SPEED_DEFAULTS,
         TD_DEFAULTS,
+        CalfConfig,
         _drop,
     )
     from predrl.experiment.uncertainty import without_effect
