@@ -5,6 +5,7 @@ that reach the goal, fall back on π₀ while the window fills, and keep the cer
 their accepted samples (recomputed here from the logged states and the accepted weights)."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -190,3 +191,47 @@ def test_calf_is_listed_where_the_system_has_a_nominal_policy():
     assert "calf" not in bench.default_agents()  # the main table is ENDI's
     assert bench._on_system(bench.default_agents(), "pendulum")[-1] == "calf"
     assert "calf" not in bench._on_system(bench.default_agents(), "endi")
+
+
+MYCALF = ("from predrl.agents.parts import rpv_stages as stages\n"
+          "NAME = 'mycalf'\nFEATURES = 'diagonal'\nVALUE = True\nMIN_HORIZON = 2\n")
+
+
+def test_an_agent_module_can_declare_the_certificate(tmp_path):
+    """An agent of your own composed of calf's parts with CERTIFICATE = True runs the certified
+    loop: on the pendulum its closed loop is calf's, step for step."""
+    f = tmp_path / "mycalf.py"
+    f.write_text(MYCALF + "CERTIFICATE = True\n")
+    _, _, built_in = _loop("pendulum", "experiment.t_final=5")
+    cfg, ag, own = _loop("pendulum", "experiment.t_final=5", f"agent.module={f}",
+                         "agent.name=mycalf")
+    assert ag.spec.certificate and ag.spec.module == str(f)
+    assert own.steps == built_in.steps and own.stats.certified == built_in.stats.certified > 0
+    assert own.stats.fallbacks == built_in.stats.fallbacks
+    np.testing.assert_array_equal(own.log[:own.steps], built_in.log[:built_in.steps])
+    _certificate_holds(cfg, ag, own)
+    # without the certificate the same parts are an RPV-like agent: no fallback, other actions
+    _, _, plain = _loop("pendulum", "experiment.t_final=5",
+                           f"agent.module={_write(tmp_path, 'mycalf2.py', MYCALF)}",
+                           "agent.name=mycalf")
+    assert plain.stats.fallbacks == 0 and plain.stats.certified == 0
+
+
+def _write(d, name, text):
+    f = d / name
+    f.write_text(text)
+    return f
+
+
+@pytest.mark.parametrize("text, system, says", [
+    (MYCALF + "CERTIFICATE = 1\n", "pendulum", "CERTIFICATE = 1: must be True or False"),
+    (MYCALF.replace("VALUE = True", "VALUE = False") + "CERTIFICATE = True\n", "pendulum",
+     "CERTIFICATE = True needs VALUE = True"),
+    (MYCALF + "CERTIFICATE = True\n", "endi",
+     "agent mycalf needs a nominal policy; system endi has none"),
+])
+def test_a_bad_certificate_declaration_is_one_line(tmp_path, text, system, says):
+    f = _write(tmp_path, "mycalf.py", text)
+    with pytest.raises(ConfigError, match=re.escape(says)) as e:
+        make_cfg(f"system={system}", "agent=calf", f"agent.module={f}", "agent.name=mycalf")
+    assert "\n" not in str(e.value)

@@ -146,14 +146,15 @@ def check_certificate(cfg, sysm, fail) -> None:
     critic it is built on (_CALF_CRITIC: solved every sample by the box least squares over the
     latest applied transitions; weights >= 0, so that V̂ >= 0 everywhere) and a certificate
     with finite settings, decay and lower bound >= 0."""
-    if not runs_on(BUILTIN["calf"], sysm):
-        fail("agent.name", cfg.agent.name, f"agent calf needs a nominal policy; system "
+    name = cfg.agent.name
+    if not getattr(sysm, "HAS_NOMINAL", False):
+        fail("agent.name", name, f"agent {name} needs a nominal policy; system "
              f"{sysm.NAME} has none (allowed systems: those whose module defines "
              "nominal_policy, e.g. pendulum, kinematic)")
     c = cfg.agent.critic
     for key, want in _CALF_CRITIC.items():
         if c[key] != want:
-            fail(f"agent.critic.{key}", c[key], f"must be {want!r} for agent calf (its "
+            fail(f"agent.critic.{key}", c[key], f"must be {want!r} for agent {name} (its "
                  "certified critic solve, predrl.engine.calf)")
     for key, v in cfg.agent.calf.items():
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

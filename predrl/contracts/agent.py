@@ -10,7 +10,11 @@ An agent module names its agent and composes it from the engine's built-in parts
 - optional `FEATURES`: "full" (default) | "diagonal" | a function (nx, nu) returning the mask
   (0 or 1) over the (nx+nu)(nx+nu+1)/2 quadratic monomials z_a z_b, a <= b, row by row;
 - optional `VALUE` (bool, default False): the critic is a state value V̂(x) = Q̂(x, 0);
-- optional `MIN_HORIZON` (int >= 1, default 1).
+- optional `MIN_HORIZON` (int >= 1, default 1);
+- optional `CERTIFICATE` (bool, default False): the critic, a state value (VALUE = True), is
+  solved under CALF's certificate and the system's nominal policy acts where it fails
+  (`predrl.engine.calf`; docs/agents.md, "CALF"); the agent then needs the critic settings
+  and the `agent.calf` section the built-in calf's YAML sets, checked with the config.
 
 The critic's TD target (one-step or n-step, `agent.critic.td_n`) and its other settings are
 the agent's YAML's (`conf/agent/<name>.yaml`), checked with the rest of the config.
@@ -34,7 +38,7 @@ from predrl.agents.parts import Features
 from predrl.agents.spec import BUILTIN, AgentSpec
 
 REQUIRED = ("NAME", "stages")
-OPTIONAL = {"FEATURES": "full", "VALUE": False, "MIN_HORIZON": 1}
+OPTIONAL = {"FEATURES": "full", "VALUE": False, "MIN_HORIZON": 1, "CERTIFICATE": False}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
@@ -86,7 +90,7 @@ def load_spec(spec: str) -> AgentSpec:
     missing = [n for n in REQUIRED if not hasattr(mod, n)]
     if missing:
         _bad(at, f"lacks {', '.join(missing)} (an agent module defines NAME and "
-             "stages(N, gamma); optional FEATURES, VALUE, MIN_HORIZON)")
+             "stages(N, gamma); optional FEATURES, VALUE, MIN_HORIZON, CERTIFICATE)")
     name = mod.NAME
     if not isinstance(name, str) or not _NAME_RE.match(name):
         _bad(at, f"NAME = {name!r}: must be a name of letters, digits, '-' and '_'")
@@ -109,7 +113,14 @@ def load_spec(spec: str) -> AgentSpec:
     mh = getattr(mod, "MIN_HORIZON", OPTIONAL["MIN_HORIZON"])
     if not isinstance(mh, int) or isinstance(mh, bool) or mh < 1:
         _bad(at, f"MIN_HORIZON = {mh!r}: must be an integer >= 1")
-    return AgentSpec(name, mod.stages, feats, value=value, min_horizon=mh, module=at)
+    cert = getattr(mod, "CERTIFICATE", OPTIONAL["CERTIFICATE"])
+    if not isinstance(cert, bool):
+        _bad(at, f"CERTIFICATE = {cert!r}: must be True or False")
+    if cert and not value:
+        _bad(at, "CERTIFICATE = True needs VALUE = True (the certificate bounds a state value "
+             "V̂(x))")
+    return AgentSpec(name, mod.stages, feats, value=value, min_horizon=mh, module=at,
+                     certificate=cert)
 
 
 def _call(at: str, what: str, fn, *args):
