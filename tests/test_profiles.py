@@ -300,22 +300,35 @@ RL_CELL_FACTOR = 4.0
 RL_PARK_TOL = 1.5
 
 
-def _rcognita_cell(agent, N, run):
+# the cells run with the compiled SLSQP (agent.slsqp_impl=compiled), which takes scipy's
+# iterates bit for bit (docs/rcognita-speed.md) at a fifth of the time; that the scipy-driven
+# profile gives the same 8 s closed loop is checked on one cell below
+# (test_rcognita_cell_is_the_same_with_scipys_slsqp), and tests/test_slsqp.py and the trace test
+# below run the scipy-driven path too
+def _rcognita_cell(agent, N, run, impl="compiled"):
     cfg = predrl.load_config([f"agent={agent}", f"horizon={N}", "profile=rcognita",
-                              "experiment.t_final=8"])
+                              "experiment.t_final=8", f"agent.slsqp_impl={impl}"])
     return predrl.run_episode(cfg, run)[1]
 
 
 @pytest.fixture(scope="module")
 def rcognita_cells():
-    """The 12 cells under profile=rcognita, two at a time (scipy's SLSQP makes them slow), in
-    fresh worker processes (independent of the runner's worker pool)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    cells = sorted(RCOGNITA_CELLS, key=lambda c: c[0] == "mpc")  # slow ones first
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
-        out = list(ex.map(_rcognita_cell, *zip(*cells, strict=True)))
-    return dict(zip(cells, out, strict=True))
+    """The 12 cells under profile=rcognita, with the compiled SLSQP, in this process."""
+    return {cell: _rcognita_cell(*cell) for cell in sorted(RCOGNITA_CELLS)}
+
+
+SCIPY_CELL = ("sql", 5, 0)
+
+
+def test_rcognita_cell_is_the_same_with_scipys_slsqp(rcognita_cells):
+    """One cell of the 12 through scipy's SLSQP (the profile's default, agent.slsqp_impl=scipy):
+    the same run summary as with the compiled SLSQP, bit for bit, for all 8 s."""
+    a = _rcognita_cell(*SCIPY_CELL, impl="scipy")
+    b = rcognita_cells[SCIPY_CELL]
+    assert a["critic"]["updates"] > 100 and a["solver"]["solves"] > 500
+    drop = ("wall_time_s",)
+    assert {k: v for k, v in a.items() if k not in drop} == \
+        {k: v for k, v in b.items() if k not in drop}
 
 
 @pytest.mark.parametrize("cell", sorted(RCOGNITA_CELLS), ids=lambda c: f"{c[0]}-N{c[1]}-run{c[2]}")
