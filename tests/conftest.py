@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -8,22 +9,84 @@ import pytest
 
 import predrl
 
-_WARMUP = []
+# The engines are compiled in the background (`predrl.tools.warmup`), in two processes, one per
+# core: ENDI's, then the pendulum's; the example system's (docs/example_system), then the
+# kinematic robot's. Each takes minutes to compile cold (a fresh clone, a changed engine). The
+# suite runs first the modules that need no engine (ENGINE_FREE), then the ENDI ones, then
+# those that need another system's engine (OTHER_ENGINES); before a module's first test it
+# waits until the warm-up has compiled the engines the module needs, so that no engine is
+# compiled twice at once (by the warm-up and by a test, its subprocess or its workers). With a
+# warm cache the warm-up only loads each engine (seconds) and nothing waits.
+WARMUPS = (("endi", "pendulum"), ("example", "kinematic"))
+ENGINE_FREE = frozenset({
+    "test_ablation", "test_aggregate", "test_analysis_atomic", "test_analysis_claims",
+    "test_analysis_comparison", "test_analysis_load", "test_analysis_report",
+    "test_analysis_stats", "test_analysis_synth", "test_analysis_verdicts",
+    "test_bounds_check",  # the engine as plain Python (NUMBA_DISABLE_JIT)
+    "test_config_hash", "test_html_report", "test_packaging",  # packaging: `--cfg job` only
+    "test_paper_figures", "test_progress", "test_realtime", "test_robustness_study",
+    "test_studies", "test_timeaxis"})
+OTHER_ENGINES = {  # every other module needs ENDI's engine (or is not known not to)
+    "test_own_system": ("endi", "example"), "test_faults_run": ("endi", "kinematic"),
+    "test_agents": ("endi", "kinematic", "pendulum"),
+    "test_systems": ("endi", "kinematic", "pendulum")}
+WAIT_S = 1200  # at most, for one system (then the test compiles it itself)
+_WARMUP: list[subprocess.Popen] = []
+_WARMED: dict[str, threading.Event] = {}
+
+
+def engines_needed(module: str) -> tuple[str, ...]:
+    return () if module in ENGINE_FREE else OTHER_ENGINES.get(module, ("endi",))
+
+
+def _rank(module: str) -> int:
+    order = [s for sequence in zip(*WARMUPS, strict=True) for s in sequence]
+    return max((order.index(s) + 1 for s in engines_needed(module)), default=0)
+
+
+def _listen(proc: subprocess.Popen, systems: tuple[str, ...]) -> None:
+    """Sets each system's event when the warm-up says it is done ("warmed <system> ..."), and
+    all of them when it ends (finished, failed or stopped)."""
+    for line in proc.stdout:
+        words = line.split()
+        if len(words) > 1 and words[0] == "warmed" and words[1] in _WARMED:
+            _WARMED[words[1]].set()
+    for s in systems:
+        _WARMED[s].set()
 
 
 def pytest_sessionstart(session):
-    """Compile the engines on the second core (`predrl.tools.warmup`): ENDI's while the suite runs
-    the analysis tests first, which need no engine, then the other systems' (the own-system
-    example, pendulum, kinematic) while it runs the ENDI tests. Each takes minutes to compile
-    cold. A test that comes first compiles its engine itself."""
+    """Start the warm-up processes (`PREDRL_NO_WARMUP=1` turns them off)."""
+    for systems in WARMUPS:
+        for s in systems:
+            _WARMED[s] = threading.Event()
     if os.environ.get("PREDRL_NO_WARMUP"):
+        for e in _WARMED.values():
+            e.set()
         return
     root = Path(__file__).resolve().parent.parent
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
-    _WARMUP.append(subprocess.Popen([sys.executable, "-m", "predrl.tools.warmup"], cwd=root,
-                                    env=env, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL))
+    for systems in WARMUPS:
+        p = subprocess.Popen([sys.executable, "-m", "predrl.tools.warmup", *systems], cwd=root,
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                             text=True)
+        _WARMUP.append(p)
+        threading.Thread(target=_listen, args=(p, systems), daemon=True).start()
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The engine-free modules first, then in the order the warm-up compiles the engines the
+    modules need (a stable sort by module: a module's tests stay together, in their order)."""
+    items.sort(key=lambda item: _rank(item.module.__name__.rpartition(".")[2]))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Before a test (and its fixtures): wait until the engines its module needs are
+    compiled."""
+    for s in engines_needed(item.module.__name__.rpartition(".")[2]):
+        _WARMED[s].wait(WAIT_S)
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -1,13 +1,15 @@
 """`python -m predrl.tools.warmup [system ...]`: compile (and cache) the engine of each named
 system (default: ENDI's, then the other built-in ones and the example) by a few steps of every
-agent and solver, the way the test suite and the sweeps call it. The test suite starts it in
-the background at its beginning (tests/conftest.py), so that the second core compiles ENDI's
-engine while the first runs the analysis tests, which need none, and then the other engines
-while the first runs the ENDI tests. A system is a conf/system/ name or `example`."""
+agent and solver, the way the test suite and the sweeps call it; prints `warmed <system> in
+<s> s` as each is done. The test suite starts two of them in the background at its beginning
+(tests/conftest.py), one per core (ENDI and the pendulum; the example and the kinematic robot),
+while it runs the analysis tests, which need no engine, and waits for an engine before the
+first test that needs it. A system is a conf/system/ name or `example`."""
 
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 
@@ -65,7 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     names = (ap.parse_args(argv if argv is not None else sys.argv[1:]).systems
              or ["endi", "example", *(s for s in reversed(BUILTIN) if s != "endi")])
     for s in names:
+        t0 = time.perf_counter()
         warm(s)
+        # one line per system as it is done (the test suite waits for it: tests/conftest.py)
+        print(f"warmed {s} in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
 
 
