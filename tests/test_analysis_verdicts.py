@@ -18,6 +18,7 @@ from analysis import paper as C
 from analysis import stats as S
 from analysis.__main__ import main
 from analysis.load import load_study
+from analysis.options import FigureOptions
 from analysis.report import analyse
 from analysis.stats import paired_comparisons, summarize
 
@@ -28,6 +29,7 @@ except ImportError:  # tests/ collected as a package
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = [1, 3, 5, 7, 9]  # short {1, 3}, long {7, 9}
+SVG = FigureOptions(formats=("svg",))
 
 
 def _ctx(path):
@@ -159,7 +161,7 @@ def test_degenerate_cell_is_flagged_and_left_out(tmp_path):
     assert r.parts["N"] == C.NOT_HOLD and "MPC degenerate" in r.summary
     counted = next(x for x in r.sensitivity if x["rule"] == "degenerate cells counted")
     assert counted["verdict"] == C.MIXED
-    o = analyse(st, trajectories=False)
+    o = analyse(st, trajectories=False, options=SVG)
     assert "flat objective" in (st / "summary.md").read_text()
     assert pd.read_csv(st / "paired.csv")["degenerate_b"].astype(bool).sum() == 1
     assert o.variants[0].claims[4].parts["N"] == C.NOT_HOLD
@@ -207,7 +209,8 @@ def test_missing_runs_and_newer_files_are_warned(tmp_path, capsys):
     gone.unlink()
     for p in (st / "runs").rglob("*.parquet"):
         os.utime(p, (started - 100, started - 100))
-    assert main([str(st), "--no-trajectories"]) == 0
+    # figures as SVG only (what is checked here does not depend on their format)
+    assert main([str(st), "--no-trajectories", "--format", "svg"]) == 0
     err = capsys.readouterr().err
     assert "1 runs missing in 1 experiments" in err and "missing run 5" in err
     doc = json.loads((st / "claims.json").read_text())
@@ -217,11 +220,11 @@ def test_missing_runs_and_newer_files_are_warned(tmp_path, capsys):
     rep = (st / "REPORT.md").read_text()
     assert "## Warnings" in rep and "runs missing" in rep
     # files written after the analysis started
-    o = analyse(st, trajectories=False, started=started)
+    o = analyse(st, trajectories=False, started=started, options=SVG)
     assert not o.newer_files
     fresh = sorted((st / "runs").rglob("run=04.parquet"))[0]
     os.utime(fresh, None)
-    o = analyse(st, trajectories=False, started=started)
+    o = analyse(st, trajectories=False, started=started, options=SVG)
     assert o.newer_files == [fresh]
     assert "newer than the analysis start" in (st / "REPORT.md").read_text()
     assert "newer than the analysis start" in capsys.readouterr().err

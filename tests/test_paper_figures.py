@@ -34,8 +34,10 @@ def regenerate(tmp: Path, study: str, *flags: str) -> Path:
 
 @pytest.fixture(scope="module", params=STUDIES)
 def regenerated(request, tmp_path_factory):
+    """Each paper study regenerated, its figures as SVG only (the tables, claims and figure
+    data do not depend on the format; PNG and PDF cost a raster and a second drawing)."""
     study = request.param
-    return study, regenerate(tmp_path_factory.mktemp("paper"), study)
+    return study, regenerate(tmp_path_factory.mktemp("paper"), study, "--format", "svg")
 
 
 def test_tables_and_claims_reproduce_the_committed_files(regenerated):
