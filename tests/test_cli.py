@@ -1,6 +1,7 @@
 """`python -m predrl` end to end: bad input, a QUICK sampling study, interrupt and resume,
 submitit_local, exit codes. Every experiment here is tiny (a few runs of 1-4 s)."""
 
+import contextlib
 import json
 import logging
 import os
@@ -269,21 +270,29 @@ def failing_episode(cfg, run):
     return run_episode(cfg, run)
 
 
-@pytest.fixture
-def keep_logging():
-    """Hydra configures logging when it runs in-process (handlers on this test's captured
-    streams); put every logger back afterwards."""
+@contextlib.contextmanager
+def kept_logging():
+    """Hydra configures logging when it runs in-process (handlers on the streams of the
+    moment); put every logger back afterwards."""
     loggers = [logging.getLogger()] + [lg for lg in logging.root.manager.loggerDict.values()
                                        if isinstance(lg, logging.Logger)]
     saved = [(lg, lg.handlers[:], lg.level, lg.propagate, lg.disabled) for lg in loggers]
-    yield
-    for lg in logging.root.manager.loggerDict.values():
-        if isinstance(lg, logging.Logger) and lg not in loggers:
-            lg.handlers[:] = []
-    for lg, handlers, level, propagate, disabled in saved:
-        lg.handlers[:] = handlers
-        lg.setLevel(level)
-        lg.propagate, lg.disabled = propagate, disabled
+    try:
+        yield
+    finally:
+        for lg in logging.root.manager.loggerDict.values():
+            if isinstance(lg, logging.Logger) and lg not in loggers:
+                lg.handlers[:] = []
+        for lg, handlers, level, propagate, disabled in saved:
+            lg.handlers[:] = handlers
+            lg.setLevel(level)
+            lg.propagate, lg.disabled = propagate, disabled
+
+
+@pytest.fixture
+def keep_logging():
+    with kept_logging():
+        yield
 
 
 def test_exit_code_counts_failed_runs(tmp_path, monkeypatch, capsys, keep_logging):

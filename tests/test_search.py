@@ -1,9 +1,11 @@
 """Search instead of grid (sweeps/search.yaml, docs/search.md): Hydra's Optuna sweeper over δ,
 s and N minimises the median total cost the task returns (runner.objective=median_cost), and a
 trial at a (δ, s, N) already computed reuses the stored runs. Tiny budget: ENDI, MPC, 3 runs of
-1 s (3, so that the median is not the mean of two), 3 then 4 trials, through the CLI in a
-subprocess."""
+1 s (3, so that the median is not the mean of two), 3 then 4 trials, through the CLI (in
+this process; bad input through a subprocess)."""
 
+import contextlib
+import io
 import math
 import re
 from pathlib import Path
@@ -14,7 +16,7 @@ import yaml
 
 import predrl
 from predrl.experiment.runner import ExperimentResult
-from tests.test_cli import all_files, stats
+from tests.test_cli import all_files, kept_logging, stats
 from tests.test_cli import predrl as run_cli
 
 SEARCH = ["--config-name", "search", "agent=mpc", "experiment.runs=3", "experiment.t_final=1",
@@ -23,12 +25,19 @@ SUMMARY = re.compile(r"agent=mpc sampling_time=(\S+) step_multiplier=(\S+) horiz
                      r"config=\w+: .* computed (\d+), reused (\d+), linked (\d+)")
 
 
-def search(res: Path, name: str, n_trials: int, cwd: Path):
-    """One search into <res>/search, its Hydra folder <res>/search/hydra/<name>."""
-    p = run_cli(*SEARCH, f"hydra.sweeper.n_trials={n_trials}", f"results_dir={res}",
-                f"hydra.sweep.dir={res / 'search' / 'hydra' / name}", cwd=cwd)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return p
+def search(res: Path, name: str, n_trials: int, cwd: Path) -> str:
+    """One search into <res>/search, its Hydra folder <res>/search/hydra/<name>, by predrl's
+    command line run in this process (`predrl.experiment.cli.main`, what `python -m predrl`
+    runs; its exit code and stderr through a subprocess are checked below, on bad input);
+    returns what it logged on stdout."""
+    from predrl.experiment import cli
+
+    out = io.StringIO()
+    with kept_logging(), contextlib.redirect_stdout(out), contextlib.chdir(cwd):
+        code = cli.main([*SEARCH, f"hydra.sweeper.n_trials={n_trials}", f"results_dir={res}",
+                         f"hydra.sweep.dir={res / 'search' / 'hydra' / name}"])
+    assert code == 0, out.getvalue()[-3000:]
+    return out.getvalue()
 
 
 def trials(sweep_dir: Path) -> list[tuple[float, float, int]]:
@@ -84,7 +93,7 @@ def test_best_value_is_the_median_cost_of_the_best_trial(searches):
     for delta, s, n in tried:
         assert delta in (0.001, 0.005, 0.01, 0.015, 0.02) and 1 <= s <= 6 and 1 <= n <= 10
     # every trial's runs were computed by this search, none reused
-    lines = SUMMARY.findall(first.stdout)
+    lines = SUMMARY.findall(first)
     assert len(lines) == 3 and sum(int(c) for *_, c, _, _ in lines) == 9
 
 
@@ -98,7 +107,7 @@ def test_a_repeated_search_recomputes_nothing_it_has(searches):
     # the runs of the first search are the same files, untouched (inode and mtime)
     after = stats(study)
     assert {k: after[k] for k in before} == before
-    lines = SUMMARY.findall(second.stdout)
+    lines = SUMMARY.findall(second)
     assert len(lines) == 4
     for delta, s, n, computed, reused, linked in lines[:3]:
         assert (computed, reused, linked) == ("0", "3", "0"), (delta, s, n)
