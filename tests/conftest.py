@@ -15,8 +15,8 @@ import predrl
 # suite runs first the modules that need no engine (ENGINE_FREE), then the ENDI ones, then
 # those that need another system's engine (OTHER_ENGINES); before a module's first test it
 # waits until the warm-up has compiled the engines the module needs, so that no engine is
-# compiled twice at once (by the warm-up and by a test, its subprocess or its workers). With a
-# warm cache the warm-up only loads each engine (seconds) and nothing waits.
+# compiled twice at once (by the warm-up and by a test, its subprocess or its workers). An
+# engine in numba's cache already is not waited for.
 WARMUPS = (("endi", "pendulum"), ("example", "kinematic"))
 ENGINE_FREE = frozenset({
     "test_ablation", "test_aggregate", "test_analysis_atomic", "test_analysis_claims",
@@ -85,8 +85,12 @@ def pytest_collection_modifyitems(session, config, items):
 def pytest_runtest_setup(item):
     """Before a test (and its fixtures): wait until the engines its module needs are
     compiled."""
+    from predrl.tools.warmup import is_warm
+
     for s in engines_needed(item.module.__name__.rpartition(".")[2]):
-        _WARMED[s].wait(WAIT_S)
+        if not _WARMED[s].is_set() and not is_warm(s):  # cached already: no need to wait
+            _WARMED[s].wait(WAIT_S)
+        _WARMED[s].set()
 
 
 def pytest_sessionfinish(session, exitstatus):

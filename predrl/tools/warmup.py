@@ -16,27 +16,45 @@ import numpy as np
 EXAMPLE = "docs/example_system"  # the own-system example of a checkout (README, Other systems)
 
 
+def system_overrides(system: str) -> list[str] | None:
+    """The config overrides that choose `system`: a conf/system/ name, or `example` for the
+    double integrator of docs/example_system/ (None outside a checkout, which has no example)."""
+    from pathlib import Path
+
+    if system != "example":
+        return [f"system={system}"]
+    ex = Path(__file__).resolve().parents[2] / EXAMPLE
+    if not ex.is_dir():
+        return None
+    return ["system=double_integrator", f"hydra.searchpath=[file://{ex / 'conf'}]",
+            f"system.module={ex / 'double_integrator.py'}"]
+
+
+def is_warm(system: str) -> bool:
+    """True when the closed loop of `system` is in numba's cache already (compiles nothing;
+    `predrl.experiment.compiling.is_compiled`)."""
+    from predrl.experiment.compiling import is_compiled
+    from predrl.experiment.config import load_config
+    from predrl.systems import module_of
+
+    over = system_overrides(system)
+    return over is None or is_compiled(module_of(load_config(over).system))
+
+
 def warm(system: str) -> None:
     """Compile the engine of `system`: a conf/system/ name, or `example` for the double
     integrator of docs/example_system/ (in a checkout)."""
-    from pathlib import Path
-
     from predrl.agents import Agent
     from predrl.episode import run_episode
     from predrl.experiment.config import load_config
 
-    name, extra = system, []
-    if system == "example":
-        ex = Path(__file__).resolve().parents[2] / EXAMPLE
-        if not ex.is_dir():
-            return
-        name = "double_integrator"
-        extra = [f"hydra.searchpath=[file://{ex / 'conf'}]",
-                 f"system.module={ex / 'double_integrator.py'}"]
+    over = system_overrides(system)
+    if over is None:
+        return
     for agent in ("mpc", "rql", "sql"):
         for solver in ("fast", "slsqp"):
-            cfg = load_config([f"system={name}", *extra, f"agent={agent}",
-                               f"agent.solver={solver}", "experiment.t_final=0.03"])
+            cfg = load_config([*over, f"agent={agent}", f"agent.solver={solver}",
+                               "experiment.t_final=0.03"])
             run_episode(cfg, 0)
             ag = Agent(cfg)
             x = ag.system.start_state(0.5)
