@@ -28,7 +28,7 @@ ENGINE_FREE = frozenset({
     "test_studies", "test_timeaxis"})
 OTHER_ENGINES = {  # every other module needs ENDI's engine (or is not known not to)
     "test_own_system": ("endi", "example"), "test_faults_run": ("endi", "kinematic"),
-    "test_agents": ("endi", "kinematic", "pendulum"),
+    "test_agents": ("endi", "kinematic", "pendulum"), "test_calf": ("pendulum", "kinematic"),
     "test_systems": ("endi", "kinematic", "pendulum")}
 WAIT_S = 1200  # at most, for one system (then the test compiles it itself)
 _WARMUP: list[subprocess.Popen] = []
