@@ -321,7 +321,7 @@ SCIPY_CELL = ("sql", 5, 0)
 
 
 def test_rcognita_cell_is_the_same_with_scipys_slsqp(rcognita_cells):
-    """One cell of the 12 through scipy's SLSQP (the profile's default, agent.slsqp_impl=scipy):
+    """One cell of the 12 through scipy's SLSQP (agent.slsqp_impl=scipy):
     the same run summary as with the compiled SLSQP, bit for bit, for all 8 s."""
     a = _rcognita_cell(*SCIPY_CELL, impl="scipy")
     b = rcognita_cells[SCIPY_CELL]

@@ -32,11 +32,12 @@ def _old_hash(cfg) -> str:
     for k in ("runner", "study", "results_dir", "noise", "disturbance", "sampling_time",
               "step_multiplier", "horizon"):
         d.pop(k, None)
-    # agent.module (null for a built-in agent), slsqp_impl, hessian and critic.eigen at their
-    # defaults did not exist then either
+    # agent.module (null for a built-in agent), slsqp_impl, hessian, calf, critic.eigen and
+    # critic.td_n at their defaults did not exist then either
     d["agent"] = {k: v for k, v in d["agent"].items()
-                  if k not in ("name", "model", "module", "slsqp_impl", "hessian")}
-    d["agent"]["critic"] = {k: v for k, v in d["agent"]["critic"].items() if k != "eigen"}
+                  if k not in ("name", "model", "module", "slsqp_impl", "hessian", "calf")}
+    d["agent"]["critic"] = {k: v for k, v in d["agent"]["critic"].items()
+                            if k not in ("eigen", "td_n")}
     d["experiment"] = {k: v for k, v in d["experiment"].items() if k != "runs"}
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]

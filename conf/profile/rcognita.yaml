@@ -9,7 +9,6 @@ agent:
   max_iter: 300
   fallback: false           # its result is applied whatever it is
   predictor_start: stale    # the prediction steps from the state one integrator step old
-  slsqp_impl: compiled      # scipy's SLSQP iterates, compiled (agent.slsqp_impl=scipy: scipy's)
   slsqp:
     gradient: numerical     # scipy's finite differences
     variables: physical     # F, M in N, N m

@@ -154,9 +154,9 @@ class AgentConfig:
     #                 fallback (Gauss–Newton) | modified (Newton, eigenvalues made positive;
     #                 docs/speed.md)
     slsqp: ActorSlsqpConfig = field(default_factory=ActorSlsqpConfig)
-    slsqp_impl: str = "scipy"  # the actor's and the critic's SLSQP: scipy (minimize, objmode)
-    #                            | compiled (predrl.engine.slsqp: the same iterates, compiled;
-    #                            profile=rcognita's)
+    slsqp_impl: str = "compiled"  # the actor's and the critic's SLSQP: compiled
+    #                 (predrl.engine.slsqp: scipy 1.15's iterates, compiled) | scipy (minimize,
+    #                 objmode)
     critic: CriticConfig = field(default_factory=CriticConfig)
     calf: CalfConfig = field(default_factory=CalfConfig)  # acts on agent=calf only
     model: ModelConfig = field(default_factory=ModelConfig)  # the predictor's parameters
