@@ -86,8 +86,8 @@ LINES = {  # the cells, as three lines through the baseline (δ = 0.01, s = 2, N
 
 
 # The two sides as committed in results/paper: study, variants, runs, length, cells (None: all).
-# The rcognita side is smaller because its scipy SLSQP actor and critic take 3-8 ms a step
-# (predrl's loop 5-30 µs): README, "Results".
+# The rcognita side is smaller because its SLSQP actor and critic took 3-8 ms a step through
+# scipy when it ran (compiled now: 0.3-2.5 ms; predrl's loop 5-30 µs): docs/rcognita-speed.md.
 SIDES = {
     "paper": ("ablation", ["paper", *(f"paper+{n}" for n in SWITCHES if n != "actor"
                                       and n != "critic_optimizer"), "paper+frozen_critic"],
