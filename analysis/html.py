@@ -176,6 +176,7 @@ def claims_html(claims: list, link: str) -> str:
 
 def study_page(o) -> str:
     """REPORT.html of one analysed study (an analysis.report.Outcome)."""
+    from analysis.agentsettings import pooled_lines
     from analysis.report import _variant_title, answer_caption, answer_rows, named_system
 
     study, runs = o.study, o.study.runs
@@ -188,6 +189,7 @@ def study_page(o) -> str:
             f'agents {esc(", ".join(a.upper() for a in agents_in(runs)))}. '
             f'The same study as <a href="REPORT.md">REPORT.md</a>; the claims\' numbers: '
             f'<a href="CLAIMS.md">CLAIMS.md</a>.</p>']
+    body += [f'<p class="note">{esc(line)}</p>' for line in pooled_lines(study)]
     charts = 0
     for v in o.variants:
         title = _variant_title(v)

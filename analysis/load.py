@@ -93,6 +93,8 @@ class Study:
     bad_files: list[BadFile] = field(default_factory=list)
     source: str = "runs"  # "runs" (the raw run files) or "runs.parquet"
     note: str = ""  # one line on the source when it is not simply runs/
+    # {own config hash: the hash its runs are compared under} (analysis.agentsettings)
+    pooled: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -148,11 +150,19 @@ def run_files(study_dir: Path) -> list[Path]:
 def load_study(study_dir: str | Path) -> Study:
     """Load every run summary of a study folder: from runs/ (the raw run files) or, when it is
     absent or holds no run file, from runs.parquet (see the module docstring for the choice).
+    Configs that differ only in an agent's own settings are pooled
+    (analysis.agentsettings).
 
     Raises AnalysisError if the folder is missing or holds neither. Individual bad run files
     are returned in `Study.bad_files` (the caller names them).
     """
-    study_dir = Path(study_dir)
+    from analysis.agentsettings import pool
+
+    return pool(_load(Path(study_dir)))
+
+
+def _load(study_dir: Path) -> Study:
+    """`load_study` before pooling."""
     if study_dir.is_file():
         raise AnalysisError(f"{study_dir} is a file, not a study folder (give the folder that "
                             f"holds runs/ or {SUMMARY_FILE})")
@@ -318,6 +328,9 @@ def write_summary_table(runs: pd.DataFrame, configs: dict[str, dict], path: str 
     """runs.parquet: one row per run, the resolved config of each config hash in the metadata."""
     import pyarrow as pa
 
+    from analysis.agentsettings import own_runs
+
+    runs = own_runs(runs)  # each run under its own config hash, as in its run file
     table = pa.Table.from_pandas(runs, preserve_index=False)
     used = {cfg_hash: configs[cfg_hash] for cfg_hash in sorted(set(runs["config_hash"]))
             if cfg_hash in configs}

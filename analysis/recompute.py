@@ -13,6 +13,7 @@ import math
 
 import pandas as pd
 
+from analysis.agentsettings import OWN_HASH
 from analysis.load import HP_KEYS, AnalysisError, Study
 
 
@@ -69,7 +70,7 @@ def recompute(study: Study, rows: pd.DataFrame, log=print) -> int:
     from predrl.experiment.runner import run_experiment
 
     differ = 0
-    keys = ["agent", *HP_KEYS, "config_hash"]
+    keys = ["agent", *HP_KEYS, OWN_HASH if OWN_HASH in rows.columns else "config_hash"]
     for (agent, *vals, cfg_hash), g in rows.groupby(keys, sort=False):
         values = dict(zip(HP_KEYS, vals, strict=True))
         cfg = experiment_config(study, agent, values, cfg_hash, int(g["run"].max()) + 1)

@@ -33,6 +33,7 @@ from analysis import figures as F
 from analysis import paper as C
 from analysis import recompute as R
 from analysis import trajectories as T
+from analysis.agentsettings import pooled_lines
 from analysis.comparison import baseline_comparison, check_baseline
 from analysis.comparison import figure as comparison_figure
 from analysis.completeness import missing_runs, newer_files
@@ -731,6 +732,7 @@ def _overview_items(o: Outcome) -> list[str]:
     if len(o.variants) > 1:
         items.append("Config variants (each analysed separately): "
                      + "; ".join(f"`{v.config_hash}`: {v.label}" for v in o.variants) + ".")
+    items += pooled_lines(study)
     return items
 
 

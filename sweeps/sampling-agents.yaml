@@ -1,6 +1,7 @@
 # The paper's sampling-time study with the agents beyond the paper's three (docs/agents.md):
 # delta in {0.001, 0.005, 0.01, 0.015, 0.02}, each value x agent in {mpc, rql, sql, rpv,
-# rql_diag}: one experiment (30 runs x 120 s) per combination, every agent on the same runs.
+# rql_diag, rql_td}: one experiment (30 runs x 120 s) per combination, every agent on the
+# same runs (CALF is not here: ENDI has no nominal policy).
 #   python -m predrl --config-dir sweeps --config-name sampling-agents [overrides]
 # Results: <results_dir>/sampling-agents/runs/...; rerunning the same command resumes.
 defaults:
@@ -17,5 +18,5 @@ hydra:
   mode: MULTIRUN       # no -m needed
   sweeper:
     params:
-      agent: mpc,rql,sql,rpv,rql_diag
+      agent: mpc,rql,sql,rpv,rql_diag,rql_td
       sampling_time: 0.001,0.005,0.01,0.015,0.02

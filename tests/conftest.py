@@ -19,7 +19,8 @@ import predrl
 # engine in numba's cache already is not waited for.
 WARMUPS = (("endi", "pendulum"), ("example", "kinematic"))
 ENGINE_FREE = frozenset({
-    "test_ablation", "test_aggregate", "test_analysis_atomic", "test_analysis_claims",
+    "test_ablation", "test_aggregate", "test_analysis_agentsettings", "test_analysis_atomic",
+    "test_analysis_claims",
     "test_analysis_comparison", "test_analysis_load", "test_analysis_report",
     "test_analysis_stats", "test_analysis_synth", "test_analysis_verdicts",
     "test_bounds_check",  # the engine as plain Python (NUMBA_DISABLE_JIT)

@@ -7,6 +7,7 @@ that types cannot express. Every experiment is fully described by its resolved c
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
@@ -572,21 +573,40 @@ def _drop(d: dict, dotted: str) -> None:
         d.pop(head, None)
 
 
-def config_hash(cfg: DictConfig) -> str:
-    """Short hash of every setting that changes a run's numbers: all keys but the PATH_KEYS
-    (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and disturbance enter
-    only when they change something, so a run without them keeps the hash it had before they
-    existed (`uncertainty.without_effect`); so do the speed choices at their defaults
-    (SPEED_DEFAULTS) and the one-step TD target (TD_DEFAULTS)."""
+def _select(d: dict, dotted: str):
+    for k in dotted.split("."):
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def hashed_settings(plain: dict) -> dict:
+    """The settings of a plain resolved config (`to_plain`) that `config_hash` digests: all keys
+    but the PATH_KEYS (in the run's path) and NOT_AFFECTING_RESULTS. Model error, noise and
+    disturbance enter only when they change something, so a run without them keeps the hash it
+    had before they existed (`uncertainty.without_effect`); so do the speed choices at their
+    defaults (SPEED_DEFAULTS) and the one-step TD target (TD_DEFAULTS). `plain` is not
+    changed."""
     from predrl.experiment.uncertainty import without_effect
 
-    d = without_effect(to_plain(cfg))
+    d = without_effect(copy.deepcopy(plain))
     for k in (*NOT_AFFECTING_RESULTS, *PATH_KEYS):
         _drop(d, k)
     for k, default in {**SPEED_DEFAULTS, **TD_DEFAULTS}.items():
-        if OmegaConf.select(cfg, k) == default:
+        if _select(d, k) == default:
             _drop(d, k)
     if d.get("agent", {}).get("calf") == asdict(CalfConfig()):
         _drop(d, "agent.calf")  # hashes from before the CALF agent's settings existed
-    blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    return d
+
+
+def digest(settings: dict) -> str:
+    """Short hash (10 hex digits) of a dict of settings (keys sorted, compact JSON)."""
+    blob = json.dumps(settings, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Short hash of every setting that changes a run's numbers (`hashed_settings`)."""
+    return digest(hashed_settings(to_plain(cfg)))

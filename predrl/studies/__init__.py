@@ -7,8 +7,8 @@ and `predrl.studies.ablation` import them. Standard library only (the schema, th
 contract and the analysis import the package)."""
 
 PAPER_STUDIES = ("sampling", "step", "horizon")  # sweeps/<study>.yaml: the paper's three studies
-# the paper's horizon and sampling studies with every built-in agent (docs/agents.md; each its
-# own report, every agent against MPC)
+# the paper's horizon and sampling studies with every built-in agent that runs on ENDI
+# (docs/agents.md; each its own report, every agent against MPC)
 AGENT_STUDIES = ("horizon-agents", "sampling-agents")
 STUDIES = (*PAPER_STUDIES, *AGENT_STUDIES, "sensitivity")  # and the solver-sensitivity study
 # `--quick` / `make ... QUICK=1`: every experiment at this size (runs x t_final [s])
