@@ -32,9 +32,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# the HTML report's browser test (tests/test_html_report.py) needs Debian's headless chromium
+# the HTML report's browser test (tests/test_html_report.py) needs Debian's headless chromium;
+# pytest-xdist runs the suite on every core (-n auto), a module's tests in one worker, the
+# modules in the order tests/conftest.py sorts them (engine-free first: the engines' warm-up
+# runs meanwhile); `PYTEST_XDIST=` runs it in one process
+PYTEST_XDIST ?= -n auto --dist loadfile --no-loadscope-reorder
 test: $(STAMP) chromium
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_XDIST)
 
 chromium:
 	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && \

@@ -1,7 +1,10 @@
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +20,17 @@ import predrl
 # waits until the warm-up has compiled the engines the module needs, so that no engine is
 # compiled twice at once (by the warm-up and by a test, its subprocess or its workers). An
 # engine in numba's cache already is not waited for.
+# `make test` runs the suite in two pytest-xdist workers (`-n auto --dist loadfile
+# --no-loadscope-reorder`: a module's tests in one worker, the modules handed out in the order
+# above). The warm-up is started once, by the process that runs the session: the xdist
+# controller, or pytest itself without xdist (`pytest tests/test_x.py`), never by a worker.
+# It tells the processes that run tests through marker files: a temporary folder (READY), one
+# empty file per system, written when its warm-up process prints "warmed <system>", and for
+# all of that process's systems when it ends (finished, failed or stopped); the folder's path
+# reaches the workers in their workerinput (pytest_configure_node). A test waits for the
+# marker file of each engine its module needs, polling (POLL_S), unless the engine is in
+# numba's cache already (`predrl.tools.warmup.is_warm`). `PREDRL_NO_WARMUP=1`: no warm-up, no
+# folder, no wait.
 WARMUPS = (("endi", "pendulum"), ("example", "kinematic"))
 ENGINE_FREE = frozenset({
     "test_ablation", "test_aggregate", "test_analysis_atomic", "test_analysis_claims",
@@ -31,8 +45,12 @@ OTHER_ENGINES = {  # every other module needs ENDI's engine (or is not known not
     "test_agents": ("endi", "kinematic", "pendulum"), "test_calf": ("pendulum", "kinematic"),
     "test_systems": ("endi", "kinematic", "pendulum")}
 WAIT_S = 1200  # at most, for one system (then the test compiles it itself)
+POLL_S = 0.5
+READY_KEY = "predrl_warmup_ready"  # the workerinput key of the marker folder
 _WARMUP: list[subprocess.Popen] = []
-_WARMED: dict[str, threading.Event] = {}
+_LISTENERS: list[threading.Thread] = []
+_READY: list[Path] = []  # the marker folder of this session (none: no warm-up to wait for)
+_WARM: set[str] = set()  # the systems this process need not wait for any more
 
 
 def engines_needed(module: str) -> tuple[str, ...]:
@@ -44,26 +62,28 @@ def _rank(module: str) -> int:
     return max((order.index(s) + 1 for s in engines_needed(module)), default=0)
 
 
-def _listen(proc: subprocess.Popen, systems: tuple[str, ...]) -> None:
-    """Sets each system's event when the warm-up says it is done ("warmed <system> ..."), and
-    all of them when it ends (finished, failed or stopped)."""
+def _listen(proc: subprocess.Popen, systems: tuple[str, ...], ready: Path) -> None:
+    """Writes each system's marker file when the warm-up says it is done ("warmed <system>
+    ..."), and those of all its systems when it ends (finished, failed or stopped)."""
     for line in proc.stdout:
         words = line.split()
-        if len(words) > 1 and words[0] == "warmed" and words[1] in _WARMED:
-            _WARMED[words[1]].set()
+        if len(words) > 1 and words[0] == "warmed" and words[1] in systems:
+            (ready / words[1]).touch()
     for s in systems:
-        _WARMED[s].set()
+        (ready / s).touch()
 
 
 def pytest_sessionstart(session):
-    """Start the warm-up processes (`PREDRL_NO_WARMUP=1` turns them off)."""
-    for systems in WARMUPS:
-        for s in systems:
-            _WARMED[s] = threading.Event()
-    if os.environ.get("PREDRL_NO_WARMUP"):
-        for e in _WARMED.values():
-            e.set()
+    """Start the warm-up processes, in the process that runs the session and not in an xdist
+    worker (`PREDRL_NO_WARMUP=1` turns them off)."""
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller's folder
+        ready = session.config.workerinput.get(READY_KEY)
+        _READY.extend([Path(ready)] if ready else [])
         return
+    if os.environ.get("PREDRL_NO_WARMUP"):
+        return
+    ready = Path(tempfile.mkdtemp(prefix="predrl-warmup-"))
+    _READY.append(ready)
     root = Path(__file__).resolve().parent.parent
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
@@ -72,7 +92,16 @@ def pytest_sessionstart(session):
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                              text=True)
         _WARMUP.append(p)
-        threading.Thread(target=_listen, args=(p, systems), daemon=True).start()
+        _LISTENERS.append(threading.Thread(target=_listen, args=(p, systems, ready),
+                                           daemon=True))
+        _LISTENERS[-1].start()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """(pytest-xdist, in the controller) The marker folder to each worker."""
+    if _READY:
+        node.workerinput[READY_KEY] = str(_READY[0])
 
 
 def pytest_collection_modifyitems(session, config, items):
@@ -88,9 +117,13 @@ def pytest_runtest_setup(item):
     from predrl.tools.warmup import is_warm
 
     for s in engines_needed(item.module.__name__.rpartition(".")[2]):
-        if not _WARMED[s].is_set() and not is_warm(s):  # cached already: no need to wait
-            _WARMED[s].wait(WAIT_S)
-        _WARMED[s].set()
+        if s in _WARM or not _READY or is_warm(s):  # cached already: no need to wait
+            _WARM.add(s)
+            continue
+        deadline = time.monotonic() + WAIT_S
+        while not (_READY[0] / s).exists() and time.monotonic() < deadline:
+            time.sleep(POLL_S)
+        _WARM.add(s)
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -98,6 +131,10 @@ def pytest_sessionfinish(session, exitstatus):
         if p.poll() is None:
             p.terminate()
             p.wait(timeout=30)
+    for t in _LISTENERS:
+        t.join(timeout=30)
+    if _WARMUP:  # the folder's owner
+        shutil.rmtree(_READY[0], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
