@@ -43,7 +43,8 @@ ENGINE_FREE = frozenset({
 OTHER_ENGINES = {  # every other module needs ENDI's engine (or is not known not to)
     "test_own_system": ("endi", "example"), "test_faults_run": ("endi", "kinematic"),
     "test_agents": ("endi", "kinematic", "pendulum"), "test_calf": ("pendulum", "kinematic"),
-    "test_systems": ("endi", "kinematic", "pendulum")}
+    "test_systems": ("endi", "kinematic", "pendulum"),
+    "test_docs": ("endi", "pendulum")}  # getting-started.md's Python block plans on the pendulum
 WAIT_S = 1200  # at most, for one system (then the test compiles it itself)
 POLL_S = 0.5
 READY_KEY = "predrl_warmup_ready"  # the workerinput key of the marker folder
