@@ -20,15 +20,15 @@ import predrl
 # waits until the warm-up has compiled the engines the module needs, so that no engine is
 # compiled twice at once (by the warm-up and by a test, its subprocess or its workers). An
 # engine in numba's cache already is not waited for.
-# `make test` runs the suite in two pytest-xdist workers (`-n auto --dist loadfile
+# `make test` runs the suite in pytest-xdist workers, one per core (`-n auto --dist loadfile
 # --no-loadscope-reorder`: a module's tests in one worker, the modules handed out in the order
 # above). The warm-up is started once, by the process that runs the session: the xdist
 # controller, or pytest itself without xdist (`pytest tests/test_x.py`), never by a worker.
-# It tells the processes that run tests through marker files: a temporary folder (READY), one
+# It tells the processes that run tests through marker files: a temporary folder (_READY), one
 # empty file per system, written when its warm-up process prints "warmed <system>", and for
 # all of that process's systems when it ends (finished, failed or stopped); the folder's path
 # reaches the workers in their workerinput (pytest_configure_node). A test waits for the
-# marker file of each engine its module needs, polling (POLL_S), unless the engine is in
+# marker file of each engine its module needs, polling (POLL_S, at most WAIT_S), unless it is in
 # numba's cache already (`predrl.tools.warmup.is_warm`). `PREDRL_NO_WARMUP=1`: no warm-up, no
 # folder, no wait.
 WARMUPS = (("endi", "pendulum"), ("example", "kinematic"))
