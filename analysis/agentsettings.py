@@ -94,10 +94,8 @@ def differing(mine: dict, theirs: dict) -> dict[str, tuple]:
 
     hm, ht = _agent_part(hashed_settings(mine)), _agent_part(hashed_settings(theirs))
     default = _agent_part(asdict(Config()))
-
-    def value(cfg, k):
-        return _agent_part(cfg).get(k, default.get(k))
-    return {k: (value(mine, k), value(theirs, k))
+    pm, pt = {**default, **_agent_part(mine)}, {**default, **_agent_part(theirs)}
+    return {k: (pm.get(k), pt.get(k))
             for k in sorted(set(hm) | set(ht)) if hm.get(k) != ht.get(k)}
 
 
