@@ -86,7 +86,7 @@ def _adjoint_step(Pi, xi, ui, Di, has_next, lam, z, gz, newlam, gu):
     return val
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def objective(x0, xp0, U, P, pred_step, params, method, G):
     """Actor objective J = Σ_i z_iᵀ P_i z_i over the prediction x̂_1 = x0,
     x̂_2 = Φ(pred_step, xp0, u_1), x̂_{i+1} = Φ(pred_step, x̂_i, u_i); actions U (N × 2). The
@@ -101,7 +101,7 @@ def objective(x0, xp0, U, P, pred_step, params, method, G):
     return objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work):
     """`objective` on the caller's scratch, which keeps what it computed: the predictions X
     (N × NX), and if the gradient is wanted the predictor's Jacobians Ds[i] = ∂Φ/∂z_i
@@ -132,7 +132,7 @@ def objective_into(x0, xp0, U, P, pred_step, params, method, G, X, Ds, work):
     return J
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G):
     """The objective in scaled actions W ∈ [-1, 1]^{N×2}, u = center + radius·w, with its
     gradient in W (if G has shape (N, 2))."""
@@ -146,7 +146,7 @@ def objective_scaled(x0, xp0, W, P, pred_step, params, method, center, radius, G
                                  U, X, Ds, work)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def objective_scaled_into(x0, xp0, W, P, pred_step, params, method, center, radius, G, U, X,
                           Ds, work):
     """`objective_scaled` on the caller's scratch (see `objective_into`); U (N × NU) receives
