@@ -178,7 +178,7 @@ def test_a_cold_engine_cache_is_detected_and_said_once(tmp_path):
     said = [ln for ln in p.stderr.splitlines() if "compiling" in ln]
     # one line, before the first experiment only (the second one is not compiled either, but
     # the user was told)
-    assert said == ["predrl: compiling the engine for endi (first use, ~2-4 min; cached after)"]
+    assert said == ["predrl: compiling the engine for endi (first use, ~2-3 min; cached after)"]
     assert len(storage.list_runs(tmp_path / "r" / "default")) == 4
 
 

@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-# the cold compile of one system's engine, as measured on a 2-core machine: ENDI 139 s, the
-# example system 194 s (issue 26); said as a round number
-COMPILE_MINUTES = "2-4"
+# the cold compile of one system's engine, as measured on a 2-core machine: about 100 s of CPU
+# (docs/benchmark.md, Compile time), longer in wall time beside other work; a round number
+COMPILE_MINUTES = "2-3"
 
 _announced: set[str] = set()
 
