@@ -38,6 +38,7 @@ ENGINE_FREE = frozenset({
     "test_analysis_comparison", "test_analysis_load", "test_analysis_report",
     "test_analysis_stats", "test_analysis_synth", "test_analysis_verdicts",
     "test_bounds_check",  # the engine as plain Python (NUMBA_DISABLE_JIT)
+    "test_compile_time",  # a small function compiled, no engine
     "test_config_hash", "test_html_report", "test_packaging",  # packaging: `--cfg job` only
     "test_paper_figures", "test_progress", "test_realtime", "test_robustness_study",
     "test_studies", "test_timeaxis"})
