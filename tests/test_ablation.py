@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -110,3 +111,54 @@ def test_bad_arguments_name_what_is_allowed(bad, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "allowed are" in err
+
+
+def _profile_runs():
+    """Two profiles, two agents, two cells, 8 paired runs: rcognita reports twice its control
+    sum as total cost (another bookkeeping) and, for rql at N = 3 only, runs 100× dearer."""
+    rows = []
+    for variant in ("paper", "rcognita"):
+        for agent in ("mpc", "rql"):
+            for n in (3, 5):
+                for run in range(8):
+                    c = 10.0 + run + 0.1 * n
+                    if variant == "rcognita" and agent == "rql" and n == 3:
+                        c *= 100.0
+                    total = 2 * c if variant == "rcognita" else c
+                    rows.append(dict(agent=agent, sampling_time=0.01, step_multiplier=2.0,
+                                     horizon=n, config_hash=variant, run=run, seed=run,
+                                     start_angle=0.1 * run, status="ok", total_cost=total,
+                                     cost_control=c, cost_integrator=total, parked=run < 6,
+                                     variant=variant))
+    runs = pd.DataFrame(rows)
+    from analysis.equivalence import RESULT_COLUMNS
+    for c in RESULT_COLUMNS:
+        if c not in runs.columns:
+            runs[c] = 0.0
+    return runs
+
+
+def test_profiles_compare_the_same_sum_and_flag_disjoint_cis(tmp_path):
+    from scipy import stats
+
+    t = AB.profiles(_profile_runs())
+    assert len(t) == 4 and t["paired"].all()
+    hit = (t["agent"] == "rql") & (t["horizon"] == 3)
+    # on the same sum only the rql N = 3 cell differs: the doubled total cost is bookkeeping
+    assert t.loc[hit, "disjoint"].all() and not t.loc[~hit, "disjoint"].any()
+    r = t[hit].iloc[0]
+    a = 10.0 + np.arange(8) + 0.3
+    assert r.median_a == pytest.approx(np.median(a))
+    assert r.median_b == pytest.approx(np.median(100 * a))
+    assert r.p == pytest.approx(stats.wilcoxon(99 * a).pvalue)  # exact, all 8 positive
+    assert r.p_holm == pytest.approx(min(1.0, 2 * r.p))  # Holm over rql's 2 cells
+    assert (t.loc[~hit, "p"] == 1.0).all()  # identical costs: no difference
+    md = "\n".join(AB.profiles_markdown(t))
+    assert "**1 of 4** cells have disjoint CIs" in md
+    assert AB.profiles(_profile_runs().query("variant == 'paper'")) is None
+    paths = AB.profiles_figure(t, tmp_path)
+    assert [p.name for p in paths] == ["profiles.png", "profiles.csv"]
+    plotted = pd.read_csv(paths[1])
+    assert len(plotted) == 4
+    row = plotted[(plotted["agent"] == "rql") & (plotted["horizon"] == 3)].iloc[0]
+    assert row["median_rcognita"] == pytest.approx(np.median(100 * a))

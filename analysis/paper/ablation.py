@@ -7,6 +7,9 @@ runs) and evaluates the claims per variant (the config key `variant`, set by
 which sum
 is reported: its two variants are derived from the runs of their base variant by taking the
 other stored sum (`cost_integrator` or `cost_control`) as the total cost.
+When the study holds both profiles (`paper` and `rcognita`), it also compares them cell by cell
+(agent × δ, s, N), the runs paired by run index (`profiles`): where the two settings disagree
+beyond their confidence intervals.
 Writes STUDY/ablation.json and STUDY/ABLATION.md.
 """
 
@@ -17,6 +20,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from analysis import paper as C
@@ -75,6 +79,138 @@ def flips(results: dict[str, list]) -> dict[int, dict[str, list[str]]]:
     return out
 
 
+PROFILES = ("paper", "rcognita")
+
+
+SAME_SUM = "cost_control"  # the sum both profiles' costs are compared on
+
+
+def profiles(runs: pd.DataFrame, cost: str = SAME_SUM) -> pd.DataFrame | None:
+    """The two profiles' variants compared per agent and cell (None when the study lacks one).
+
+    The profiles report different sums as their total cost (the cost-bookkeeping switch), so
+    both are compared on the same stored sum `cost` (default: the sum over control steps that
+    profile=paper reports): what differs is then the trajectories, not the bookkeeping. One
+    row per agent × (δ, s, N): analysis.equivalence.compare_cell with A = `paper` and
+    B = `rcognita` (medians with bootstrap 95 % CIs, the paired Wilcoxon test and
+    Hodges–Lehmann shift of B − A, McNemar on parking). `disjoint`: both CIs exist and do not
+    overlap, the cells where the settings disagree beyond their CIs. Holm per agent over its
+    cells (cost and parking each one family), as in the report's baseline comparison."""
+    from analysis.equivalence import CELL_KEYS, compare_cell
+    from analysis.stats import ALPHA, holm
+
+    if "variant" not in runs.columns or not set(PROFILES) <= set(runs["variant"]):
+        return None
+    if cost not in runs.columns:
+        raise SystemExit(f"error: the runs carry no `{cost}` to compare the profiles on")
+    runs = runs[runs["variant"].isin(PROFILES)].assign(total_cost=runs[cost])
+    a = runs[runs["variant"] == PROFILES[0]]
+    b = dict(iter(runs[runs["variant"] == PROFILES[1]].groupby(list(CELL_KEYS))))
+    rows = [{**dict(zip(CELL_KEYS, key, strict=True)), **compare_cell(ga, b[key])}
+            for key, ga in a.groupby(list(CELL_KEYS)) if key in b]
+    if not rows:
+        return None
+    t = pd.DataFrame(rows)
+    lo_a, hi_a, lo_b, hi_b = (t[c].to_numpy(float) for c in
+                              ("ci_low_a", "ci_high_a", "ci_low_b", "ci_high_b"))
+    with np.errstate(invalid="ignore"):
+        t["disjoint"] = (np.isfinite(lo_a) & np.isfinite(lo_b)
+                         & ((hi_a < lo_b) | (hi_b < lo_a)))
+    t["p_holm"] = np.nan
+    t["parking_p_holm"] = np.nan
+    for _, idx in t.groupby("agent").groups.items():
+        t.loc[idx, "p_holm"] = holm(t.loc[idx, "p"].to_numpy(float))
+        t.loc[idx, "parking_p_holm"] = holm(t.loc[idx, "parking_p"].to_numpy(float))
+    t["significant"] = t["p_holm"].to_numpy(float) < ALPHA
+    t["parking_significant"] = t["parking_p_holm"].to_numpy(float) < ALPHA
+    return t
+
+
+def _g(x) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.3g}"
+
+
+def profiles_markdown(t: pd.DataFrame) -> list[str]:
+    """The section of ABLATION.md comparing the two profiles cell by cell."""
+    from analysis.design import SYMBOLS, fmt_value
+    from analysis.load import HP_KEYS
+
+    n = len(t)
+    dis, sig, park = (int(t[c].sum()) for c in ("disjoint", "significant",
+                                                  "parking_significant"))
+    lines = ["## Where rcognita's setting and predrl's disagree", "",
+             f"`rcognita` against `paper` in each of the {n} agent × cell pairs, run j of both "
+             "starting from the same seed and state, both on the same stored sum "
+             f"(`{SAME_SUM}`, the cost profile=paper reports; rcognita's own bookkeeping "
+             "reports another sum, see the variant `rcognita-cost_bookkeeping`). Median cost "
+             "with its bootstrap 95 % CI per profile; HL: Hodges–Lehmann estimate of "
+             "rcognita − paper over the pairs; "
+             "Wilcoxon and McNemar p with Holm per agent over its cells. "
+             f"**{dis} of {n}** cells have disjoint CIs (marked ◆); the paired cost test is "
+             f"significant after Holm in {sig}, the parking test in {park}.", "",
+             "![median cost per cell, both profiles](figures/profiles.png)", "",
+             "| agent | cell | paper median [95 % CI] | rcognita median [95 % CI] | "
+             "rcognita / paper | HL | Wilcoxon p (Holm) | parked paper / rcognita | "
+             "McNemar p (Holm) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in t.itertuples():
+        cell = ", ".join(f"{SYMBOLS[k]} = {fmt_value(k, getattr(r, k))}" for k in HP_KEYS)
+        ratio = (r.median_b / r.median_a if np.isfinite(r.median_a) and r.median_a != 0
+                 else np.nan)
+        mark = " ◆" if r.disjoint else ""
+        lines.append(
+            f"| {r.agent} | {cell} | {_g(r.median_a)} [{_g(r.ci_low_a)}, {_g(r.ci_high_a)}] | "
+            f"{_g(r.median_b)} [{_g(r.ci_low_b)}, {_g(r.ci_high_b)}]{mark} | {_g(ratio)} | "
+            f"{_g(r.shift)} | {_g(r.p)} ({_g(r.p_holm)}) | {r.parked_a} / {r.parked_b} | "
+            f"{_g(r.parking_p)} ({_g(r.parking_p_holm)}) |")
+    return lines + [""]
+
+
+def profiles_figure(t: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
+    """Median cost (the same sum, log scale) with its 95 % CI band against each swept key
+    through the baseline, per agent: paper solid, rcognita dashed. Data: profiles.csv."""
+    from analysis import figures as F
+    from analysis.design import SYMBOLS, fmt_value
+    from predrl.studies.baseline import BASELINE, HP_KEYS
+
+    F._theme()
+    fig, axes = F.plt.subplots(1, len(HP_KEYS), figsize=(13, 4.2), sharey=True)
+    agents = sorted(t["agent"].unique(), key=lambda a: F.agent_label(a))
+    for ax, key in zip(axes, HP_KEYS, strict=True):
+        on_line = np.ones(len(t), bool)
+        for other in HP_KEYS:
+            if other != key:
+                on_line &= np.isclose(t[other].to_numpy(float), float(BASELINE[other]))
+        line = t[on_line].sort_values(key)
+        for a in agents:
+            g = line[line["agent"] == a]
+            col, marker = F.agent_style(a, agents)
+            x = g[key].to_numpy(float)
+            for side, dash, face in (("a", "-", col), ("b", "--", "white")):
+                ax.plot(x, g[f"median_{side}"], marker=marker, color=col, linestyle=dash,
+                        markerfacecolor=face)
+                ax.fill_between(x, g[f"ci_low_{side}"], g[f"ci_high_{side}"], color=col,
+                                alpha=0.12 if side == "a" else 0.06, linewidth=0)
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{SYMBOLS[key]} ({key})")
+        F._x_ticks(ax, key, sorted(line[key].unique()))
+    axes[0].set_ylabel(f"median cost ({SAME_SUM}), 95 % CI")
+    handles = [F.plt.Line2D([], [], color=F.agent_color(a, agents),
+                            marker=F.agent_marker(a, agents), label=F.agent_label(a))
+               for a in agents]
+    handles += [F.plt.Line2D([], [], color="0.3", linestyle="-", label="profile=paper"),
+                F.plt.Line2D([], [], color="0.3", linestyle="--", markerfacecolor="white",
+                             marker="o", label="profile=rcognita")]
+    axes[-1].legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                    frameon=False)
+    through = ", ".join(f"{SYMBOLS[k]} = {fmt_value(k, BASELINE[k])}" for k in HP_KEYS)
+    fig.suptitle(f"predrl's setting against rcognita's, per cell (lines through {through})",
+                 fontsize=10)
+    data = t[["agent", *HP_KEYS, "median_a", "ci_low_a", "ci_high_a", "median_b", "ci_low_b",
+              "ci_high_b", "disjoint"]].rename(columns=lambda c: c.replace(
+                  "_a", "_paper").replace("_b", "_rcognita"))
+    return F.save(fig, out_dir, "profiles", formats, data)
+
+
 def _order(names) -> list[str]:
     def key(v):
         side = 0 if v.startswith("paper") else 1
@@ -82,7 +218,7 @@ def _order(names) -> list[str]:
     return sorted(names, key=key)
 
 
-def markdown(results: dict[str, list], fl: dict) -> str:
+def markdown(results: dict[str, list], fl: dict, by_cell: pd.DataFrame | None = None) -> str:
     names = _order(results)
     nums = [c.number for c in next(iter(results.values()))]
     lines = ["# Ablation: which reproduction choice decides each claim", "",
@@ -105,7 +241,10 @@ def markdown(results: dict[str, list], fl: dict) -> str:
             if base in results:
                 lines.append(f"  - from `{base}`, flipped by: "
                              + (", ".join(got) if got else "no single switch"))
-    lines += ["", "## Deciding numbers per variant", ""]
+    lines.append("")
+    if by_cell is not None:
+        lines += profiles_markdown(by_cell)
+    lines += ["## Deciding numbers per variant", ""]
     for v in names:
         lines += [f"### {v}", ""]
         for c in results[v]:
@@ -132,13 +271,18 @@ def main(argv=None) -> int:
         return 2
     results = evaluate(runs)
     fl = flips(results)
+    cells = profiles(runs)
     doc = {"variants": {v: [c.to_dict() for c in cl] for v, cl in results.items()},
            "flips": {str(k): v for k, v in fl.items()}}
+    if cells is not None:
+        doc["profiles"] = json.loads(cells.to_json(orient="records"))
     try:
-        with Staging(a.study) as stage:  # the two files move into place together
+        with Staging(a.study) as stage:  # the files move into place together
             (stage.dir / "ablation.json").write_text(json.dumps(doc, indent=1,
                                                                 ensure_ascii=False) + "\n")
-            (stage.dir / "ABLATION.md").write_text(markdown(results, fl))
+            (stage.dir / "ABLATION.md").write_text(markdown(results, fl, cells))
+            if cells is not None:
+                profiles_figure(cells, stage.dir / "figures")
     except OSError as exc:
         print(f"error: {a.study}: {error_text(exc)} (the previous outputs are left as they "
               f"were)", file=sys.stderr)

@@ -11,7 +11,7 @@ experiment per variant, agent and cell; the variant's name is the config key `va
 `python -m analysis` analyses it per variant and `analysis.ablation` tabulates the verdicts.
 
     python -m predrl.studies.ablation --side paper       # results/paper/ablation (10 runs x 60 s)
-    python -m predrl.studies.ablation --side rcognita  # results/paper/ablation-rcognita (6 x 10 s)
+    python -m predrl.studies.ablation --side rcognita  # results/paper/ablation-rcognita (10 x 60 s)
     python -m predrl.studies.ablation [--root results/paper] [--runs 10] [--t-final 120]
                               [--variants a,b] [--cells horizon=3,...] [--quick] [overrides]
 """
@@ -86,18 +86,20 @@ LINES = {  # the cells, as three lines through the baseline (δ = 0.01, s = 2, N
 
 
 # The two sides as committed in results/paper: study, variants, runs, length, cells (None: all).
-# The rcognita side is smaller because its SLSQP actor and critic took 3-8 ms a step through
-# scipy when it ran (compiled now: 0.3-2.5 ms; predrl's loop 5-30 µs): docs/rcognita-speed.md.
+# Both sides run the same design (all 18 cells, 10 runs x 60 s). The rcognita side does not run
+# rcognita-cost_bookkeeping: the bookkeeping changes no trajectory, so analysis.ablation derives
+# it from the rcognita runs' other stored sum. That side takes about 10 hours on 2 cores: its
+# SLSQP actor and critic, compiled, take 0.3-2.5 ms a step (predrl's loop 5-30 µs):
+# docs/rcognita-speed.md.
 SIDES = {
     "paper": ("ablation", ["paper", *(f"paper+{n}" for n in SWITCHES if n != "actor"
                                       and n != "critic_optimizer"), "paper+frozen_critic"],
               10, 60.0, None),
     "rcognita": ("ablation-rcognita",
                  ["paper", "paper+actor", "paper+critic_optimizer", "rcognita",
-                  "rcognita+frozen_critic", *(f"rcognita-{n}" for n in SWITCHES)],
-                 6, 10.0, ["horizon=1", "horizon=2", "horizon=3", "horizon=5", "horizon=7",
-                           "horizon=10", "sampling_time=0.005", "sampling_time=0.02",
-                           "step_multiplier=6"]),
+                  "rcognita+frozen_critic",
+                  *(f"rcognita-{n}" for n in SWITCHES if n != "cost_bookkeeping")],
+                 10, 60.0, None),
 }
 
 
