@@ -117,6 +117,13 @@ def test_committed_index_renders(tmp_path):
     paper = Path(__file__).resolve().parent.parent / "results" / "paper"
     page = paper / "index.html"
     assert page.is_file(), "results/paper/index.html: make paper-figures writes it"
-    check_page(page, tmp_path, charts=0, images=0)
-    for link in re.findall(r'href="([^"#]+)"', page.read_text()):
+    # images: the figure of each ablation that compares the two profiles, from its own folder
+    shown = [p.parent.name for p in sorted(paper.glob("*/ABLATION.md"))
+             if "(figures/profiles.png)" in p.read_text()]
+    check_page(page, tmp_path, charts=0, images=len(shown))
+    text = page.read_text()
+    for link in re.findall(r'href="([^"#]+)"', text):
         assert (paper / link).is_file(), link
+    srcs = re.findall(r'<img[^>]*src="([^"]+)"', text)
+    assert srcs == [f"{n}/figures/profiles.png" for n in shown]
+    assert all((paper / s).is_file() for s in srcs)
