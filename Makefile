@@ -100,7 +100,8 @@ paper-systems: $(STAMP)
 	    || exit $$?; done
 
 # the ablation: each reproduction switch from profile=paper to rcognita's value and back from
-# profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ (ABLATION.md)
+# profile=rcognita, plus the frozen-critic control, into results/paper/ablation/ and
+# results/paper/ablation-rcognita/ (ABLATION.md); about 35 min + 4.7 h on 2 cores
 paper-ablation: $(STAMP)
 	$(PY) -m predrl.studies.ablation --side paper --root results/paper $(if $(quick),--quick) $(ARGS)
 	$(PY) -m predrl.studies.ablation --side rcognita --root results/paper $(if $(quick),--quick) $(ARGS)

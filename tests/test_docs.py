@@ -378,3 +378,31 @@ def test_the_site_builds_strict(tmp_path):
     assert 'src="results/paper/horizon/figures/cost_vs_horizon.png"' in results
     assert (site / "results" / "paper" / "horizon" / "figures" / "cost_vs_horizon.png").is_file()
     assert (site / "configuration.html").is_file() and not (site / "example_system").exists()
+
+
+def test_rcognita_setting_table_is_the_committed_ablation():
+    """README's "In rcognita's setting": each claim's verdict in both settings is the one of
+    the committed ablation (variants paper and rcognita), each switch it names flips that
+    claim there (from either side's study) and no other switch does; and the count of cells
+    that disagree beyond their CIs is the committed one."""
+    text = (ROOT / "README.md").read_text()
+    part = text.split("### In rcognita's setting", 1)[1].split("\n## ", 1)[0]
+    rc = json.loads((PAPER / "ablation-rcognita" / "ablation.json").read_text())
+    side = json.loads((PAPER / "ablation" / "ablation.json").read_text())
+    verdict = {v: {c["number"]: c["verdict"] for c in cl} for v, cl in rc["variants"].items()}
+    flips: dict[int, set[str]] = {}
+    for doc in (rc, side):
+        for n, by_base in doc["flips"].items():
+            for names in by_base.values():
+                flips.setdefault(int(n), set()).update(x.split(" ", 1)[0] for x in names)
+    rows = [r for r in part.splitlines() if re.match(r"\| \d+ \|", r)]
+    assert [int(r.split("|")[1]) for r in rows] == list(range(1, 8))
+    for r in rows:
+        n, predrl, rcog, flipped = (c.strip() for c in r.strip("|").split("|"))
+        assert predrl == verdict["paper"][int(n)], f"claim {n}: {predrl}"
+        assert rcog == verdict["rcognita"][int(n)], f"claim {n}: {rcog}"
+        assert set(re.findall(r"`(\w+)`", flipped)) == flips.get(int(n), set()), f"claim {n}"
+    cells = rc["profiles"]
+    shown = re.search(r"CIs in (\d+) of the (\d+)", part.replace("\n", " "))
+    assert shown and (int(shown[1]), int(shown[2])) == (sum(c["disjoint"] for c in cells),
+                                                        len(cells))

@@ -88,9 +88,9 @@ LINES = {  # the cells, as three lines through the baseline (δ = 0.01, s = 2, N
 # The two sides as committed in results/paper: study, variants, runs, length, cells (None: all).
 # Both sides run the same design (all 18 cells, 10 runs x 60 s). The rcognita side does not run
 # rcognita-cost_bookkeeping: the bookkeeping changes no trajectory, so analysis.ablation derives
-# it from the rcognita runs' other stored sum. That side takes about 10 hours on 2 cores: its
-# SLSQP actor and critic, compiled, take 0.3-2.5 ms a step (predrl's loop 5-30 µs):
-# docs/rcognita-speed.md.
+# it from the rcognita runs' other stored sum. That side takes about 4.7 hours on 2 cores (the
+# paper side 35 min): its SLSQP actor and critic, compiled, take 0.3-2.5 ms a step (predrl's
+# loop 5-30 µs): docs/rcognita-speed.md.
 SIDES = {
     "paper": ("ablation", ["paper", *(f"paper+{n}" for n in SWITCHES if n != "actor"
                                       and n != "critic_optimizer"), "paper+frozen_critic"],
