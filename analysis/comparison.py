@@ -187,7 +187,7 @@ def _verdict(smallest_p: float, p_holm: float, sign: float, below: str, above: s
 
 # ---------------------------------------------------------------------------- tables
 
-def _g(x, digits: int = 3) -> str:
+def fmt_g(x, digits: int = 3) -> str:
     return "–" if x is None or not math.isfinite(float(x)) else f"{float(x):.{digits}g}"
 
 
@@ -206,15 +206,15 @@ def table_rows(t: pd.DataFrame) -> list[list[str]]:
     keys = keys or list(HP_KEYS)
     rows = []
     for r in t.itertuples():
-        ci = f" [{_g(r.hl_low)}, {_g(r.hl_high)}]" if math.isfinite(r.hl_low) else " [–]"
+        ci = f" [{fmt_g(r.hl_low)}, {fmt_g(r.hl_high)}]" if math.isfinite(r.hl_low) else " [–]"
         flat = [x for x, f in ((r.agent, r.degenerate), (r.baseline, r.baseline_degenerate)) if f]
         rows.append([r.agent.upper(), cell_label(r, keys)
                      + (f" (flat: {', '.join(x.upper() for x in flat)})" if flat else ""),
                      str(r.n_pairs) + (f" ({r.unmatched} unmatched)" if r.unmatched else ""),
-                     _g(r.hl, 4) + ci, _g(r.hl_rel), f"{r.wins} / {r.losses} / {r.ties}",
-                     f"{_g(r.wilcoxon_p, 2)} ({_g(r.wilcoxon_p_holm, 2)})", r.cost_verdict,
+                     fmt_g(r.hl, 4) + ci, fmt_g(r.hl_rel), f"{r.wins} / {r.losses} / {r.ties}",
+                     f"{fmt_g(r.wilcoxon_p, 2)} ({fmt_g(r.wilcoxon_p_holm, 2)})", r.cost_verdict,
                      f"{r.parked} / {r.baseline_parked} of {r.n_runs_both}",
-                     f"{_g(r.mcnemar_p, 2)} ({_g(r.mcnemar_p_holm, 2)})", r.parking_verdict])
+                     f"{fmt_g(r.mcnemar_p, 2)} ({fmt_g(r.mcnemar_p_holm, 2)})", r.parking_verdict])
     return rows
 
 

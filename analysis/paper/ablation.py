@@ -126,13 +126,10 @@ def profiles(runs: pd.DataFrame, cost: str = SAME_SUM) -> pd.DataFrame | None:
     return t
 
 
-def _g(x) -> str:
-    return "–" if not np.isfinite(x) else f"{x:.3g}"
-
-
 def profiles_markdown(t: pd.DataFrame) -> list[str]:
     """The section of ABLATION.md comparing the two profiles cell by cell."""
-    from analysis.design import SYMBOLS, fmt_value
+    from analysis.comparison import cell_label
+    from analysis.comparison import fmt_g as _g
     from analysis.load import HP_KEYS
 
     n = len(t)
@@ -153,7 +150,7 @@ def profiles_markdown(t: pd.DataFrame) -> list[str]:
              "rcognita / paper | HL | Wilcoxon p (Holm) | parked paper / rcognita | "
              "McNemar p (Holm) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in t.itertuples():
-        cell = ", ".join(f"{SYMBOLS[k]} = {fmt_value(k, getattr(r, k))}" for k in HP_KEYS)
+        cell = cell_label(r, list(HP_KEYS))
         ratio = (r.median_b / r.median_a if np.isfinite(r.median_a) and r.median_a != 0
                  else np.nan)
         mark = " ◆" if r.disjoint else ""
@@ -169,7 +166,7 @@ def profiles_figure(t: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Pa
     """Median cost (the same sum, log scale) with its 95 % CI band against each swept key
     through the baseline, per agent: paper solid, rcognita dashed. Data: profiles.csv."""
     from analysis import figures as F
-    from analysis.design import SYMBOLS, fmt_value
+    from analysis.design import SYMBOLS, describe_levels
     from predrl.studies.baseline import BASELINE, HP_KEYS
 
     F._theme()
@@ -202,7 +199,7 @@ def profiles_figure(t: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Pa
                              marker="o", label="profile=rcognita")]
     axes[-1].legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
                     frameon=False)
-    through = ", ".join(f"{SYMBOLS[k]} = {fmt_value(k, BASELINE[k])}" for k in HP_KEYS)
+    through = describe_levels({k: BASELINE[k] for k in HP_KEYS})
     fig.suptitle(f"predrl's setting against rcognita's, per cell (lines through {through})",
                  fontsize=10)
     data = t[["agent", *HP_KEYS, "median_a", "ci_low_a", "ci_high_a", "median_b", "ci_low_b",
